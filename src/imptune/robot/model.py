@@ -1,0 +1,217 @@
+"""Frozen description of a serial robot with revolute joints (standard D-H).
+
+The model is immutable: what changes during a simulation lives in work
+buffers (:class:`imptune.robot.kernels.Workspace`). Methods evaluate one
+state on NumPy arrays in SI units through the compiled kernels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imptune.robot import kernels as K
+
+FloatArray = NDArray[np.float64]
+
+
+def _frozen(a: ArrayLike, shape: tuple[int, ...], name: str) -> FloatArray:
+    arr = np.array(a, dtype=np.float64)
+    if arr.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: must be finite")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """A serial chain of ``n`` revolute joints.
+
+    Parameters
+    ----------
+    name : str
+    dh : (n, 4) array
+        Standard D-H rows ``[a, alpha, d, theta_offset]`` [m, rad, m, rad];
+        ``{i-1}A_i = Rz(q_i + offset) Tz(d) Tx(a) Rx(alpha)`` (paper eqs. 1-2).
+    mass : (n,) [kg]
+    com : (n, 3) [m]
+        Centre of mass of link ``i`` in D-H frame ``i`` (paper eq. 3).
+    inertia : (n, 3, 3) [kg m^2]
+        Inertia tensor of link ``i`` about its centre of mass, in frame ``i``.
+    gravity_vector : (3,) [m/s^2]
+        Gravity acceleration in the world frame (``gravity(q)`` is the torque).
+    armature : (n,) [kg m^2]
+        Reflected rotor inertia of each joint, added to the mass matrix diagonal.
+    base : (4, 4)
+        World pose of D-H frame 0.
+    tool : (3,) [m]
+        End point in frame ``n``.
+    """
+
+    name: str
+    dh: FloatArray
+    mass: FloatArray
+    com: FloatArray
+    inertia: FloatArray
+    gravity_vector: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
+    armature: FloatArray | None = None
+    base: FloatArray | None = None
+    tool: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        dh = np.asarray(self.dh, dtype=float)
+        if dh.ndim != 2 or dh.shape[1] != 4 or dh.shape[0] < 1:
+            raise ValueError(f"dh: expected shape (n, 4) with n >= 1, got {dh.shape}")
+        n = dh.shape[0]
+        set_ = object.__setattr__
+        set_(self, "dh", _frozen(dh, (n, 4), "dh"))
+        set_(self, "mass", _frozen(self.mass, (n,), "mass"))
+        set_(self, "com", _frozen(self.com, (n, 3), "com"))
+        set_(self, "inertia", _frozen(self.inertia, (n, 3, 3), "inertia"))
+        set_(self, "gravity_vector", _frozen(self.gravity_vector, (3,), "gravity_vector"))
+        arm = np.zeros(n) if self.armature is None else self.armature
+        set_(self, "armature", _frozen(arm, (n,), "armature"))
+        base = np.eye(4) if self.base is None else self.base
+        set_(self, "base", _frozen(base, (4, 4), "base"))
+        tool = np.zeros(3) if self.tool is None else self.tool
+        set_(self, "tool", _frozen(tool, (3,), "tool"))
+        if np.any(self.mass < 0):
+            raise ValueError("mass: must be >= 0 for every link")
+        if np.any(self.armature < 0):
+            raise ValueError("armature: must be >= 0 for every joint")
+        for i, I in enumerate(self.inertia):
+            if not np.allclose(I, I.T, atol=1e-12):
+                raise ValueError(f"inertia[{i}]: must be symmetric")
+            ev = np.linalg.eigvalsh(I)
+            if ev.min() < -1e-12:
+                raise ValueError(f"inertia[{i}]: must be positive semi-definite")
+            # the triangle inequality of principal moments is not enforced:
+            # published data sets (PUMA 560 link 3) violate it slightly.
+        Rb = self.base[:3, :3]
+        if not np.allclose(Rb @ Rb.T, np.eye(3), atol=1e-9) or np.linalg.det(Rb) < 0:
+            raise ValueError("base: the rotation part must be a proper rotation matrix")
+
+    # -- sizes and packed arrays -------------------------------------------------
+    @property
+    def n_joints(self) -> int:
+        return int(self.dh.shape[0])
+
+    @property
+    def base_R(self) -> FloatArray:
+        return np.ascontiguousarray(self.base[:3, :3])
+
+    @property
+    def base_p(self) -> FloatArray:
+        return np.ascontiguousarray(self.base[:3, 3])
+
+    def workspace(self) -> K.Workspace:
+        return K.Workspace(self.n_joints)
+
+    def _q(self, q: ArrayLike, name: str = "q") -> FloatArray:
+        arr = np.ascontiguousarray(q, dtype=np.float64)
+        if arr.shape != (self.n_joints,):
+            raise ValueError(f"{name}: expected shape ({self.n_joints},), got {arr.shape}")
+        return arr
+
+    def _kin(self, q: FloatArray) -> K.Workspace:
+        ws = self.workspace()
+        K.kinematics_for_dynamics(
+            self.dh, self.base_R, self.base_p, self.com, self.inertia, q, ws.R, ws.o, ws.c, ws.Iw
+        )
+        return ws
+
+    # -- kinematics --------------------------------------------------------------
+    def frames(self, q: ArrayLike) -> FloatArray:
+        """World poses of D-H frames 0..n, shape (n+1, 4, 4)."""
+        ws = self._kin(self._q(q))
+        T = np.zeros((self.n_joints + 1, 4, 4))
+        T[:, :3, :3] = ws.R
+        T[:, :3, 3] = ws.o
+        T[:, 3, 3] = 1.0
+        return T
+
+    def fk(self, q: ArrayLike) -> FloatArray:
+        """End point in the world frame (paper eq. 13), shape (3,) [m]."""
+        ws = self._kin(self._q(q))
+        p = np.zeros(3)
+        K.end_point(ws.R, ws.o, self.tool, p)
+        return p
+
+    def jacobian(self, q: ArrayLike) -> FloatArray:
+        """End-point translational Jacobian d(fk)/dq (paper eq. 14), shape (3, n)."""
+        ws = self._kin(self._q(q))
+        p = np.zeros(3)
+        K.end_point(ws.R, ws.o, self.tool, p)
+        J = np.zeros((3, self.n_joints))
+        K.point_jacobian(ws.R, ws.o, p, J)
+        return J
+
+    def jacobian_dot_qd(self, q: ArrayLike, qd: ArrayLike) -> FloatArray:
+        """End-point acceleration at zero joint acceleration, ``Jdot qd``, shape (3,)."""
+        ws = self._kin(self._q(q))
+        p = np.zeros(3)
+        K.end_point(ws.R, ws.o, self.tool, p)
+        out = np.zeros(3)
+        K.end_point_bias_acceleration(ws.R, ws.o, p, self._q(qd, "qd"), out)
+        return out
+
+    # -- dynamics ----------------------------------------------------------------
+    def mass_matrix(self, q: ArrayLike) -> FloatArray:
+        """Joint-space mass matrix M(q) (paper eq. 5), shape (n, n) [kg m^2]."""
+        ws = self._kin(self._q(q))
+        K.mass_matrix(ws.R, ws.o, ws.c, ws.Iw, self.mass, self.armature, ws.M)
+        return ws.M.copy()
+
+    def inverse_dynamics(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> FloatArray:
+        """Joint torques ``M qdd + C qd + g`` (paper eq. 4 without tau_e), shape (n,) [N m]."""
+        q_ = self._q(q)
+        ws = self._kin(q_)
+        tau = np.zeros(self.n_joints)
+        K.rnea(
+            ws.R, ws.o, ws.c, ws.Iw, self.mass, self.armature, self.gravity_vector,
+            self._q(qd, "qd"), self._q(qdd, "qdd"), 1.0, tau, ws.rnea_work,
+        )  # fmt: skip
+        return tau
+
+    def bias_forces(self, q: ArrayLike, qd: ArrayLike) -> FloatArray:
+        """Coriolis/centrifugal plus gravity torques ``C(q, qd) qd + g(q)``, shape (n,)."""
+        return self.inverse_dynamics(q, qd, np.zeros(self.n_joints))
+
+    def gravity(self, q: ArrayLike) -> FloatArray:
+        """Gravity torques g(q), shape (n,) [N m]."""
+        z = np.zeros(self.n_joints)
+        return self.inverse_dynamics(q, z, z)
+
+    def forward_dynamics(self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike) -> FloatArray:
+        """Joint accelerations ``M^-1 (tau - C qd - g)``, shape (n,) [rad/s^2]."""
+        M = self.mass_matrix(q)
+        h = self.bias_forces(q, qd)
+        try:
+            L = np.linalg.cholesky(M)
+        except np.linalg.LinAlgError:
+            raise ValueError(
+                "forward_dynamics: the mass matrix is singular at this q; give the links "
+                "physical inertia or the joints an armature"
+            ) from None
+        rhs = self._q(tau, "tau") - h
+        return np.linalg.solve(L.T, np.linalg.solve(L, rhs))
+
+    def potential_energy(self, q: ArrayLike) -> float:
+        """Gravitational potential energy ``-sum m_i g . c_i`` [J]."""
+        ws = self._kin(self._q(q))
+        return float(-np.sum(self.mass[:, None] * ws.c * self.gravity_vector[None, :]))
+
+    def kinetic_energy(self, q: ArrayLike, qd: ArrayLike) -> float:
+        """Kinetic energy ``qd^T M qd / 2`` [J]."""
+        qd_ = self._q(qd, "qd")
+        return float(0.5 * qd_ @ self.mass_matrix(q) @ qd_)
+
+    def with_changes(self, **changes: object) -> RobotModel:
+        """A copy with some fields replaced (the model itself never changes)."""
+        from dataclasses import replace
+
+        return replace(self, **changes)  # type: ignore[arg-type]
