@@ -287,7 +287,8 @@ def cholesky_solve(M, b, L, x):
         s = M[j, j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
-        if not s > 0.0:
+        # relative test: a pivot lost to rounding means M is singular here
+        if not s > 1e-12 * M[j, j]:
             return False
         L[j, j] = math.sqrt(s)
         for i in range(j + 1, n):

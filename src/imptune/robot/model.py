@@ -192,11 +192,14 @@ class RobotModel:
         h = self.bias_forces(q, qd)
         try:
             L = np.linalg.cholesky(M)
+            singular = np.diag(L).min() ** 2 < 1e-12 * np.abs(np.diag(M)).max()
         except np.linalg.LinAlgError:
+            singular = True
+        if singular:
             raise ValueError(
                 "forward_dynamics: the mass matrix is singular at this q; give the links "
                 "physical inertia or the joints an armature"
-            ) from None
+            )
         rhs = self._q(tau, "tau") - h
         return np.linalg.solve(L.T, np.linalg.solve(L, rhs))
 
