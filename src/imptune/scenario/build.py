@@ -1,0 +1,97 @@
+"""Turn validated specs into model objects (robot model, reachable waypoints)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imptune.robot.bodies import rod
+from imptune.robot.inverse_kinematics import project_to_workspace, reachability
+from imptune.robot.model import RobotModel
+from imptune.robot.presets import robot_preset
+from imptune.scenario.loader import ScenarioError
+from imptune.scenario.schema import RobotSpec, Scenario
+
+
+def _rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
+    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
+                              np.cos(yaw), np.sin(yaw))  # fmt: skip
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return Rz @ Ry @ Rx
+
+
+def build_robot(spec: RobotSpec) -> RobotModel:
+    """The robot model a scenario describes (preset or explicit links)."""
+    base = np.eye(4)
+    base[:3, :3] = _rpy(*np.radians(spec.base_rpy_deg))
+    base[:3, 3] = spec.base_position
+    if spec.preset is not None:
+        robot = robot_preset(spec.preset)
+        # a preset keeps its own base unless the scenario moves it
+        if np.any(spec.base_rpy_deg) or np.any(spec.base_position):
+            robot = robot.with_changes(base=base @ robot.base)
+        return robot.with_changes(
+            gravity_vector=np.array(spec.gravity), tool=np.array(spec.tool)
+        )
+    assert spec.links is not None
+    dh, mass, com, inertia, arm = [], [], [], [], []
+    for link in spec.links:
+        alpha = np.radians(link.alpha_deg)
+        dh.append([link.a, alpha, link.d, np.radians(link.theta_offset_deg)])
+        mass.append(link.mass)
+        if link.shape == "rod":
+            c, I = rod(link.a, alpha, link.d, link.mass, link.radius)
+        else:
+            c, I = np.array(link.com), np.array(link.inertia)
+        com.append(c)
+        inertia.append(I)
+        arm.append(link.armature)
+    try:
+        return RobotModel(
+            name=spec.name,
+            dh=np.array(dh),
+            mass=np.array(mass),
+            com=np.array(com),
+            inertia=np.array(inertia),
+            gravity_vector=np.array(spec.gravity),
+            armature=np.array(arm),
+            base=base,
+            tool=np.array(spec.tool),
+        )
+    except ValueError as err:
+        raise ScenarioError(f"robot: {err}") from None
+
+
+def reachable_waypoints(
+    scenario: Scenario, robot: RobotModel
+) -> tuple[NDArray[np.float64], list[str]]:
+    """Waypoints after the reachability check, and notes on any that were moved.
+
+    With ``task.unreachable = "error"`` an unreachable waypoint raises a
+    ScenarioError naming it and the distance; with ``"project"`` it is pulled
+    onto the workspace boundary, ``task.projection_margin`` inside.
+    """
+    pts = np.array(scenario.task.waypoints, dtype=float)
+    check = reachability(robot, pts)
+    notes = []
+    for k in np.flatnonzero(~check.reachable):
+        miss = check.excess[k]
+        where = f"task.waypoints[{k}] (point {k + 1}) {pts[k].tolist()}"
+        if scenario.task.unreachable == "error":
+            raise ScenarioError(
+                f"{where}: out of reach by {miss * 1000:.1f} mm; move it, or set "
+                "task.unreachable = 'project' to pull it onto the workspace boundary"
+            )
+        try:
+            new = project_to_workspace(robot, pts[k], scenario.task.projection_margin)
+        except ValueError as err:
+            raise ScenarioError(f"{where}: {err}") from None
+        notes.append(
+            f"{where} is {miss * 1000:.1f} mm out of reach; projected to "
+            f"{np.round(new, 4).tolist()} ({scenario.task.projection_margin * 1000:.0f} mm "
+            "inside the boundary)"
+        )
+        pts[k] = new
+    return pts, notes

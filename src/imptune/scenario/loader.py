@@ -1,0 +1,142 @@
+"""Reading, validating, changing and writing scenarios."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+from pydantic import ValidationError
+
+from imptune.scenario.schema import Scenario
+
+
+class ScenarioError(ValueError):
+    """A scenario that does not validate; the message names every bad field."""
+
+
+def _loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("function-after", "function-before") or "[" in str(part):
+            continue
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+_MESSAGES = {
+    "greater_than": lambda c: f"must be > {c['gt']}",
+    "greater_than_equal": lambda c: f"must be >= {c['ge']}",
+    "less_than": lambda c: f"must be < {c['lt']}",
+    "less_than_equal": lambda c: f"must be <= {c['le']}",
+    "extra_forbidden": lambda c: "unknown key",
+    "missing": lambda c: "required",
+    "finite_number": lambda c: "must be a finite number",
+}
+
+
+def format_validation_error(err: ValidationError, prefix: str = "") -> str:
+    lines = []
+    for e in err.errors():
+        where = _loc(e["loc"])
+        where = f"{prefix}{'.' if prefix and where else ''}{where}" or "scenario"
+        make = _MESSAGES.get(e["type"])
+        msg = make(e.get("ctx", {})) if make else e["msg"]
+        msg = msg.removeprefix("Value error, ")
+        if e["type"] == "literal_error":
+            msg = f"must be one of {e['ctx']['expected']}, got {e['input']!r}"
+        lines.append(f"{where}: {msg}")
+    return "\n".join(lines)
+
+
+def scenario_from_dict(data: dict[str, Any], source: str = "scenario") -> Scenario:
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ScenarioError(f"{source}:\n" + format_validation_error(err)) from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file.
+
+    Raises
+    ------
+    ScenarioError
+        naming each invalid field, e.g. ``task.segments[3].duration: must be > 0``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such scenario file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+    return scenario_from_dict(data, str(path))
+
+
+def bundled_scenario(name: str) -> Scenario:
+    """A scenario shipped with the package (``paper``, ``paper-calibrated``, ...)."""
+    res = resources.files("imptune") / "data" / "scenarios" / f"{name}.toml"
+    if not res.is_file():
+        raise ScenarioError(f"no bundled scenario {name!r}; known: {bundled_scenarios()}")
+    return scenario_from_dict(tomllib.loads(res.read_text()), f"bundled:{name}")
+
+
+def bundled_scenarios() -> list[str]:
+    folder = resources.files("imptune") / "data" / "scenarios"
+    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def paper_scenario() -> Scenario:
+    """The paper's scenario (``scenarios/paper.toml``), the default everywhere."""
+    return bundled_scenario("paper")
+
+
+def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    return scenario.model_dump(mode="json", exclude_none=True)
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> None:
+    Path(path).write_text(tomli_w.dumps(scenario_to_dict(scenario)))
+
+
+def _set_path(data: dict[str, Any], dotted: str, value: Any) -> None:
+    node: Any = data
+    parts = dotted.replace("]", "").replace("[", ".").split(".")
+    for key in parts[:-1]:
+        node = node[int(key)] if key.isdigit() else node.setdefault(key, {})
+    last = parts[-1]
+    if last.isdigit():
+        node[int(last)] = value
+    else:
+        node[last] = value
+
+
+def with_values(scenario: Scenario, values: dict[str, Any]) -> Scenario:
+    """A new scenario with dotted-path fields replaced and everything revalidated.
+
+    ``with_values(s, {"plate.stiffness": 2e4, "task.segments[0].duration": 1.5})``
+    """
+    data = copy.deepcopy(scenario_to_dict(scenario))
+    for key, value in values.items():
+        try:
+            _set_path(data, key, value)
+        except (KeyError, IndexError, TypeError):
+            raise ScenarioError(f"{key}: no such field in the scenario") from None
+    return scenario_from_dict(data, "changed scenario")
+
+
+def get_value(scenario: Scenario, dotted: str) -> Any:
+    node: Any = scenario_to_dict(scenario)
+    for key in dotted.replace("]", "").replace("[", ".").split("."):
+        try:
+            node = node[int(key)] if key.isdigit() else node[key]
+        except (KeyError, IndexError, TypeError):
+            raise ScenarioError(f"{dotted}: no such field in the scenario") from None
+    return node

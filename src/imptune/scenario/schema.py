@@ -1,0 +1,197 @@
+"""The scenario: everything a simulation needs, validated on load.
+
+A scenario is a frozen pydantic model read from TOML. Lengths are in metres,
+angles in degrees *in the file only* (``*_deg`` keys), forces in newtons,
+times in seconds. Every quantity the paper leaves open is a field here with
+a documented default (see docs/assumptions.md).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class LinkSpec(_Spec):
+    """One link and the revolute joint that drives it (standard D-H row)."""
+
+    a: float = 0.0  # [m]
+    alpha_deg: float = 0.0
+    d: float = 0.0  # [m]
+    theta_offset_deg: float = 0.0
+    mass: NonNegFloat
+    shape: Literal["rod", "custom"] = "rod"
+    #: rod only: 0 is a slender rod; > 0 a solid cylinder of that radius [m]
+    radius: NonNegFloat = 0.0
+    #: custom only: COM in the link's D-H frame [m] and inertia about the COM [kg m^2]
+    com: Vec3 | None = None
+    inertia: Annotated[list[Vec3], Field(min_length=3, max_length=3)] | None = None
+    armature: NonNegFloat = 0.0  # [kg m^2]
+
+    @model_validator(mode="after")
+    def _shape_fields(self) -> LinkSpec:
+        if self.shape == "custom" and (self.com is None or self.inertia is None):
+            raise ValueError("shape = 'custom' needs both 'com' and 'inertia'")
+        if self.shape == "rod" and (self.com is not None or self.inertia is not None):
+            raise ValueError("shape = 'rod' derives 'com' and 'inertia'; remove them or use 'custom'")
+        return self
+
+
+class RobotSpec(_Spec):
+    """A preset by name, or the links spelled out."""
+
+    preset: Literal["paper", "planar-2r", "puma560"] | None = None
+    name: str = "custom"
+    links: list[LinkSpec] | None = None
+    gravity: Vec3 = [0.0, 0.0, -9.81]  # [m/s^2]
+    base_position: Vec3 = [0.0, 0.0, 0.0]  # [m]
+    base_rpy_deg: Vec3 = [0.0, 0.0, 0.0]
+    tool: Vec3 = [0.0, 0.0, 0.0]  # end point in the last D-H frame [m]
+
+    @model_validator(mode="after")
+    def _preset_or_links(self) -> RobotSpec:
+        if (self.preset is None) == (self.links is None):
+            raise ValueError("give exactly one of 'preset' or 'links'")
+        if self.links is not None and len(self.links) < 1:
+            raise ValueError("'links' needs at least one link")
+        return self
+
+
+class PlateSpec(_Spec):
+    """A plane the end point can press on, with compliant contact."""
+
+    point: Vec3 = [0.0, 0.0, 0.25]  # a point on the plane [m]
+    normal: Vec3 = [0.0, 0.0, 1.0]  # outward normal (normalised on load)
+    model: Literal["kelvin-voigt", "hunt-crossley"] = "kelvin-voigt"
+    stiffness: PositiveFloat = 1.0e5  # [N/m] (Hunt-Crossley: [N/m^exponent])
+    #: Kelvin-Voigt: damping [N s/m]; Hunt-Crossley: damping factor [s/m] in
+    #: F = k x^p (1 + damping * xdot)
+    damping: NonNegFloat = 600.0
+    exponent: PositiveFloat = 1.5  # Hunt-Crossley only
+
+    @field_validator("normal")
+    @classmethod
+    def _unit_normal(cls, v: list[float]) -> list[float]:
+        norm = math.sqrt(sum(c * c for c in v))
+        if norm < 1e-12:
+            raise ValueError("must be a non-zero vector")
+        return [c / norm for c in v]
+
+
+class SegmentSpec(_Spec):
+    """The motion from one waypoint to the next."""
+
+    duration: PositiveFloat = 2.0  # [s]
+    contact: bool = False  # pressing on the plate
+    force: NonNegFloat = 0.0  # desired normal force while in contact [N]
+    #: counts in the force term of the objective (default: same as contact)
+    count_force: bool | None = None
+
+    @model_validator(mode="after")
+    def _force_needs_contact(self) -> SegmentSpec:
+        if self.force > 0 and not self.contact:
+            raise ValueError("a desired 'force' needs contact = true")
+        return self
+
+    @property
+    def counts_force(self) -> bool:
+        return self.contact if self.count_force is None else self.count_force
+
+
+class TaskSpec(_Spec):
+    waypoints: Annotated[list[Vec3], Field(min_length=2)]  # [m]
+    segments: list[SegmentSpec]
+    profile: Literal["ramp", "cubic", "quintic"] = "ramp"
+    #: what to do with a waypoint out of reach: fail, or pull it onto the
+    #: workspace boundary (``projection_margin`` inside it)
+    unreachable: Literal["error", "project"] = "error"
+    projection_margin: PositiveFloat = 0.01  # [m]
+    elbow: Literal["up", "down"] = "up"
+    final_hold: NonNegFloat = 0.0  # time at the last waypoint [s]
+    #: how the desired force is produced: eq. 16 feed-forward, or a virtual
+    #: trajectory planned into the plate from the known stiffnesses
+    force_method: Literal["feedforward", "virtual-trajectory"] = "feedforward"
+
+    @model_validator(mode="after")
+    def _one_segment_per_leg(self) -> TaskSpec:
+        if len(self.segments) != len(self.waypoints) - 1:
+            raise ValueError(
+                f"segments: {len(self.waypoints)} waypoints need "
+                f"{len(self.waypoints) - 1} segments, got {len(self.segments)}"
+            )
+        return self
+
+
+class ControllerSpec(_Spec):
+    #: default gains [k, b, i] (or 9 per-axis values kx ky kz bx by bz ix iy iz)
+    gains: list[NonNegFloat] = [238.84, 49.62, 10.66]
+    #: inverse-dynamics torque of Fig. 2: from the desired trajectory through
+    #: inverse kinematics, from the measured state (computed torque), gravity only, or none
+    feedforward: Literal["desired", "measured", "gravity", "none"] = "desired"
+    force_feedforward: bool = True  # eq. 16
+    torque_limits: list[PositiveFloat] | None = None  # [N m] per joint
+
+    @field_validator("gains")
+    @classmethod
+    def _gain_count(cls, v: list[float]) -> list[float]:
+        if len(v) not in (3, 9):
+            raise ValueError("must have 3 values (k, b, i) or 9 per-axis values")
+        return v
+
+
+class SimulationSpec(_Spec):
+    dt: Annotated[float, Field(gt=0, le=0.05)] = 1.0e-3  # [s]
+    integrator: Literal["semi-implicit-euler", "rk4"] = "semi-implicit-euler"
+    max_joint_speed: PositiveFloat = 50.0  # [rad/s]; beyond it the run is diverged
+    divergence_penalty: PositiveFloat = 1.0e9
+
+
+class ObjectiveSpec(_Spec):
+    """Eq. 17: position error over the window plus force error on counted segments."""
+
+    position_unit: Literal["m", "mm"] = "m"
+    #: 'integral': sum of samples times dt (eq. 17 as written); 'sum': plain sum
+    reduction: Literal["integral", "sum"] = "integral"
+    position_weight: NonNegFloat = 1.0
+    force_weight: NonNegFloat = 1.0
+    t_start: NonNegFloat = 0.0  # t1 of eq. 17 [s]
+    t_end: PositiveFloat | None = None  # t2 of eq. 17 [s]; None: end of run
+
+
+class Scenario(_Spec):
+    name: str = "scenario"
+    description: str = ""
+    robot: RobotSpec
+    plate: PlateSpec = PlateSpec()
+    task: TaskSpec
+    controller: ControllerSpec = ControllerSpec()
+    simulation: SimulationSpec = SimulationSpec()
+    objective: ObjectiveSpec = ObjectiveSpec()
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> Scenario:
+        o = self.objective
+        if o.t_end is not None and o.t_end <= o.t_start:
+            raise ValueError("objective.t_end: must be > objective.t_start")
+        if self.robot.links is not None and self.controller.torque_limits is not None:
+            if len(self.controller.torque_limits) != len(self.robot.links):
+                raise ValueError(
+                    "controller.torque_limits: needs one value per joint "
+                    f"({len(self.robot.links)})"
+                )
+        return self
+
+    @property
+    def duration(self) -> float:
+        """Total simulated time [s]."""
+        return sum(s.duration for s in self.task.segments) + self.task.final_hold
