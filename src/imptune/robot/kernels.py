@@ -6,7 +6,9 @@ Newton-Euler algorithm within one simulation step.
 
 Array conventions (the packed robot, see :class:`imptune.robot.model.RobotModel`):
 
-- ``dh``      : (n, 4)    rows ``[a, alpha, d, theta_offset]`` [m, rad, m, rad]
+- ``dh``      : (n, 6)    rows ``[a, alpha, d, theta_offset, cos(alpha), sin(alpha)]``
+  [m, rad, m, rad, -, -] (``RobotModel.packed_dh``; the trigonometry of the
+  constant twist is done once, not every step)
 - ``base_R``  : (3, 3)    world rotation of frame 0
 - ``base_p``  : (3,)      world position of frame 0 [m]
 - ``mass``    : (n,)      [kg]
@@ -47,13 +49,12 @@ def forward_kinematics(dh, base_R, base_p, q, R, o):
             R[0, r, s] = base_R[r, s]
     for i in range(n):
         a = dh[i, 0]
-        alpha = dh[i, 1]
         d = dh[i, 2]
         th = q[i] + dh[i, 3]
         ct = math.cos(th)
         st = math.sin(th)
-        ca = math.cos(alpha)
-        sa = math.sin(alpha)
+        ca = dh[i, 4]
+        sa = dh[i, 5]
         # local A_i = Rz(th) Tz(d) Tx(a) Rx(alpha) (paper eqs. 1-2)
         l00 = ct
         l01 = -st * ca
@@ -109,15 +110,16 @@ def link_inertias(R, o, com, inertia, c, Iw):
             c[i, r] = o[i + 1, r] + (
                 Ri[r, 0] * com[i, 0] + Ri[r, 1] * com[i, 1] + Ri[r, 2] * com[i, 2]
             )
-        for r in range(3):
-            for s in range(3):
-                acc = 0.0
-                for u in range(3):
-                    t = 0.0
-                    for v in range(3):
-                        t += inertia[i, u, v] * Ri[s, v]
-                    acc += Ri[r, u] * t
-                Iw[i, r, s] = acc
+        # Iw = R (I R^T): the columns of T = I R^T, then the symmetric product
+        I = inertia[i]
+        for s in range(3):
+            t0 = I[0, 0] * Ri[s, 0] + I[0, 1] * Ri[s, 1] + I[0, 2] * Ri[s, 2]
+            t1 = I[1, 0] * Ri[s, 0] + I[1, 1] * Ri[s, 1] + I[1, 2] * Ri[s, 2]
+            t2 = I[2, 0] * Ri[s, 0] + I[2, 1] * Ri[s, 1] + I[2, 2] * Ri[s, 2]
+            for r in range(s, 3):
+                v = Ri[r, 0] * t0 + Ri[r, 1] * t1 + Ri[r, 2] * t2
+                Iw[i, r, s] = v
+                Iw[i, s, r] = v
 
 
 @njit(**_JIT)

@@ -101,6 +101,12 @@ class RobotModel:
         return int(self.dh.shape[0])
 
     @property
+    def packed_dh(self) -> FloatArray:
+        """``dh`` with ``cos(alpha), sin(alpha)`` appended, shape (n, 6), for the kernels."""
+        a = self.dh[:, 1]
+        return np.ascontiguousarray(np.column_stack([self.dh, np.cos(a), np.sin(a)]))
+
+    @property
     def base_R(self) -> FloatArray:
         return np.ascontiguousarray(self.base[:3, :3])
 
@@ -120,7 +126,7 @@ class RobotModel:
     def _kin(self, q: FloatArray) -> K.Workspace:
         ws = self.workspace()
         K.kinematics_for_dynamics(
-            self.dh, self.base_R, self.base_p, self.com, self.inertia, q, ws.R, ws.o, ws.c, ws.Iw
+            self.packed_dh, self.base_R, self.base_p, self.com, self.inertia, q, ws.R, ws.o, ws.c, ws.Iw
         )
         return ws
 

@@ -1,0 +1,130 @@
+"""From a scenario to the arrays the kernel reads (done once per scenario)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imptune.robot.model import RobotModel
+from imptune.scenario.build import build_robot, reachable_waypoints
+from imptune.scenario.loader import ScenarioError
+from imptune.scenario.schema import Scenario
+from imptune.sim import kernel as Kn
+from imptune.sim.joint_path import joint_path, path_torques
+from imptune.sim.trajectory import SampledPath, sample_path
+
+FloatArray = NDArray[np.float64]
+
+_FF = {
+    "desired": Kn.FF_DESIRED,
+    "measured": Kn.FF_MEASURED,
+    "gravity": Kn.FF_GRAVITY,
+    "none": Kn.FF_NONE,
+}
+_CONTACT = {"kelvin-voigt": Kn.KELVIN_VOIGT, "hunt-crossley": Kn.HUNT_CROSSLEY}
+_INTEGRATOR = {"semi-implicit-euler": Kn.SEMI_IMPLICIT_EULER, "rk4": Kn.RK4}
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """A scenario made ready to run: its robot, sampled path and kernel plan."""
+
+    scenario: Scenario
+    robot: RobotModel
+    waypoints: FloatArray  # (W, 3) after any projection
+    path: SampledPath
+    q_d: FloatArray  # (S, n) desired joint path
+    plan: Kn.KernelPlan
+    notes: list[str] = field(default_factory=list)
+    contact_steps: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.path.t.shape[0])
+
+
+def gains_to_axes(gains: object, field_name: str = "gains") -> FloatArray:
+    """(N, 3) scalar ``k, b, i`` or (N, 9) per-axis gains -> (N, 9), validated."""
+    g = np.atleast_2d(np.asarray(gains, dtype=float))
+    if g.ndim != 2 or g.shape[1] not in (3, 9):
+        raise ValueError(
+            f"{field_name}: expected shape (N, 3) for k, b, i or (N, 9) per-axis, got "
+            f"{np.shape(gains)}"
+        )
+    if not np.all(np.isfinite(g)):
+        raise ValueError(f"{field_name}: must be finite")
+    if np.any(g < 0):
+        raise ValueError(f"{field_name}: must be >= 0 (k, b and i are physical gains)")
+    if g.shape[1] == 3:
+        g = np.repeat(g, 3, axis=1)
+    return np.ascontiguousarray(g)
+
+
+def _prepare(scenario: Scenario) -> Prepared:
+    robot = build_robot(scenario.robot)
+    n = robot.n_joints
+    c = scenario.controller
+    if c.torque_limits is not None and len(c.torque_limits) != n:
+        raise ScenarioError(f"controller.torque_limits: needs one value per joint ({n})")
+    waypoints, notes = reachable_waypoints(scenario, robot)
+    sim = scenario.simulation
+    segs = scenario.task.segments
+    durations = np.array([s.duration for s in segs])
+    path = sample_path(waypoints, durations, scenario.task.profile, sim.dt, scenario.task.final_hold)
+    try:
+        q_d, qd_d, qdd_d = joint_path(robot, path.x, path.xd, path.xdd, sim.dt, scenario.task.elbow)
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
+    tau_d = path_torques(robot, q_d, qd_d, qdd_d)
+
+    S = len(path.t)
+    seg = np.minimum(path.segment, len(segs) - 1)
+    moving = path.segment < len(segs)
+    contact = np.array([s.contact for s in segs])[seg] & moving
+    force = np.array([s.force for s in segs])[seg] * contact
+    counts = np.array([s.counts_force for s in segs])[seg] & moving
+    normal = np.array(scenario.plate.normal)
+    use_ff = c.force_feedforward and scenario.task.force_method == "feedforward"
+    f_ff = -(force * use_ff)[:, None] * normal[None, :]
+    vt_force = force * (scenario.task.force_method == "virtual-trajectory")
+
+    o = scenario.objective
+    t_end = np.inf if o.t_end is None else o.t_end
+    window = (path.t >= o.t_start - 1e-12) & (path.t < t_end - 1e-12)
+    scale = sim.dt if o.reduction == "integral" else 1.0
+    unit2 = 1.0 if o.position_unit == "m" else 1.0e6
+    w_pos = window * (o.position_weight * unit2 * scale)
+    w_force = (window & counts) * (o.force_weight * scale)
+
+    limits = np.full(n, np.inf) if c.torque_limits is None else np.array(c.torque_limits)
+    f64 = np.ascontiguousarray
+    plan = Kn.KernelPlan(
+        dh=robot.packed_dh, base_R=f64(robot.base_R), base_p=f64(robot.base_p),
+        mass=f64(robot.mass), com=f64(robot.com), inertia=f64(robot.inertia),
+        armature=f64(robot.armature), gravity=f64(robot.gravity_vector), tool=f64(robot.tool),
+        x_d=f64(path.x), xd_d=f64(path.xd), qdd_d=f64(qdd_d), tau_d=f64(tau_d),
+        f_ff=f64(f_ff), f_des=f64(force.astype(float)), vt_force=f64(vt_force.astype(float)),
+        w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float)),
+        normal=f64(normal), plane_offset=float(normal @ np.array(scenario.plate.point)),
+        contact_model=_CONTACT[scenario.plate.model], contact_k=float(scenario.plate.stiffness),
+        contact_c=float(scenario.plate.damping), contact_exp=float(scenario.plate.exponent),
+        ff_mode=_FF[c.feedforward], torque_limit=f64(limits), dt=float(sim.dt),
+        integrator=_INTEGRATOR[sim.integrator], max_speed=float(sim.max_joint_speed),
+        penalty=float(sim.divergence_penalty), q0=f64(q_d[0]), qd0=np.zeros(n),
+    )  # fmt: skip
+    if S < 1:
+        raise ScenarioError("task: the run has no steps (durations shorter than simulation.dt)")
+    return Prepared(scenario, robot, waypoints, path, q_d, plan, notes, contact)
+
+
+@lru_cache(maxsize=16)
+def _prepare_cached(key: str) -> Prepared:
+    return _prepare(Scenario.model_validate_json(key))
+
+
+def prepare(scenario: Scenario) -> Prepared:
+    """Prepared form of a scenario (cached: optimisers call this every batch)."""
+    return _prepare_cached(scenario.model_dump_json())
