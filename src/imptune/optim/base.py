@@ -31,6 +31,7 @@ __all__ = [
     "as_bounds",
     "as_generator",
     "available_optimizers",
+    "check_start_point",
     "get_optimizer_class",
     "make_optimizer",
     "register_optimizer",
@@ -215,6 +216,32 @@ def as_bounds(bounds: BoundsLike) -> Bounds:
             f"(d, 2) with d >= 1; got shape {array.shape}"
         )
     return Bounds(array[:, 0], array[:, 1])
+
+
+def check_start_point(bounds: Bounds, x0: ArrayLike | None) -> FloatArray:
+    """Validate a starting point ``x0`` (``None`` gives the centre of the box).
+
+    Returns
+    -------
+    ndarray, shape (d,)
+        A new array.
+
+    Raises
+    ------
+    ValueError
+        If ``x0`` has the wrong shape, is not finite or lies outside the bounds.
+    """
+    if x0 is None:
+        return np.array(bounds.centre)
+    try:
+        point = np.array(x0, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"x0 must be a sequence of {bounds.dim} real numbers") from exc
+    if point.shape != (bounds.dim,):
+        raise ValueError(f"x0 must have shape ({bounds.dim},), got shape {point.shape}")
+    if not np.all(np.isfinite(point)) or not bounds.contains(point):
+        raise ValueError(f"x0 must be finite and inside the bounds {bounds!r}, got {point.tolist()}")
+    return point
 
 
 def as_generator(seed: SeedLike) -> np.random.Generator:

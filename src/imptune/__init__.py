@@ -1,0 +1,41 @@
+"""imptune: impedance-controlled robots pushing on surfaces, simulated and tuned.
+
+Public API
+----------
+Robots      : :func:`paper_robot`, :func:`robot_preset`, :class:`RobotModel`
+Scenarios   : :func:`load_scenario`, :func:`paper_scenario`, :func:`with_values`
+Simulation  : :func:`simulate`, :func:`evaluate`, :class:`SimulationResult`
+"""
+
+from imptune.robot import RobotModel, inverse_kinematics, paper_robot, reachability, robot_preset
+from imptune.scenario import (
+    Scenario,
+    ScenarioError,
+    bundled_scenario,
+    load_scenario,
+    paper_scenario,
+    save_scenario,
+    with_values,
+)
+from imptune.sim import SimulationResult, evaluate, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "RobotModel",
+    "Scenario",
+    "ScenarioError",
+    "SimulationResult",
+    "__version__",
+    "bundled_scenario",
+    "evaluate",
+    "inverse_kinematics",
+    "load_scenario",
+    "paper_robot",
+    "paper_scenario",
+    "reachability",
+    "robot_preset",
+    "save_scenario",
+    "simulate",
+    "with_values",
+]

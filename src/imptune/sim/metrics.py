@@ -1,0 +1,61 @@
+"""Scalar figures of a simulated run (force peaks, errors, contact times)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def run_metrics(
+    t: FloatArray,
+    x: FloatArray,
+    x_desired: FloatArray,
+    normal_force: FloatArray,
+    force_desired: FloatArray,
+    contact_segment: NDArray[np.bool_],
+    force_counted: NDArray[np.bool_],
+    dt: float,
+) -> dict[str, float]:
+    """Standard metrics of one run; all series have one row per completed step.
+
+    Force figures are taken on contact segments after the first touch of the
+    plate (before it the force is zero by construction, not by error).
+    """
+    err = np.linalg.norm(x_desired - x, axis=1)
+    touching = normal_force > 0.0
+    out: dict[str, float] = {
+        "max_position_error_m": float(err.max()) if err.size else 0.0,
+        "rms_position_error_m": float(np.sqrt(np.mean(err**2))) if err.size else 0.0,
+        "iae_position_m_s": float(np.sum(err) * dt),
+        "time_in_contact_s": float(np.sum(touching) * dt),
+    }
+    first = np.flatnonzero(touching)
+    window = contact_segment.copy()
+    if first.size:
+        window[: first[0]] = False
+    else:
+        window[:] = False
+    counted = force_counted & window
+    if window.any():
+        f = normal_force[window]
+        out["force_peak_max_n"] = float(f.max())
+        out["force_peak_min_n"] = float(f.min())
+        out["time_of_force_peak_max_s"] = float(t[window][np.argmax(f)])
+        out["time_of_force_peak_min_s"] = float(t[window][np.argmin(f)])
+        out["loss_of_contact_s"] = float(np.sum(~touching[window]) * dt)
+    else:
+        nan = float("nan")
+        out.update(force_peak_max_n=nan, force_peak_min_n=nan, time_of_force_peak_max_s=nan,
+                   time_of_force_peak_min_s=nan,
+                   loss_of_contact_s=float(np.sum(contact_segment) * dt))  # fmt: skip
+    if counted.any():
+        ferr = normal_force[counted] - force_desired[counted]
+        out["rms_force_error_n"] = float(np.sqrt(np.mean(ferr**2)))
+        out["max_force_error_n"] = float(np.abs(ferr).max())
+        out["iae_force_n_s"] = float(np.sum(np.abs(ferr)) * dt)
+    else:
+        out.update(rms_force_error_n=float("nan"), max_force_error_n=float("nan"),
+                   iae_force_n_s=float("nan"))  # fmt: skip
+    return out

@@ -1,0 +1,116 @@
+"""The result of one simulation: time series, objective, metrics, plots, CSV."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imptune.scenario.schema import Scenario
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """One run of a scenario with one gain vector.
+
+    Every series has one row per completed step (fewer than planned if the
+    run diverged). Units: s, rad, rad/s, m, N, N m.
+    """
+
+    scenario: Scenario
+    gains: FloatArray  # (9,) kx ky kz bx by bz ix iy iz
+    t: FloatArray  # (S,)
+    q: FloatArray  # (S, n)
+    qd: FloatArray  # (S, n)
+    x: FloatArray  # (S, 3) end point
+    x_desired: FloatArray  # (S, 3) task path
+    x_reference: FloatArray  # (S, 3) what the controller tracked (virtual trajectory)
+    contact_force: FloatArray  # (S, 3) plate force on the robot
+    normal_force: FloatArray  # (S,) its normal component (the plate reaction, Fig. 5)
+    force_desired: FloatArray  # (S,)
+    interaction_force: FloatArray  # (S, 3) eq. 12 + eq. 16
+    tau: FloatArray  # (S, n) actuator torques
+    objective: float
+    status: str
+    diverged: bool
+    steps: int
+    planned_steps: int
+    metrics: dict[str, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def position_error(self) -> FloatArray:
+        """``x_desired - x``, (S, 3) [m]."""
+        return self.x_desired - self.x
+
+    def summary(self) -> str:
+        k, b, i = self.gains[[2, 5, 8]]
+        lines = [
+            f"scenario  {self.scenario.name}",
+            f"gains     k={k:g} b={b:g} i={i:g} (z-axis shown)",
+            f"status    {self.status}" + (" (DIVERGED)" if self.diverged else ""),
+            f"objective {self.objective:.6g}",
+        ]
+        lines += [f"  {key:28s} {val:.6g}" for key, val in self.metrics.items()]
+        return "\n".join(lines)
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the time series as CSV (one row per step, SI units in the header)."""
+        n = self.q.shape[1]
+        cols = {"t_s": self.t}
+        for j in range(n):
+            cols[f"q{j + 1}_rad"] = self.q[:, j]
+        for j in range(n):
+            cols[f"qd{j + 1}_rad_s"] = self.qd[:, j]
+        for a, axis in enumerate("xyz"):
+            cols[f"{axis}_m"] = self.x[:, a]
+        for a, axis in enumerate("xyz"):
+            cols[f"{axis}_desired_m"] = self.x_desired[:, a]
+        for a, axis in enumerate("xyz"):
+            cols[f"f{axis}_plate_n"] = self.contact_force[:, a]
+        cols["f_normal_n"] = self.normal_force
+        cols["f_normal_desired_n"] = self.force_desired
+        for a, axis in enumerate("xyz"):
+            cols[f"f{axis}_interaction_n"] = self.interaction_force[:, a]
+        for j in range(n):
+            cols[f"tau{j + 1}_nm"] = self.tau[:, j]
+        path = Path(path)
+        data = np.column_stack(list(cols.values()))
+        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+        return path
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "scenario": self.scenario.name,
+            "gains": self.gains.tolist(),
+            "objective": self.objective,
+            "status": self.status,
+            "diverged": self.diverged,
+            "steps": self.steps,
+            "planned_steps": self.planned_steps,
+            "metrics": self.metrics,
+            "notes": self.notes,
+        }
+
+    def plot(self, kind: str = "all", out_dir: str | Path | None = None, dpi: int = 150):
+        """Figures of the run (see :mod:`imptune.plotting`); saved as PNG if ``out_dir``."""
+        from imptune import plotting
+
+        return plotting.plot_result(self, kind=kind, out_dir=out_dir, dpi=dpi)
+
+    def save(self, out_dir: str | Path, figures: bool = True) -> list[Path]:
+        """CSV time series, JSON summary and (optionally) PNG figures into ``out_dir``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        written = [self.to_csv(out / "timeseries.csv")]
+        summary = out / "summary.json"
+        summary.write_text(json.dumps(self.to_dict(), indent=2, allow_nan=True))
+        written.append(summary)
+        if figures:
+            written += self.plot(out_dir=out)
+        return written

@@ -1,0 +1,118 @@
+"""Public entry points: :func:`simulate` one gain vector, :func:`evaluate` a batch."""
+
+from __future__ import annotations
+
+import os
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imptune.scenario.schema import Scenario
+from imptune.sim import kernel as Kn
+from imptune.sim.metrics import run_metrics
+from imptune.sim.plan import Prepared, gains_to_axes, prepare
+from imptune.sim.result import SimulationResult
+
+FloatArray = NDArray[np.float64]
+
+
+def _resolve_gains(scenario: Scenario, gains: ArrayLike | None) -> FloatArray:
+    g = scenario.controller.gains if gains is None else gains
+    arr = gains_to_axes(g)
+    if arr.shape[0] != 1:
+        raise ValueError(f"gains: simulate takes one gain vector, got {arr.shape[0]}")
+    return arr[0]
+
+
+def simulate(scenario: Scenario, gains: ArrayLike | None = None) -> SimulationResult:
+    """Simulate ``scenario`` with ``gains`` (k, b, i) or 9 per-axis values.
+
+    ``gains=None`` takes ``scenario.controller.gains``. A diverging run is
+    not an exception: the result says ``diverged`` and why, holds the series
+    up to that step, and carries the finite penalty objective.
+    """
+    prepared = prepare(scenario)
+    g = _resolve_gains(scenario, gains)
+    n, S = prepared.robot.n_joints, prepared.n_steps
+    rec = Kn.empty_recording(n, S)
+    objective, status, steps = Kn.rollout(prepared.plan, g, True, rec)
+    return _result(prepared, g, rec, float(objective), int(status), int(steps))
+
+
+def _result(
+    prepared: Prepared, g: FloatArray, rec: Kn.Recording, objective: float, status: int, steps: int
+) -> SimulationResult:
+    P, path, sc = prepared.plan, prepared.path, prepared.scenario
+    k = steps
+    normal = rec.f_contact[:k] @ P.normal
+    segs = sc.task.segments
+    seg = np.minimum(path.segment[:k], len(segs) - 1)
+    moving = path.segment[:k] < len(segs)
+    counted = np.array([s.counts_force for s in segs])[seg] & moving
+    metrics = run_metrics(
+        path.t[:k], rec.x[:k], path.x[:k], normal, P.f_des[:k],
+        prepared.contact_steps[:k], counted, P.dt,
+    )  # fmt: skip
+    metrics["objective_position"] = float(
+        np.sum(P.w_pos[:k] * np.sum((path.x[:k] - rec.x[:k]) ** 2, axis=1))
+    )
+    metrics["objective_force"] = float(np.sum(P.w_force[:k] * (normal - P.f_des[:k]) ** 2))
+    diverged = status != Kn.OK
+    text = Kn.STATUS_TEXT[status]
+    if diverged:
+        text += f" at t = {k * P.dt:.3f} s (step {k} of {prepared.n_steps})"
+    return SimulationResult(
+        scenario=sc, gains=g, t=path.t[:k], q=rec.q[:k], qd=rec.qd[:k], x=rec.x[:k],
+        x_desired=path.x[:k], x_reference=rec.xr[:k], contact_force=rec.f_contact[:k],
+        normal_force=normal, force_desired=P.f_des[:k], interaction_force=rec.f_int[:k],
+        tau=rec.tau[:k], objective=objective, status=text, diverged=diverged, steps=k,
+        planned_steps=prepared.n_steps, metrics=metrics, notes=list(prepared.notes),
+    )  # fmt: skip
+
+
+def default_workers() -> int:
+    """All cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def evaluate(
+    scenario: Scenario,
+    gains: ArrayLike,
+    workers: int | None = None,
+    return_status: bool = False,
+) -> FloatArray | tuple[FloatArray, NDArray[np.int64]]:
+    """Objectives of many gain vectors, in parallel threads.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    gains : (N, 3) ``k, b, i`` or (N, 9) per-axis gains
+    workers : threads to use (default: all cores)
+    return_status : also return the kernel status code of each run
+        (0 ok, see ``imptune.sim.kernel.STATUS_TEXT``)
+
+    Returns
+    -------
+    objective : (N,) equal, value for value, to ``simulate(scenario, g).objective``
+    """
+    prepared = prepare(scenario)
+    g = gains_to_axes(gains)
+    N = g.shape[0]
+    obj = np.zeros(N)
+    status = np.zeros(N, dtype=np.int64)
+    steps = np.zeros(N, dtype=np.int64)
+    w = default_workers() if workers is None else int(workers)
+    if w < 1:
+        raise ValueError(f"workers: must be >= 1, got {workers}")
+    w = min(w, numba.config.NUMBA_NUM_THREADS)
+    previous = numba.get_num_threads()
+    numba.set_num_threads(w)
+    try:
+        Kn.rollout_batch(prepared.plan, g, obj, status, steps)
+    finally:
+        numba.set_num_threads(previous)
+    return (obj, status) if return_status else obj
