@@ -402,7 +402,8 @@ class Optimizer(abc.ABC):
                 "no further batches can be asked"
             )
         X = self._ask()
-        np.clip(X, self.bounds.lower, self.bounds.upper, out=X)
+        np.maximum(X, self.bounds.lower, out=X)
+        np.minimum(X, self.bounds.upper, out=X)
         X.setflags(write=False)
         self._pending = X
         return X

@@ -203,55 +203,72 @@ class BeesAlgorithm(Optimizer):
         centres, halves = self._centres, self._halves
         centres[:m] = self._x
         np.multiply(self._ngh[:, None], self.bounds.width, out=halves[:m])
-        if self._abandoned.any():
+        if self._abandoned.any():  # re-seeded slots scout the whole box
             centres[:m][self._abandoned] = centres[m]
             halves[:m][self._abandoned] = halves[m]
         rows = self._row_site
-        X = centres[rows]
-        X += self.rng.uniform(-1.0, 1.0, size=X.shape) * halves[rows]
+        X = self.rng.uniform(-1.0, 1.0, size=(rows.size, self.dim))
+        X *= halves.take(rows, axis=0)
+        X += centres.take(rows, axis=0)
         return X
 
     def _tell(self, X: FloatArray, f: FloatArray) -> None:
-        m = self.m
+        m, n = self.m, self.n
         if self._x is None:  # the first population: the m best scouts become sites
             order = np.argsort(f, kind="stable")[:m]
-            self._x = X[order]
-            self._f = f[order]
+            self._x = X.take(order, axis=0)
+            self._f = f.take(order)
             self._ngh = np.full(m, self.ngh)
             self._stag = np.zeros(m, dtype=np.int64)
             self._abandoned = np.zeros(m, dtype=bool)
             return
 
-        # Best forager of every site.
+        # Best forager of every site; a site moves there only if strictly better
+        # (or unconditionally if it was re-seeded by scouting).
         n_elite, n_forager = self._n_elite_rows, self._n_forager_rows
         best_rows = np.concatenate((
             f[:n_elite].reshape(self.e, self.nep).argmin(axis=1) + self._elite_offsets,
             f[n_elite:n_forager].reshape(m - self.e, self.nsp).argmin(axis=1)
             + self._other_offsets,
         ))
-        forager_f = f[best_rows]
+        forager_f = f.take(best_rows)
         reseeded = self._abandoned
-        moved = (forager_f < self._f) | reseeded
-        site_x = np.where(moved[:, None], X[best_rows], self._x)
-        site_f = np.where(moved, forager_f, self._f)
-        stag = np.where(moved, 0, self._stag + 1)
-        ngh = self._ngh
-        if self.shrinking:
-            ngh = np.where(moved, ngh, ngh * self.shrink_factor)
-        if reseeded.any():
-            ngh = np.where(reseeded, self.ngh, ngh)
-        abandoned = stag >= self.stlim if self.abandonment else np.zeros(m, dtype=bool)
+        moved = forager_f < self._f
+        any_reseeded = bool(reseeded.any())
+        if any_reseeded:
+            moved |= reseeded
+        stayed = ~moved
 
-        # Next sites: the best of (updated sites, new scouts), abandoned sites last.
-        n_scouts = self.n - m
-        all_f = np.concatenate((site_f, f[n_forager:]))
-        if abandoned.any():
-            order = np.lexsort((all_f, np.concatenate((abandoned, np.zeros(n_scouts, bool)))))
+        # Candidates for the next sites: the m updated sites, then the n - m scouts.
+        cand_x = np.empty((n, self.dim))
+        cand_x[:m] = self._x
+        np.copyto(cand_x[:m], X.take(best_rows, axis=0), where=moved[:, None])
+        cand_x[m:] = X[n_forager:]
+        cand_f = np.empty(n)
+        cand_f[:m] = self._f
+        np.copyto(cand_f[:m], forager_f, where=moved)
+        cand_f[m:] = f[n_forager:]
+        cand_ngh = np.full(n, self.ngh)
+        cand_ngh[:m] = self._ngh
+        if self.shrinking:
+            cand_ngh[:m][stayed] *= self.shrink_factor
+        if any_reseeded:
+            cand_ngh[:m][reseeded] = self.ngh
+        cand_stag = np.zeros(n, dtype=np.int64)
+        cand_stag[:m] = self._stag
+        cand_stag[:m] += 1
+        cand_stag[:m][moved] = 0
+        cand_abandoned = np.zeros(n, dtype=bool)
+        if self.abandonment:
+            np.greater_equal(cand_stag[:m], self.stlim, out=cand_abandoned[:m])
+
+        # Next sites: the m best candidates, abandoned sites ranking last.
+        if cand_abandoned.any():
+            order = np.lexsort((cand_f, cand_abandoned))[:m]
         else:
-            order = np.argsort(all_f, kind="stable")
-        order = order[:m]
-        self._x = np.concatenate((site_x, X[n_forager:]))[order]
-        self._f = all_f[order]
-        self._ngh = np.concatenate((ngh, np.full(n_scouts, self.ngh)))[order]
-        self._stag = np.concatenate((stag, np.zeros(n_scouts, dtype=np.int64)))[order]
-        self._abandoned = np.concatenate((abandoned, np.zeros(n_scouts, dtype=bool)))[order]
+            order = np.argsort(cand_f, kind="stable")[:m]
+        self._x = cand_x.take(order, axis=0)
+        self._f = cand_f.take(order)
+        self._ngh = cand_ngh.take(order)
+        self._stag = cand_stag.take(order)
+        self._abandoned = cand_abandoned.take(order)

@@ -1,0 +1,165 @@
+"""Closed-loop simulation: kernel against its NumPy twin, batch against single, physics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import imptune
+from imptune.scenario import ScenarioError, scenario_to_dict, with_values
+from imptune.sim import kernel as Kn
+from imptune.sim.plan import gains_to_axes, prepare
+from imptune.sim.reference import reference_rollout
+
+PAPER_INITIAL = [238.84, 49.62, 10.66]
+PAPER_OPTIMUM = [79.17, 32.41, 6.65]
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return imptune.paper_scenario()
+
+
+def hold_scenario(paper, **changes):
+    """Press on one point of the plate for 3 s (a statics experiment)."""
+    p = [0.8, 0.8, 0.25]
+    values = {
+        "task.waypoints": [p, p],
+        "task.segments": [{"duration": 3.0, "contact": True, "force": 50.0}],
+        "controller.feedforward": "measured",
+    }
+    values.update(changes)
+    return with_values(paper, values)
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {},
+        {"simulation.integrator": "rk4"},
+        {"controller.feedforward": "measured", "plate.model": "hunt-crossley",
+         "plate.stiffness": 3e6, "plate.damping": 2.0},
+        {"controller.feedforward": "gravity", "task.force_method": "virtual-trajectory",
+         "controller.torque_limits": [40.0, 80.0, 30.0]},
+    ],
+    ids=["euler-desired-kv", "rk4", "measured-hc", "gravity-vt-limits"],
+)  # fmt: skip
+def test_kernel_matches_numpy_reference(paper, changes):
+    """The compiled step and the readable Lagrange-Euler step give the same run."""
+    short = with_values(paper, {f"task.segments[{k}].duration": 0.05 for k in range(7)})
+    sc = with_values(short, changes)
+    prepared = prepare(sc)
+    g = gains_to_axes(PAPER_INITIAL)[0]
+    steps = 120
+    ref = reference_rollout(prepared, g, n_steps=steps)
+    res = imptune.simulate(sc, PAPER_INITIAL)
+    np.testing.assert_allclose(res.q[:steps], ref["q"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.qd[:steps], ref["qd"], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(res.contact_force[:steps], ref["f_contact"], atol=1e-6)
+    np.testing.assert_allclose(res.tau[:steps], ref["tau"], atol=1e-7)
+    assert res.normal_force[:steps].max() > 1.0  # the runs really press on the plate
+
+
+def test_evaluate_equals_simulate(paper):
+    rng = np.random.default_rng(0)
+    gains = np.vstack([PAPER_INITIAL, PAPER_OPTIMUM, rng.uniform([0, 0, 0], [250, 50, 20], (4, 3))])
+    batch = imptune.evaluate(paper, gains)
+    single = [imptune.simulate(paper, g).objective for g in gains]
+    np.testing.assert_array_equal(batch, single)
+    np.testing.assert_array_equal(imptune.evaluate(paper, gains, workers=1), batch)
+    # per-axis gains equal to the scalar ones give the same objective
+    per_axis = np.repeat(gains[:2], 3, axis=1)
+    np.testing.assert_array_equal(imptune.evaluate(paper, per_axis), batch[:2])
+
+
+def test_paper_gains_run_and_press(paper):
+    r = imptune.simulate(paper, PAPER_INITIAL)
+    assert not r.diverged and r.steps == 14000
+    m = r.metrics
+    assert 40.0 < np.median(r.normal_force[r.force_desired > 0]) < 60.0
+    assert m["force_peak_max_n"] > 50.0
+    assert m["objective_force"] + m["objective_position"] == pytest.approx(r.objective, rel=1e-9)
+    assert r.notes and "point 5" in r.notes[0]
+
+
+def test_static_push_settles_to_statics(paper):
+    """Controller spring, feed-forward and plate spring share the load as statics predict."""
+    k, kc = 300.0, 1.0e5
+    sc = hold_scenario(paper, **{"plate.stiffness": kc})
+    r = imptune.simulate(sc, [k, 60.0, 0.0])
+    expected = kc * 50.0 / (k + kc)  # F_ff = (k + kc) * depth, plate force = kc * depth
+    assert r.normal_force[-1] == pytest.approx(expected, rel=1e-6)
+    # the virtual trajectory plans the depth so the plate force is exactly the target
+    vt = with_values(sc, {"task.force_method": "virtual-trajectory"})
+    assert imptune.simulate(vt, [k, 60.0, 0.0]).normal_force[-1] == pytest.approx(50.0, rel=1e-6)
+
+
+def test_objective_units_and_reduction(paper):
+    base = imptune.simulate(paper, PAPER_OPTIMUM)
+    mm = imptune.simulate(with_values(paper, {"objective.position_unit": "mm"}), PAPER_OPTIMUM)
+    assert mm.metrics["objective_position"] == pytest.approx(
+        1e6 * base.metrics["objective_position"], rel=1e-9
+    )
+    summed = imptune.simulate(with_values(paper, {"objective.reduction": "sum"}), PAPER_OPTIMUM)
+    assert summed.objective == pytest.approx(base.objective / 1e-3, rel=1e-9)
+    window = imptune.simulate(
+        with_values(paper, {"objective.t_start": 6.0}), PAPER_OPTIMUM
+    )  # no contact after 6 s: only the position term is left
+    assert window.metrics["objective_force"] == 0.0
+    assert 0 < window.objective < base.metrics["objective_position"]
+
+
+def test_divergence_is_reported_not_raised(paper):
+    sc = with_values(paper, {"simulation.dt": 0.02, "plate.stiffness": 1e7})
+    r = imptune.simulate(sc, [250.0, 50.0, 20.0])
+    assert r.diverged and "t =" in r.status
+    assert r.steps < r.planned_steps
+    assert np.isfinite(r.objective) and r.objective >= sc.simulation.divergence_penalty
+    obj, status = imptune.evaluate(sc, [[250.0, 50.0, 20.0], [250.0, 50.0, 20.0]],
+                                   return_status=True)  # fmt: skip
+    assert np.all(status != Kn.OK) and np.all(obj == r.objective)
+
+
+def test_editing_a_link_length_simulates_that_robot(paper):
+    longer = with_values(paper, {"robot.links[2].a": 1.1})
+    assert prepare(longer).robot.dh[2, 0] == 1.1
+    # point 5 is now reachable: no projection note
+    assert not imptune.simulate(longer, PAPER_OPTIMUM).notes
+    assert imptune.simulate(longer, PAPER_OPTIMUM).objective != imptune.simulate(
+        paper, PAPER_OPTIMUM
+    ).objective
+
+
+def test_unreachable_point_is_an_error_by_default(paper):
+    strict = with_values(paper, {"task.unreachable": "error"})
+    with pytest.raises(ScenarioError, match=r"task.waypoints\[4\] \(point 5\).*24.3 mm"):
+        imptune.simulate(strict, PAPER_OPTIMUM)
+
+
+def test_other_presets_simulate(paper):
+    """Nothing is tied to 3 DOF: a planar 2R arm and a 6-DOF PUMA press on plates."""
+    d = scenario_to_dict(paper)
+    planar = dict(d, robot={"preset": "planar-2r"},
+                  task=dict(d["task"], waypoints=[[1.2, 0, 0.25], [0.8, 0, 0.25], [0.8, 0, 0.8]],
+                            segments=d["task"]["segments"][:2], unreachable="error"))  # fmt: skip
+    r2 = imptune.simulate(imptune.scenario.scenario_from_dict(planar), [500.0, 60.0, 5.0])
+    assert not r2.diverged and r2.q.shape[1] == 2
+    assert 30 < np.median(r2.normal_force[r2.force_desired > 0]) < 70
+    puma = dict(d, robot={"preset": "puma560"}, plate=dict(d["plate"], point=[0, 0, -0.2]),
+                task=dict(d["task"], waypoints=[[0.5, 0.1, -0.2], [0.4, -0.2, -0.2],
+                                                [0.4, -0.2, 0.1]],
+                          segments=d["task"]["segments"][:2], unreachable="error"))  # fmt: skip
+    r6 = imptune.simulate(imptune.scenario.scenario_from_dict(puma), [800.0, 80.0, 5.0])
+    assert not r6.diverged and r6.q.shape[1] == 6
+    pressing = r6.force_desired > 0
+    assert 30 < np.median(r6.normal_force[pressing]) < 70
+    assert np.abs(r6.x - r6.x_desired)[pressing, :2].max() < 0.02
+
+
+def test_bad_gains_are_rejected(paper):
+    with pytest.raises(ValueError, match="gains: must be >= 0"):
+        imptune.simulate(paper, [-1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match=r"gains: expected shape"):
+        imptune.evaluate(paper, np.ones((4, 2)))
+    with pytest.raises(ValueError, match="gains: must be finite"):
+        imptune.evaluate(paper, [[np.nan, 1.0, 1.0]])
