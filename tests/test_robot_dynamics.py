@@ -205,3 +205,25 @@ def test_model_validation_names_the_field():
     with pytest.raises(ValueError, match="q: expected shape"):
         good.fk(np.zeros(4))
     assert not good.dh.flags.writeable
+
+
+def test_paper_equation_15_is_jacobian_transpose():
+    """Eq. 15 (impedance torques), with the grouping the PDF conversion lost, is J^T F."""
+    robot = paper_robot()
+    c, s = np.cos, np.sin
+    L2 = L3 = 1.0
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        t1, t2, t3 = q = rng.uniform(-2, 2, 3)
+        Fx, Fy, Fz = F = rng.normal(size=3)
+        r = (L2 + L3 * c(t3)) * c(t2) - L3 * s(t2) * s(t3)
+        te1 = -r * (-Fy * c(t1) + Fx * s(t1))
+        te2 = (
+            (-(L2 + L3 * c(t3)) * Fx * c(t1) - Fy * L2 * s(t1) - Fy * L3 * c(t3) * s(t1)) * s(t2)
+            - Fz * L3 * s(t3) * s(t2)
+            - (-Fz * L2 - Fz * L3 * c(t3) + Fx * L3 * c(t1) * s(t3) + Fy * L3 * s(t1) * s(t3))
+            * c(t2)
+        )
+        a = Fx * c(t1) + Fy * s(t1)
+        te3 = -((a * c(t3) + Fz * s(t3)) * s(t2) + (a * s(t3) - Fz * c(t3)) * c(t2)) * L3
+        np.testing.assert_allclose(robot.jacobian(q).T @ F, [te1, te2, te3], atol=1e-12)
