@@ -168,6 +168,29 @@ class ObjectiveSpec(_Spec):
     t_end: PositiveFloat | None = None  # t2 of eq. 17 [s]; None: end of run
 
 
+class TuningSpec(_Spec):
+    """How ``imptune optimize`` / ``reproduce`` tune the gains (paper Table 3)."""
+
+    optimizer: str = "bees"
+    p_min: list[NonNegFloat] = [0.0, 0.0, 0.0]  # lower bounds of k, b, i
+    p_max: list[PositiveFloat] = [250.0, 50.0, 20.0]  # upper bounds of k, b, i
+    iterations: Annotated[int, Field(ge=1)] = 1000
+    seed: Annotated[int, Field(ge=0)] = 0
+    #: optimizer options; for the Bees Algorithm the paper's Table 3
+    options: dict[str, float | int | bool | str] = {
+        "n": 10, "m": 7, "e": 4, "nep": 5, "nsp": 3, "ngh": 0.1,
+    }  # fmt: skip
+
+    @model_validator(mode="after")
+    def _bounds(self) -> TuningSpec:
+        if len(self.p_min) != len(self.p_max) or len(self.p_min) not in (3, 9):
+            raise ValueError("p_min and p_max: need 3 values (k, b, i) or 9 per-axis, equally many")
+        for j, (lo, hi) in enumerate(zip(self.p_min, self.p_max, strict=True)):
+            if not lo < hi:
+                raise ValueError(f"p_min[{j}] = {lo} must be < p_max[{j}] = {hi}")
+        return self
+
+
 class Scenario(_Spec):
     name: str = "scenario"
     description: str = ""
@@ -177,6 +200,7 @@ class Scenario(_Spec):
     controller: ControllerSpec = ControllerSpec()
     simulation: SimulationSpec = SimulationSpec()
     objective: ObjectiveSpec = ObjectiveSpec()
+    tuning: TuningSpec = TuningSpec()
 
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:

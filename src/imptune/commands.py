@@ -1,0 +1,122 @@
+"""Sub-commands beyond ``simulate``: optimize, reproduce, compare (registered on import)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from imptune.cli import read_scenario, register, scenario_arg
+
+
+def _options(text: str | None) -> dict | None:
+    if text is None:
+        return None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--options: expected a JSON object like '{{\"n\": 20}}': {err}") from None
+    if not isinstance(value, dict):
+        raise ValueError("--options: expected a JSON object")
+    return value
+
+
+def _scale_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="evaluate on a Dask cluster (scheduler address, or 'local')")  # fmt: skip
+    p.add_argument("--workers", type=int, help="local threads / local Dask workers (default: all cores)")
+
+
+# -- optimize ------------------------------------------------------------------------
+def _optimize_args(p: argparse.ArgumentParser) -> None:
+    scenario_arg(p)
+    p.add_argument("--optimizer", help="optimizer name (default: the scenario's tuning.optimizer)")
+    budget = p.add_mutually_exclusive_group()
+    budget.add_argument("--iterations", type=int, help="iterations (default: tuning.iterations)")
+    budget.add_argument("--evals", type=int, help="evaluation budget instead of iterations")
+    p.add_argument("--seed", type=int, help="random seed (default: tuning.seed)")
+    p.add_argument("--options", help="optimizer options as JSON, e.g. '{\"ngh\": 0.05}'")
+    p.add_argument("--out", "-o", default="out/optimize", help="output folder")
+    p.add_argument("--resume", metavar="DIR", help="continue the run saved in DIR")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _scale_args(p)
+
+
+def run_optimize(args: argparse.Namespace) -> int:
+    from imptune.tuning import TuningSettings, tune
+
+    scenario = read_scenario(args.scenario)
+    settings = TuningSettings.from_scenario(
+        scenario, args.optimizer, args.seed, args.iterations, args.evals, _options(args.options)
+    )
+    out = args.resume or args.out
+    r = tune(scenario, settings, out_dir=out, resume=bool(args.resume), dask=args.dask,
+             workers=args.workers, progress=not args.no_progress)  # fmt: skip
+    g = ", ".join(f"{v:.4g}" for v in r.x)
+    print(f"optimizer  {settings.optimizer} (seed {settings.seed}), {r.evaluator}")
+    print(f"best gains {g}")
+    print(f"objective  {r.fun:.6g}  ({r.optimize.nfev} evaluations, {r.optimize.nit} iterations, "
+          f"{r.elapsed_s:.1f} s)")  # fmt: skip
+    print(f"message    {r.optimize.message}")
+    m = r.best_run.metrics
+    print(f"force peaks {m['force_peak_max_n']:.2f} N / {m['force_peak_min_n']:.2f} N")
+    print(f"wrote {out}/results.json, convergence.png and the best run's figures")
+    return 0
+
+
+register("optimize", "tune the gains (k, b, i) with an optimizer", _optimize_args, run_optimize)
+
+
+# -- reproduce -------------------------------------------------------------------------
+def _reproduce_args(p: argparse.ArgumentParser) -> None:
+    scenario_arg(p)
+    p.add_argument("--iterations", type=int, help="Bees Algorithm iterations (default: 1000)")
+    p.add_argument("--seed", type=int, help="random seed (default: tuning.seed)")
+    p.add_argument("--out", "-o", default="out/reproduce", help="output folder")
+    p.add_argument("--no-progress", action="store_true")
+    _scale_args(p)
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    from imptune.reproduce import reproduce
+
+    scenario = read_scenario(args.scenario)
+    report = reproduce(scenario, out_dir=args.out, iterations=args.iterations, seed=args.seed,
+                       dask=args.dask, workers=args.workers,
+                       progress=not args.no_progress)  # fmt: skip
+    print(report.table())
+    print(f"\nwrote {Path(args.out) / 'report.md'} with figures")
+    return 0
+
+
+register("reproduce", "the paper end to end: score its gains, run the Bees Algorithm, compare",
+         _reproduce_args, run_reproduce)  # fmt: skip
+
+
+# -- compare ---------------------------------------------------------------------------
+def _compare_args(p: argparse.ArgumentParser) -> None:
+    scenario_arg(p)
+    p.add_argument("--optimizers", default="bees,pso,de,cmaes,nelder-mead,random",
+                   help="comma-separated optimizer names")  # fmt: skip
+    p.add_argument("--seeds", type=int, default=10, help="runs per optimizer (seeds 0..N-1)")
+    p.add_argument("--evals", type=int, default=640, help="evaluation budget per run")
+    p.add_argument("--out", "-o", default="out/compare", help="output folder")
+    p.add_argument("--no-progress", action="store_true")
+    _scale_args(p)
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    from imptune.compare import compare
+
+    scenario = read_scenario(args.scenario)
+    names = [n.strip() for n in args.optimizers.split(",") if n.strip()]
+    table = compare(scenario, names, seeds=args.seeds, evals=args.evals, out_dir=args.out,
+                    dask=args.dask, workers=args.workers,
+                    progress=not args.no_progress)  # fmt: skip
+    print(table.markdown())
+    print(f"\nwrote {args.out}/compare.json, compare.md and convergence.png")
+    return 0
+
+
+register("compare", "every optimizer at the same evaluation budget on the scenario",
+         _compare_args, run_compare)  # fmt: skip

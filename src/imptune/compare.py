@@ -1,0 +1,106 @@
+"""``imptune compare``: optimizers side by side at the same evaluation budget."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from imptune.optim import available_optimizers, minimize
+from imptune.plotting import plot_convergence_bands
+from imptune.scenario.schema import Scenario
+from imptune.tuning.evaluators import make_evaluator
+
+
+@dataclass
+class CompareTable:
+    evals: int
+    seeds: int
+    best: dict[str, list[float]] = field(default_factory=dict)
+    gains: dict[str, list[list[float]]] = field(default_factory=dict)
+    seconds: dict[str, list[float]] = field(default_factory=dict)
+    curves: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def rows(self) -> list[tuple[str, ...]]:
+        out = [("optimizer", "median best", "IQR", "min", "max", "median time [s]",
+                "gains of the best run")]  # fmt: skip
+        order = sorted(self.best, key=lambda k: np.median(self.best[k]))
+        for name in order:
+            b = np.array(self.best[name])
+            q1, q3 = np.percentile(b, [25, 75])
+            g = self.gains[name][int(np.argmin(b))]
+            out.append((name, f"{np.median(b):.2f}", f"{q1:.2f} - {q3:.2f}", f"{b.min():.2f}",
+                        f"{b.max():.2f}", f"{np.median(self.seconds[name]):.2f}",
+                        ", ".join(f"{v:.2f}" for v in g)))  # fmt: skip
+        return out
+
+    def markdown(self) -> str:
+        rows = self.rows()
+        md = [f"Best objective after {self.evals} evaluations, {self.seeds} seeds each.", "",
+              "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]  # fmt: skip
+        md += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+        return "\n".join(md)
+
+
+def compare(
+    scenario: Scenario,
+    optimizers: list[str],
+    seeds: int = 10,
+    evals: int = 640,
+    out_dir: str | Path | None = "out/compare",
+    dask: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> CompareTable:
+    """Run every optimizer with seeds 0..seeds-1 at the same evaluation budget."""
+    unknown = [n for n in optimizers if n not in available_optimizers()]
+    if unknown:
+        raise ValueError(
+            f"--optimizers: unknown {unknown}; known: {', '.join(available_optimizers())}"
+        )
+    if seeds < 1 or evals < 1:
+        raise ValueError("--seeds and --evals: must be >= 1")
+    t = scenario.tuning
+    bounds = list(zip(t.p_min, t.p_max, strict=True))
+    table = CompareTable(evals, seeds)
+    evaluator = make_evaluator(scenario, dask=dask, workers=workers)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(optimizers) * seeds, unit="run", desc="compare")
+    try:
+        for name in optimizers:
+            options = dict(t.options) if name == t.optimizer else {}
+            table.best[name], table.gains[name], table.seconds[name] = [], [], []
+            curves = []
+            for seed in range(seeds):
+                t0 = time.perf_counter()
+                r = minimize(None, bounds, name, seed=seed, max_evals=evals, options=options,
+                             evaluator=evaluator)  # fmt: skip
+                table.seconds[name].append(time.perf_counter() - t0)
+                table.best[name].append(float(r.fun))
+                table.gains[name].append(np.asarray(r.x).tolist())
+                c = np.asarray(r.history.best_per_eval, dtype=float)
+                # a method that stopped early keeps its best value to the budget
+                curves.append(np.concatenate([c, np.full(evals - len(c), c[-1])]))
+                if bar is not None:
+                    bar.set_postfix(optimizer=name, best=f"{r.fun:.4g}", refresh=False)
+                    bar.update(1)
+            table.curves[name] = np.array(curves)
+    finally:
+        if bar is not None:
+            bar.close()
+        evaluator.close()
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        payload = {"evals": evals, "seeds": seeds, "scenario": scenario.name,
+                   "best": table.best, "gains": table.gains, "seconds": table.seconds}  # fmt: skip
+        (out / "compare.json").write_text(json.dumps(payload, indent=1))
+        (out / "compare.md").write_text(table.markdown() + "\n")
+        plot_convergence_bands(table.curves, out / "convergence.png", "evaluations")
+    return table

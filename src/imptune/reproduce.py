@@ -1,0 +1,143 @@
+"""``imptune reproduce``: the paper's Table 4, force peaks and Figs. 4-6 under our model."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from imptune.scenario.schema import Scenario
+from imptune.sim.result import SimulationResult
+from imptune.sim.rollout import simulate
+from imptune.tuning.run import TuningResult, TuningSettings, tune
+
+#: What the paper reports (Table 4, section 3, conclusions).
+PAPER = {
+    "initial_gains": (238.84, 49.62, 10.66),
+    "initial_objective": 6602.60,
+    "optimum_gains": (79.17, 32.41, 6.65),
+    "optimum_objective": 3374.35,
+    "improvement_percent": 48.9,
+    "force_peak_max_n": 54.01,
+    "force_peak_min_n": 31.21,
+    "iterations": 1000,
+}
+
+
+@dataclass
+class Reproduction:
+    scenario: Scenario
+    initial: SimulationResult
+    paper_optimum: SimulationResult
+    tuned: TuningResult
+
+    @property
+    def improvement_percent(self) -> float:
+        return 100.0 * (1.0 - self.tuned.fun / self.initial.objective)
+
+    def rows(self) -> list[tuple[str, ...]]:
+        P = PAPER
+        k, b, i = self.tuned.x[:3]
+        f = self.initial.objective
+        fo = self.paper_optimum.objective
+        m_opt, m_ours = self.paper_optimum.metrics, self.tuned.best_run.metrics
+        return [
+            ("", "k", "b", "i", "paper objective", "our objective"),
+            ("initial (previous study)", *map("{:.2f}".format, P["initial_gains"]),
+             f"{P['initial_objective']:.2f}", f"{f:.2f}"),
+            ("paper's Bees Algorithm result", *map("{:.2f}".format, P["optimum_gains"]),
+             f"{P['optimum_objective']:.2f}", f"{fo:.2f}"),
+            (f"our Bees Algorithm result ({self.tuned.optimize.nit} it.)",
+             f"{k:.2f}", f"{b:.2f}", f"{i:.2f}", "-", f"{self.tuned.fun:.2f}"),
+            ("improvement over initial", "", "", "", f"{P['improvement_percent']:.1f} %",
+             f"{self.improvement_percent:.1f} % (paper's optimum: {100 * (1 - fo / f):.1f} %)"),
+            ("force peak max [N] (paper optimum / ours)", "", "", "",
+             f"{P['force_peak_max_n']:.2f}",
+             f"{m_opt['force_peak_max_n']:.2f} / {m_ours['force_peak_max_n']:.2f}"),
+            ("force peak min [N] (paper optimum / ours)", "", "", "",
+             f"{P['force_peak_min_n']:.2f}",
+             f"{m_opt['force_peak_min_n']:.2f} / {m_ours['force_peak_min_n']:.2f}"),
+        ]  # fmt: skip
+
+    def table(self) -> str:
+        rows = self.rows()
+        widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
+        lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)) for r in rows]
+        lines.insert(1, "  ".join("-" * w for w in widths))
+        return "\n".join(lines)
+
+    def markdown(self) -> str:
+        rows = self.rows()
+        md = ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
+        md += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+        t = self.tuned
+        return "\n".join(
+            [
+                f"# Reproduction of Erdemir's Table 4 on scenario `{self.scenario.name}`",
+                "",
+                *md,
+                "",
+                f"Bees Algorithm: {t.settings.options}, bounds p_min={t.settings.p_min}, "
+                f"p_max={t.settings.p_max}, seed {t.settings.seed}; {t.optimize.nfev} "
+                f"evaluations in {t.elapsed_s:.1f} s ({t.evaluator}).",
+                "",
+                "## Fig. 4: convergence of the objective",
+                "![convergence](convergence.png)",
+                "",
+                "## Fig. 5: reaction force of the plate (our optimum)",
+                "![force](force.png)",
+                "",
+                "Under the paper's reported optimum:",
+                "![force at the paper's optimum](paper_optimum/force.png)",
+                "",
+                "## Fig. 6: movement of the end point (our optimum)",
+                "![path](path.png)",
+                "",
+                "Position errors and joint torques: `position_error.png`, `torques.png`.",
+                *(f"\nNote: {n}" for n in self.initial.notes),
+            ]
+        )
+
+
+def reproduce(
+    scenario: Scenario,
+    out_dir: str | Path = "out/reproduce",
+    iterations: int | None = None,
+    seed: int | None = None,
+    dask: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> Reproduction:
+    """Score the paper's gains, run the Bees Algorithm (Table 3), write the report."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    initial = simulate(scenario, PAPER["initial_gains"])
+    paper_opt = simulate(scenario, PAPER["optimum_gains"])
+    settings = TuningSettings.from_scenario(
+        scenario, optimizer="bees", seed=seed,
+        iterations=iterations or scenario.tuning.iterations,
+    )  # fmt: skip
+    tuned = tune(scenario, settings, out_dir=out, dask=dask, workers=workers, progress=progress)
+    paper_opt.save(out / "paper_optimum")
+    initial.save(out / "paper_initial", figures=False)
+    rep = Reproduction(scenario, initial, paper_opt, tuned)
+    (out / "report.md").write_text(rep.markdown() + "\n")
+    summary = {
+        "paper": PAPER,
+        "ours": {
+            "initial_objective": initial.objective,
+            "paper_optimum_objective": paper_opt.objective,
+            "bees_gains": tuned.x.tolist(),
+            "bees_objective": tuned.fun,
+            "improvement_percent": rep.improvement_percent,
+            "paper_optimum_metrics": paper_opt.metrics,
+            "bees_metrics": tuned.best_run.metrics,
+            "initial_metrics": initial.metrics,
+        },
+    }
+    (out / "reproduction.json").write_text(json.dumps(summary, indent=2, default=float))
+    np.savetxt(out / "convergence.csv", tuned.optimize.history.best_per_iteration,
+               header="best objective after each iteration", fmt="%.9g")  # fmt: skip
+    return rep
