@@ -128,4 +128,7 @@ def _load_commands() -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # run the registry of the imported module, not of this __main__ copy
+    from imptune.cli import main as _main
+
+    sys.exit(_main())

@@ -15,7 +15,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from imptune.optim import Checkpoint, OptimizeResult, available_optimizers, minimize
+from imptune.optim import (
+    Checkpoint,
+    OptimizeResult,
+    available_optimizers,
+    make_optimizer,
+    minimize,
+)
 from imptune.scenario.loader import scenario_to_dict
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
@@ -69,8 +75,11 @@ class TuningSettings:
             options = dict(t.options) if name == t.optimizer else {}
         if iterations is None and evals is None:
             iterations = t.iterations
-        return cls(name, t.seed if seed is None else seed, iterations, evals, options,
-                   list(t.p_min), list(t.p_max))  # fmt: skip
+        settings = cls(name, t.seed if seed is None else seed, iterations, evals, options,
+                       list(t.p_min), list(t.p_max))  # fmt: skip
+        # build it once now: bad options or bounds fail before any run starts
+        make_optimizer(name, settings.bounds, seed=0, options=options).close()
+        return settings
 
     @property
     def bounds(self) -> list[tuple[float, float]]:

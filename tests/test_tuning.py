@@ -1,0 +1,142 @@
+"""Tuning runs: resume after a kill, Dask equals local, CLI commands, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import imptune
+from imptune.cli import main
+from imptune.optim import Checkpoint
+from imptune.scenario import save_scenario, with_values
+from imptune.tuning import TuningSettings, tune
+
+
+@pytest.fixture(scope="module")
+def quick():
+    """The paper scenario on a shorter task, so a tuning run takes seconds."""
+    sc = imptune.paper_scenario()
+    return with_values(sc, {f"task.segments[{k}].duration": 0.4 for k in range(7)})
+
+
+def settings(sc, iterations=6, seed=3):
+    return TuningSettings.from_scenario(sc, iterations=iterations, seed=seed)
+
+
+def test_resume_after_kill_equals_uninterrupted(quick, tmp_path):
+    """A run killed mid-way and resumed ends with exactly the uninterrupted result."""
+    full = tune(quick, settings(quick, iterations=12), progress=False, figures=False)
+    scen = tmp_path / "quick.toml"
+    save_scenario(quick, scen)
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "imptune", "optimize", "-s", str(scen), "--iterations", "12",
+           "--seed", "3", "--out", str(out), "--no-progress", "--workers", "1"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ckpt = out / "checkpoint.pkl"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if ckpt.exists() and len(Checkpoint.load(ckpt).batch_sizes) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = len(Checkpoint.load(ckpt).batch_sizes)
+    assert 3 <= done < 12, "the run should have been killed mid-way"
+    assert not (out / "results.json").exists()
+    resumed = tune(quick, settings(quick, iterations=12), out_dir=out, resume=True,
+                   progress=False, figures=False)  # fmt: skip
+    np.testing.assert_array_equal(resumed.x, full.x)
+    assert resumed.fun == full.fun
+    np.testing.assert_array_equal(resumed.optimize.history.f, full.optimize.history.f)
+    assert json.loads((out / "results.json").read_text())["objective"] == full.fun
+
+
+def test_resume_checks_the_scenario(quick, tmp_path):
+    tune(quick, settings(quick, iterations=2), out_dir=tmp_path, progress=False, figures=False)
+    other = with_values(quick, {"plate.stiffness": 5e4})
+    with pytest.raises(ValueError, match="another scenario"):
+        tune(other, settings(other, iterations=4), out_dir=tmp_path, resume=True, progress=False)
+    with pytest.raises(ValueError, match="seed differs"):
+        tune(quick, settings(quick, iterations=4, seed=9), out_dir=tmp_path, resume=True,
+             progress=False)  # fmt: skip
+
+
+def test_dask_gives_the_local_result(quick):
+    """A local Dask cluster started here gives bit-identical results for the same seed."""
+    local = tune(quick, settings(quick, iterations=3), progress=False, figures=False)
+    dask = tune(quick, settings(quick, iterations=3), dask="local", workers=2, progress=False,
+                figures=False)  # fmt: skip
+    assert dask.evaluator.startswith("dask")
+    np.testing.assert_array_equal(dask.optimize.history.f, local.optimize.history.f)
+    np.testing.assert_array_equal(dask.x, local.x)
+
+
+def test_optimize_cli_writes_results(quick, tmp_path, capsys):
+    scen = tmp_path / "quick.toml"
+    save_scenario(quick, scen)
+    out = tmp_path / "opt"
+    assert main(["optimize", "-s", str(scen), "--iterations", "3", "--out", str(out),
+                 "--no-progress"]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    assert "best gains" in printed
+    res = json.loads((out / "results.json").read_text())
+    assert res["nfev"] == 10 + 2 * 32  # Table 3: n first, then 32 per iteration
+    assert res["optimizer"]["options"]["nep"] == 5
+    assert len(res["history"]["best_per_iteration"]) == 3
+    assert res["scenario"]["plate"]["stiffness"] == quick.plate.stiffness
+    assert "numpy" in res["versions"]
+    for name in ("convergence.png", "force.png", "path.png", "best_timeseries.csv"):
+        assert (out / name).stat().st_size > 0
+
+
+def test_reproduce_and_compare_cli(quick, tmp_path, capsys):
+    scen = tmp_path / "quick.toml"
+    save_scenario(quick, scen)
+    assert main(["reproduce", "-s", str(scen), "--iterations", "2", "--out",
+                 str(tmp_path / "rep"), "--no-progress"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "6602.60" in out and "3374.35" in out and "54.01" in out
+    report = (tmp_path / "rep" / "report.md").read_text()
+    assert "convergence.png" in report and (tmp_path / "rep" / "paper_optimum" / "force.png").exists()
+    assert main(["compare", "-s", str(scen), "--optimizers", "bees,random", "--seeds", "2",
+                 "--evals", "20", "--out", str(tmp_path / "cmp"), "--no-progress"]) == 0  # fmt: skip
+    data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    assert set(data["best"]) == {"bees", "random"} and len(data["best"]["bees"]) == 2
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["optimize", "--optimizer", "nope"], "unknown 'nope'; known: "),
+        (["optimize", "--options", '{"e": 9}', "--iterations", "1"], "e"),
+        (["optimize", "--options", "{bad", "--iterations", "1"], "--options"),
+        (["compare", "--optimizers", "bees,zzz"], "unknown ['zzz']"),
+        (["simulate", "--gains", "1,2"], "--gains"),
+        (["simulate", "-s", "no-such-file.toml"], "no such scenario file"),
+    ],
+)
+def test_cli_bad_input_is_one_clear_line(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err
+    assert "Traceback" not in err
+
+
+def test_resume_of_an_empty_folder_is_an_error(tmp_path, capsys):
+    assert main(["optimize", "--resume", str(tmp_path), "--iterations", "2"]) == 2
+    assert "no run to resume" in capsys.readouterr().err
+
+
+def test_module_entry_point_runs():
+    r = subprocess.run([sys.executable, "-m", "imptune", "--version"], capture_output=True,
+                       text=True, env={**os.environ})  # fmt: skip
+    assert r.returncode == 0 and "imptune" in r.stdout
+    assert Path(imptune.__file__).exists()
