@@ -120,3 +120,61 @@ def run_compare(args: argparse.Namespace) -> int:
 
 register("compare", "every optimizer at the same evaluation budget on the scenario",
          _compare_args, run_compare)  # fmt: skip
+
+
+# -- calibrate -------------------------------------------------------------------------
+def _calibrate_args(p: argparse.ArgumentParser) -> None:
+    scenario_arg(p)
+    p.add_argument("--targets", "-t", required=True, help="calibration TOML (targets, parameters)")
+    p.add_argument("--out", "-o", default="out/calibrate", help="output folder")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    from imptune.calibration import calibrate, load_calibration
+
+    scenario = read_scenario(args.scenario)
+    spec = load_calibration(args.targets)
+    res = calibrate(scenario, spec, out_dir=args.out, progress=not args.no_progress)
+    best = res["results"][0]
+    print(f"best variant {best['variant'] or '(none)'}  loss {best['loss']:.4g}")
+    print("fitted: " + ", ".join(f"{k} = {v:.6g}" for k, v in best["fitted"].items()))
+    print(f"{'':8s} {'what':48s} {'target':>10s} {'achieved':>10s} {'error':>8s}")
+    for row in best["table"]:
+        print(f"{row['kind']:8s} {row['what'][:48]:48s} {row['target']:10.2f} "
+              f"{row['achieved']:10.2f} {row['error_percent']:+7.1f}%")  # fmt: skip
+    print(f"wrote {args.out}/calibrated.toml, calibration.md, calibration.json")
+    return 0
+
+
+register("calibrate", "fit scenario parameters so simulated figures match targets",
+         _calibrate_args, run_calibrate)  # fmt: skip
+
+
+# -- sensitivity -----------------------------------------------------------------------
+def _sensitivity_args(p: argparse.ArgumentParser) -> None:
+    scenario_arg(p)
+    p.add_argument("--gains", "-g", default="79.17,32.41,6.65", help="k,b,i (default: paper optimum)")
+    p.add_argument("--grid", type=int, default=41, help="points per axis of the (k, b) map")
+    p.add_argument("--out", "-o", default="out/sensitivity", help="output folder")
+
+
+def run_sensitivity(args: argparse.Namespace) -> int:
+    from imptune.cli import parse_gains
+    from imptune.sensitivity import UNKNOWNS, sensitivity_study
+
+    scenario = read_scenario(args.scenario)
+    gains = parse_gains(args.gains)[:3]
+    data = sensitivity_study(scenario, gains, args.out, n_map=args.grid)
+    print(f"objective at {gains.tolist()}: {data['objective']:.6g}")
+    print("factor      " + " ".join(f"{f:>9g}" for f in data["factors"]))
+    for path, vals in data["unknowns"].items():
+        print(f"{UNKNOWNS.get(path, path)[:11]:11s} " + " ".join(f"{v:9.4g}" for v in vals))
+    for name, vals in data["gains_sweep"].items():
+        print(f"{name:11s} " + " ".join(f"{v:9.4g}" for v in vals))
+    print(f"wrote {args.out}/sensitivity.json, sensitivity_sweeps.png, sensitivity_kb_map.png")
+    return 0
+
+
+register("sensitivity", "one-at-a-time sweeps of the unknowns and gains, and a (k, b) map",
+         _sensitivity_args, run_sensitivity)  # fmt: skip
