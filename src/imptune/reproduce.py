@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from imptune.scenario.loader import with_values
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import simulate
@@ -26,12 +27,40 @@ PAPER = {
 }
 
 
+def compare_force_methods(scenario: Scenario, gains) -> list[dict[str, float | str]]:
+    """The eq. 16 feed-forward against the virtual trajectory, same gains and plate."""
+    rows = []
+    for method in ("feedforward", "virtual-trajectory"):
+        sc = with_values(scenario, {"task.force_method": method})
+        r = simulate(sc, gains)
+        m = r.metrics
+        rows.append({
+            "method": method, "objective": r.objective,
+            "rms_force_error_n": m["rms_force_error_n"], "max_force_error_n": m["max_force_error_n"],
+            "force_peak_max_n": m["force_peak_max_n"], "force_peak_min_n": m["force_peak_min_n"],
+            "rms_position_error_mm": 1000 * m["rms_position_error_m"],
+            "max_position_error_mm": 1000 * m["max_position_error_m"],
+            "final_contact_force_n": float(r.normal_force[r.force_desired > 0][-1])
+            if np.any(r.force_desired > 0) else float("nan"),
+        })  # fmt: skip
+    return rows
+
+
+def force_methods_markdown(rows: list[dict[str, float | str]]) -> str:
+    keys = [k for k in rows[0] if k != "method"]
+    md = ["| method | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
+    for r in rows:
+        md.append(f"| {r['method']} | " + " | ".join(f"{r[k]:.2f}" for k in keys) + " |")
+    return "\n".join(md)
+
+
 @dataclass
 class Reproduction:
     scenario: Scenario
     initial: SimulationResult
     paper_optimum: SimulationResult
     tuned: TuningResult
+    force_methods: list[dict[str, float | str]]
 
     @property
     def improvement_percent(self) -> float:
@@ -96,6 +125,12 @@ class Reproduction:
                 "![path](path.png)",
                 "",
                 "Position errors and joint torques: `position_error.png`, `torques.png`.",
+                "",
+                "## Desired force: eq. 16 feed-forward against the virtual trajectory",
+                "",
+                f"Both at our optimum gains {np.round(t.x, 2).tolist()}:",
+                "",
+                force_methods_markdown(self.force_methods),
                 *(f"\nNote: {n}" for n in self.initial.notes),
             ]
         )
@@ -122,7 +157,8 @@ def reproduce(
     tuned = tune(scenario, settings, out_dir=out, dask=dask, workers=workers, progress=progress)
     paper_opt.save(out / "paper_optimum")
     initial.save(out / "paper_initial", figures=False)
-    rep = Reproduction(scenario, initial, paper_opt, tuned)
+    rep = Reproduction(scenario, initial, paper_opt, tuned,
+                       compare_force_methods(scenario, tuned.x))  # fmt: skip
     (out / "report.md").write_text(rep.markdown() + "\n")
     summary = {
         "paper": PAPER,
@@ -135,6 +171,7 @@ def reproduce(
             "paper_optimum_metrics": paper_opt.metrics,
             "bees_metrics": tuned.best_run.metrics,
             "initial_metrics": initial.metrics,
+            "force_methods": rep.force_methods,
         },
     }
     (out / "reproduction.json").write_text(json.dumps(summary, indent=2, default=float))
