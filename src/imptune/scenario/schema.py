@@ -161,7 +161,9 @@ class ObjectiveSpec(_Spec):
 
     position_unit: Literal["m", "mm"] = "m"
     #: 'integral': sum of samples times dt (eq. 17 as written); 'sum': plain sum
+    #: of samples taken every ``sample_period`` (default: every step)
     reduction: Literal["integral", "sum"] = "integral"
+    sample_period: PositiveFloat | None = None  # [s], 'sum' only
     position_weight: NonNegFloat = 1.0
     force_weight: NonNegFloat = 1.0
     t_start: NonNegFloat = 0.0  # t1 of eq. 17 [s]
@@ -205,6 +207,8 @@ class Scenario(_Spec):
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:
         o = self.objective
+        if o.sample_period is not None and o.reduction != "sum":
+            raise ValueError("objective.sample_period: only used with reduction = 'sum'")
         if o.t_end is not None and o.t_end <= o.t_start:
             raise ValueError("objective.t_end: must be > objective.t_start")
         if self.robot.links is not None and self.controller.torque_limits is not None:

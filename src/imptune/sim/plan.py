@@ -94,7 +94,11 @@ def _prepare(scenario: Scenario) -> Prepared:
     o = scenario.objective
     t_end = np.inf if o.t_end is None else o.t_end
     window = (path.t >= o.t_start - 1e-12) & (path.t < t_end - 1e-12)
-    scale = sim.dt if o.reduction == "integral" else 1.0
+    # 'sum' of samples every T_s: each step stands for dt / T_s of a sample
+    if o.reduction == "integral":
+        scale = sim.dt
+    else:
+        scale = 1.0 if o.sample_period is None else sim.dt / o.sample_period
     unit2 = 1.0 if o.position_unit == "m" else 1.0e6
     w_pos = window * (o.position_weight * unit2 * scale)
     w_force = (window & counts) * (o.force_weight * scale)
