@@ -73,6 +73,8 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, help="Bees Algorithm iterations (default: 1000)")
     p.add_argument("--seed", type=int, help="random seed (default: tuning.seed)")
     p.add_argument("--out", "-o", default="out/reproduce", help="output folder")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the Bees Algorithm run saved in --out")  # fmt: skip
     p.add_argument("--no-progress", action="store_true")
     _scale_args(p)
 
@@ -82,7 +84,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
 
     scenario = read_scenario(args.scenario)
     report = reproduce(scenario, out_dir=args.out, iterations=args.iterations, seed=args.seed,
-                       dask=args.dask, workers=args.workers,
+                       dask=args.dask, workers=args.workers, resume=args.resume,
                        progress=not args.no_progress)  # fmt: skip
     print(report.table())
     print(f"\nwrote {Path(args.out) / 'report.md'} with figures")

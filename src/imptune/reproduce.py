@@ -144,6 +144,7 @@ def reproduce(
     dask: str | None = None,
     workers: int | None = None,
     progress: bool = True,
+    resume: bool = False,
 ) -> Reproduction:
     """Score the paper's gains, run the Bees Algorithm (Table 3), write the report."""
     out = Path(out_dir)
@@ -154,7 +155,8 @@ def reproduce(
         scenario, optimizer="bees", seed=seed,
         iterations=iterations or scenario.tuning.iterations,
     )  # fmt: skip
-    tuned = tune(scenario, settings, out_dir=out, dask=dask, workers=workers, progress=progress)
+    tuned = tune(scenario, settings, out_dir=out, dask=dask, workers=workers, progress=progress,
+                 resume=resume)  # fmt: skip
     paper_opt.save(out / "paper_optimum")
     initial.save(out / "paper_initial", figures=False)
     rep = Reproduction(scenario, initial, paper_opt, tuned,
