@@ -76,8 +76,8 @@ class Bounds:
             i = int(bad[0])
             raise ValueError(
                 "bounds: p_min must be strictly less than p_max in every dimension "
-                f"(allowed: p_min < p_max); dimension {i} has p_min={lower[i]!r} >= "
-                f"p_max={upper[i]!r}"
+                f"(allowed: p_min < p_max); dimension {i} has p_min={float(lower[i])!r} >= "
+                f"p_max={float(upper[i])!r}"
             )
         width = upper - lower
         if not np.all(np.isfinite(width)):
@@ -240,7 +240,9 @@ def check_start_point(bounds: Bounds, x0: ArrayLike | None) -> FloatArray:
     if point.shape != (bounds.dim,):
         raise ValueError(f"x0 must have shape ({bounds.dim},), got shape {point.shape}")
     if not np.all(np.isfinite(point)) or not bounds.contains(point):
-        raise ValueError(f"x0 must be finite and inside the bounds {bounds!r}, got {point.tolist()}")
+        raise ValueError(
+            f"x0 must be finite and inside the bounds {bounds!r}, got {point.tolist()}"
+        )
     return point
 
 
@@ -465,7 +467,7 @@ class Optimizer(abc.ABC):
         self._done = True
         self.message = message
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - an optional hook, not an abstract method
         """Release resources (worker threads of the scipy bridges); a no-op by default."""
 
     # ---------------------------------------------------------------- checkpoint

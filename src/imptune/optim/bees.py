@@ -3,7 +3,12 @@
 This is the Bees Algorithm of Pham et al. (2006), with the neighbourhood shrinking
 and site abandonment procedures of Pham & Castellani (2009):
 
-1. ``n`` scout bees are placed uniformly at random in the box and evaluated.
+1. ``n`` scout bees are placed at random in the box and evaluated. By default the
+   initial scouts form a Latin hypercube sample (each variable's range is cut into
+   ``n`` equal strata, each stratum holds one scout, placed uniformly within it);
+   ``init="uniform"`` gives the classic independent uniform placement. The Latin
+   hypercube costs nothing extra and measurably helps at equal budget (see
+   ``docs/optimizers.md``).
 2. The ``m`` best points become *selected sites*; the best ``e`` of them are *elite*.
 3. Each iteration recruits ``nep`` foragers on every elite site and ``nsp`` on every
    other selected site, sampled uniformly in the site's patch (clipped to the
@@ -107,6 +112,9 @@ class BeesAlgorithm(Optimizer):
         Stagnation limit ``>= 1``: a site is abandoned after ``stlim`` consecutive
         iterations without improvement. With the default shrinking the patch is then
         ``0.8**10 ~ 0.11`` of its initial size.
+    init : {"lhs", "uniform"}, default "lhs"
+        Placement of the ``n`` initial scouts: a Latin hypercube sample, or
+        independent uniform points. Later scouts are always independent uniform.
 
     Raises
     ------
@@ -134,6 +142,7 @@ class BeesAlgorithm(Optimizer):
         shrink_factor: float = 0.8,
         abandonment: bool = True,
         stlim: int = 10,
+        init: str = "lhs",
     ) -> None:
         super().__init__(bounds, seed=seed)
         self.n = check_int("n (number of scouts)", n, minimum=1)
@@ -149,6 +158,9 @@ class BeesAlgorithm(Optimizer):
                                         low_open=True)
         self.abandonment = check_bool("abandonment", abandonment)
         self.stlim = check_int("stlim (stagnation limit)", stlim, minimum=1)
+        if init not in ("lhs", "uniform"):
+            raise ValueError(f"init must be 'lhs' or 'uniform', got {init!r}")
+        self.init = init
 
         m, e = self.m, self.e
         self._n_elite_rows = e * self.nep
@@ -198,7 +210,7 @@ class BeesAlgorithm(Optimizer):
     # ---------------------------------------------------------------- protocol
     def _ask(self) -> FloatArray:
         if self._x is None:
-            return self.bounds.lower + self.rng.random((self.n, self.dim)) * self.bounds.width
+            return self.bounds.lower + self._initial_sample() * self.bounds.width
         m = self.m
         centres, halves = self._centres, self._halves
         centres[:m] = self._x
@@ -211,6 +223,14 @@ class BeesAlgorithm(Optimizer):
         X *= halves.take(rows, axis=0)
         X += centres.take(rows, axis=0)
         return X
+
+    def _initial_sample(self) -> FloatArray:
+        """The initial scouts in the unit cube, shape ``(n, d)``."""
+        n, d = self.n, self.dim
+        if self.init == "uniform":
+            return self.rng.random((n, d))
+        strata = self.rng.permuted(np.tile(np.arange(n), (d, 1)), axis=1).T
+        return (strata + self.rng.random((n, d))) / n
 
     def _tell(self, X: FloatArray, f: FloatArray) -> None:
         m, n = self.m, self.n

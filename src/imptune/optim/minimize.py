@@ -354,7 +354,8 @@ def minimize(
     else:
         rng = as_generator(seed)
         seed_copy = copy.deepcopy(rng)
-        seed_spec = int(seed) if isinstance(seed, Integral) and not isinstance(seed, bool) else None
+        is_int = isinstance(seed, Integral) and not isinstance(seed, bool)
+        seed_spec = int(seed) if is_int else None
         optimizer = make_optimizer(name, box, seed=rng, options=options)
         recorder = _Recorder(box.dim)
 

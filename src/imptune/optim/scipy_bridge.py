@@ -57,7 +57,7 @@ Evaluate = Callable[[FloatArray], FloatArray]
 Driver = Callable[[Evaluate], Any]
 
 
-class _BridgeStop(BaseException):  # noqa: N818 - control flow, not an error
+class _BridgeStop(BaseException):
     """Raised inside the worker's objective to unwind the solver on close().
 
     A BaseException so that no ``except Exception`` inside the library swallows it.
@@ -250,7 +250,9 @@ class DifferentialEvolution(_ScipyBridge):
         self.popsize = check_int("popsize", popsize, minimum=1)
         if isinstance(mutation, Sequence):
             if len(mutation) != 2:
-                raise ValueError(f"mutation must be a float or a (min, max) pair, got {mutation!r}")
+                raise ValueError(
+                    f"mutation must be a float or a (min, max) pair, got {mutation!r}"
+                )
             low = check_real("mutation[0]", mutation[0], low=0.0, high=2.0, high_open=True)
             high = check_real("mutation[1]", mutation[1], low=0.0, high=2.0, high_open=True)
             if not low < high:
