@@ -17,6 +17,19 @@ velocity ``v = J qd``:
 
 The control torque is held over the step (a sampled controller); RK4 only
 refines the physics within the step.
+
+Two implementations of that step, chosen per rollout by :func:`rollout`:
+
+- the generic one (:func:`_rollout`) for any serial chain: world-frame
+  kinematics, RNEA for ``h``, the mass matrix from link Jacobians and a
+  Cholesky solve (:mod:`imptune.robot.kernels`);
+- a fast one (:func:`_rollout_rrr`) for 3-joint arms whose joints 2 and 3
+  are parallel, the paper's among them: the same step on scalars with
+  closed-form ``p, J, M, h`` (:mod:`imptune.robot.closed_form_rrr`,
+  generated with sympy from the D-H model; the robot's numbers are read from
+  the plan at run time) and an adjugate 3 x 3 solve. It is about 9x faster
+  and agrees with the generic step to rounding (``KernelPlan.closed_form =
+  False`` forces the generic one; see docs/performance.md).
 """
 
 from __future__ import annotations
@@ -27,6 +40,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
+from imptune.robot import closed_form_rrr as CF
 from imptune.robot import kernels as K
 
 OK, NON_FINITE, TOO_FAST, SINGULAR = 0, 1, 2, 3
@@ -80,6 +94,10 @@ class KernelPlan(NamedTuple):
     penalty: float
     q0: np.ndarray  # (n,)
     qd0: np.ndarray  # (n,)
+    # speed switch, not physics: use the closed-form dynamics of
+    # imptune.robot.closed_form_rrr when the arm's structure allows (results
+    # agree with the generic path to rounding); False forces the generic path
+    closed_form: bool = True
 
 
 class Recording(NamedTuple):
@@ -162,7 +180,9 @@ def _accelerate(mass, armature, gravity, normal, fn, qd, tau, R, o, c, Iw, J, M,
 
 @njit(**_JIT)
 def _rollout(
-    dh, base_R, base_p, mass, com, inertia, armature, gravity, tool, x_d, xd_d, qdd_d, tau_d, f_ff, f_des, vt_force, w_pos, w_force, normal, plane_offset, contact_model, contact_k, contact_c, contact_exp, ff_mode, torque_limit, dt, integrator, max_speed, penalty, q0, qd0,
+    dh, base_R, base_p, mass, com, inertia, armature, gravity, tool, x_d, xd_d, qdd_d, tau_d, f_ff,
+    f_des, vt_force, w_pos, w_force, normal, plane_offset, contact_model, contact_k, contact_c,
+    contact_exp, ff_mode, torque_limit, dt, integrator, max_speed, penalty, q0, qd0,
     gains, record, rec_q, rec_qd, rec_x, rec_xr, rec_f_contact, rec_f_int, rec_tau,
 ):  # fmt: skip
     """Body of :func:`rollout` on unpacked arrays (no tuple access in the hot loop)."""
@@ -200,7 +220,9 @@ def _rollout(
     steps = 0
     for s in range(S):
         _sense(dh, base_R, base_p, com, inertia, tool, q, qd, R, o, c, Iw, p, J, v)
-        off = _virtual_offset(contact_model, contact_k, contact_exp, vt_force[s], kn) if vt_force[s] > 0.0 else 0.0
+        off = 0.0
+        if vt_force[s] > 0.0:
+            off = _virtual_offset(contact_model, contact_k, contact_exp, vt_force[s], kn)
         pos_err2 = 0.0
         for r in range(3):
             xr = x_d[s, r] - off * normal[r]
@@ -293,6 +315,200 @@ def _rollout(
     return objective, status, steps
 
 
+@njit(**_HOT)
+def _rrr_accel(t, tau0, tau1, tau2, fn, nx, ny, nz):
+    """Closed-form twin of :func:`_accelerate`: ``(ok, qdd0, qdd1, qdd2)`` at terms ``t``."""
+    (_p0, _p1, _p2, J00, J01, J02, J10, J11, J12, J20, J21, J22,
+     M00, M01, M02, M11, M12, M22, c0, c1, c2, g0, g1, g2) = t  # fmt: skip
+    b0 = tau0 - (c0 + g0) + fn * (J00 * nx + J10 * ny + J20 * nz)
+    b1 = tau1 - (c1 + g1) + fn * (J01 * nx + J11 * ny + J21 * nz)
+    b2 = tau2 - (c2 + g2) + fn * (J02 * nx + J12 * ny + J22 * nz)
+    return CF.solve(M00, M01, M02, M11, M12, M22, b0, b1, b2)
+
+
+@njit(**_HOT)
+def _rrr_velocity(t, qd0, qd1, qd2):
+    """End-point velocity ``v = J qd`` from the closed-form terms ``t``."""
+    v0 = t[3] * qd0 + t[4] * qd1 + t[5] * qd2
+    v1 = t[6] * qd0 + t[7] * qd1 + t[8] * qd2
+    v2 = t[9] * qd0 + t[10] * qd1 + t[11] * qd2
+    return v0, v1, v2
+
+
+@njit(**_HOT)
+def _contact_scalar(nx, ny, nz, plane_offset, model, k, c, expo, p0, p1, p2, v0, v1, v2):
+    """:func:`contact_force` on scalars (same arithmetic, same order)."""
+    depth = plane_offset - (nx * p0 + ny * p1 + nz * p2)
+    if depth <= 0.0:
+        return 0.0
+    rate = -(nx * v0 + ny * v1 + nz * v2)
+    if model == KELVIN_VOIGT:
+        f = k * depth + c * rate
+    else:
+        f = k * depth**expo * (1.0 + c * rate)
+    return f if f > 0.0 else 0.0
+
+
+@njit(**_JIT)
+def _rollout_rrr(
+    Kc, x_d, xd_d, qdd_d, tau_d, f_ff, f_des, vt_force, w_pos, w_force, normal, plane_offset,
+    contact_model, contact_k, contact_c, contact_exp, ff_mode, torque_limit, dt, integrator,
+    max_speed, penalty, q_init, qd_init,
+    gains, record, rec_q, rec_qd, rec_x, rec_xr, rec_f_contact, rec_f_int, rec_tau,
+):  # fmt: skip
+    """:func:`_rollout` for an arm :mod:`imptune.robot.closed_form_rrr` handles.
+
+    The same step in the same order, on scalars: the state lives in
+    registers, and kinematics plus dynamics come from the closed form with
+    the robot's coefficients ``Kc`` (computed once, before the loop).
+    """
+    S = x_d.shape[0]
+    q0, q1, q2 = q_init[0], q_init[1], q_init[2]
+    qd0, qd1, qd2 = qd_init[0], qd_init[1], qd_init[2]
+    nx, ny, nz = normal[0], normal[1], normal[2]
+    kx, ky, kz = gains[0], gains[1], gains[2]
+    bx, by, bz = gains[3], gains[4], gains[5]
+    ix, iy, iz = gains[6], gains[7], gains[8]
+    lim0, lim1, lim2 = torque_limit[0], torque_limit[1], torque_limit[2]
+    kn = kx * nx * nx + ky * ny * ny + kz * nz * nz
+    int0 = 0.0
+    int1 = 0.0
+    int2 = 0.0
+    kq = np.zeros((4, 3))
+    kv = np.zeros((4, 3))
+    objective = 0.0
+    status = OK
+    steps = 0
+    ok = True
+    for s in range(S):
+        t = CF.terms(Kc, q0, q1, q2, qd0, qd1, qd2)
+        p0, p1, p2 = t[0], t[1], t[2]
+        J00, J01, J02, J10, J11, J12, J20, J21, J22 = t[3:12]
+        v0, v1, v2 = _rrr_velocity(t, qd0, qd1, qd2)
+        off = 0.0
+        if vt_force[s] > 0.0:
+            off = _virtual_offset(contact_model, contact_k, contact_exp, vt_force[s], kn)
+        e0 = (x_d[s, 0] - off * nx) - p0
+        e1 = (x_d[s, 1] - off * ny) - p1
+        e2 = (x_d[s, 2] - off * nz) - p2
+        dx0 = x_d[s, 0] - p0
+        dx1 = x_d[s, 1] - p1
+        dx2 = x_d[s, 2] - p2
+        pos_err2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
+        F0 = kx * e0 + bx * (xd_d[s, 0] - v0) + ix * int0 + f_ff[s, 0]
+        F1 = ky * e1 + by * (xd_d[s, 1] - v1) + iy * int1 + f_ff[s, 1]
+        F2 = kz * e2 + bz * (xd_d[s, 2] - v2) + iz * int2 + f_ff[s, 2]
+        if ff_mode == FF_DESIRED:
+            u0, u1, u2 = tau_d[s, 0], tau_d[s, 1], tau_d[s, 2]
+        elif ff_mode == FF_MEASURED:
+            a0, a1, a2 = qdd_d[s, 0], qdd_d[s, 1], qdd_d[s, 2]
+            M00, M01, M02, M11, M12, M22 = t[12:18]
+            u0 = (M00 * a0 + M01 * a1 + M02 * a2) + (t[18] + t[21])
+            u1 = (M01 * a0 + M11 * a1 + M12 * a2) + (t[19] + t[22])
+            u2 = (M02 * a0 + M12 * a1 + M22 * a2) + (t[20] + t[23])
+        elif ff_mode == FF_GRAVITY:
+            u0, u1, u2 = t[21], t[22], t[23]
+        else:
+            u0, u1, u2 = 0.0, 0.0, 0.0
+        tau0 = min(max(u0 + J00 * F0 + J10 * F1 + J20 * F2, -lim0), lim0)
+        tau1 = min(max(u1 + J01 * F0 + J11 * F1 + J21 * F2, -lim1), lim1)
+        tau2 = min(max(u2 + J02 * F0 + J12 * F1 + J22 * F2, -lim2), lim2)
+        fn = _contact_scalar(nx, ny, nz, plane_offset, contact_model, contact_k, contact_c,
+                             contact_exp, p0, p1, p2, v0, v1, v2)  # fmt: skip
+        ok, a0, a1, a2 = _rrr_accel(t, tau0, tau1, tau2, fn, nx, ny, nz)
+        if not ok:
+            status = SINGULAR
+            break
+        ferr = fn - f_des[s]
+        objective += w_pos[s] * pos_err2 + w_force[s] * ferr * ferr
+        if record:
+            rec_q[s, 0] = q0
+            rec_q[s, 1] = q1
+            rec_q[s, 2] = q2
+            rec_qd[s, 0] = qd0
+            rec_qd[s, 1] = qd1
+            rec_qd[s, 2] = qd2
+            rec_tau[s, 0] = tau0
+            rec_tau[s, 1] = tau1
+            rec_tau[s, 2] = tau2
+            rec_x[s, 0] = p0
+            rec_x[s, 1] = p1
+            rec_x[s, 2] = p2
+            rec_xr[s, 0] = e0 + p0
+            rec_xr[s, 1] = e1 + p1
+            rec_xr[s, 2] = e2 + p2
+            rec_f_contact[s, 0] = fn * nx
+            rec_f_contact[s, 1] = fn * ny
+            rec_f_contact[s, 2] = fn * nz
+            rec_f_int[s, 0] = F0
+            rec_f_int[s, 1] = F1
+            rec_f_int[s, 2] = F2
+        if integrator == SEMI_IMPLICIT_EULER:
+            qd0 += dt * a0
+            qd1 += dt * a1
+            qd2 += dt * a2
+            q0 += dt * qd0
+            q1 += dt * qd1
+            q2 += dt * qd2
+        else:
+            kq[0, 0], kq[0, 1], kq[0, 2] = qd0, qd1, qd2
+            kv[0, 0], kv[0, 1], kv[0, 2] = a0, a1, a2
+            for stage in range(1, 4):
+                h = 0.5 * dt if stage < 3 else dt
+                y0 = q0 + h * kq[stage - 1, 0]
+                y1 = q1 + h * kq[stage - 1, 1]
+                y2 = q2 + h * kq[stage - 1, 2]
+                z0 = qd0 + h * kv[stage - 1, 0]
+                z1 = qd1 + h * kv[stage - 1, 1]
+                z2 = qd2 + h * kv[stage - 1, 2]
+                ts = CF.terms(Kc, y0, y1, y2, z0, z1, z2)
+                w0, w1, w2 = _rrr_velocity(ts, z0, z1, z2)
+                f1 = _contact_scalar(nx, ny, nz, plane_offset, contact_model, contact_k,
+                                     contact_c, contact_exp, ts[0], ts[1], ts[2],
+                                     w0, w1, w2)  # fmt: skip
+                ok, b0, b1, b2 = _rrr_accel(ts, tau0, tau1, tau2, f1, nx, ny, nz)
+                if not ok:
+                    break
+                kq[stage, 0], kq[stage, 1], kq[stage, 2] = z0, z1, z2
+                kv[stage, 0], kv[stage, 1], kv[stage, 2] = b0, b1, b2
+            if not ok:
+                status = SINGULAR
+                break
+            q0 += dt / 6.0 * (kq[0, 0] + 2.0 * kq[1, 0] + 2.0 * kq[2, 0] + kq[3, 0])
+            q1 += dt / 6.0 * (kq[0, 1] + 2.0 * kq[1, 1] + 2.0 * kq[2, 1] + kq[3, 1])
+            q2 += dt / 6.0 * (kq[0, 2] + 2.0 * kq[1, 2] + 2.0 * kq[2, 2] + kq[3, 2])
+            qd0 += dt / 6.0 * (kv[0, 0] + 2.0 * kv[1, 0] + 2.0 * kv[2, 0] + kv[3, 0])
+            qd1 += dt / 6.0 * (kv[0, 1] + 2.0 * kv[1, 1] + 2.0 * kv[2, 1] + kv[3, 1])
+            qd2 += dt / 6.0 * (kv[0, 2] + 2.0 * kv[1, 2] + 2.0 * kv[2, 2] + kv[3, 2])
+        int0 += dt * e0
+        int1 += dt * e1
+        int2 += dt * e2
+        steps = s + 1
+        finite = (math.isfinite(q0) and math.isfinite(qd0) and math.isfinite(q1)
+                  and math.isfinite(qd1) and math.isfinite(q2) and math.isfinite(qd2))  # fmt: skip
+        if not finite:
+            status = NON_FINITE
+            break
+        if abs(qd0) > max_speed or abs(qd1) > max_speed or abs(qd2) > max_speed:
+            status = TOO_FAST
+            break
+    if status != OK or not math.isfinite(objective):
+        if status == OK:
+            status = NON_FINITE
+        objective = penalty * (2.0 - steps / S)
+    return objective, status, steps
+
+
+@njit(**_JIT)
+def _use_closed_form(closed_form, dh):
+    return closed_form and CF.applies(dh)
+
+
+@njit(**_JIT)
+def _closed_form_constants(dh, base_R, base_p, mass, com, inertia, armature, gravity, tool):
+    Kc = np.zeros(CF.N_CONSTANTS)
+    CF.constants(dh, base_R, base_p, mass, com, inertia, armature, gravity, tool, Kc)
+    return Kc
 
 
 @njit(**_JIT)
@@ -310,9 +526,25 @@ def rollout(P, gains, record, rec):
     objective : float (the divergence penalty if the run diverged)
     status : int (OK, NON_FINITE, TOO_FAST, SINGULAR)
     steps : int, steps completed
+
+    An arm :mod:`imptune.robot.closed_form_rrr` handles (the paper's) runs
+    :func:`_rollout_rrr` unless ``P.closed_form`` is False; any other arm
+    runs the generic :func:`_rollout`. Both give the same run to rounding.
     """
+    if _use_closed_form(P.closed_form, P.dh):
+        Kc = _closed_form_constants(P.dh, P.base_R, P.base_p, P.mass, P.com, P.inertia,
+                                    P.armature, P.gravity, P.tool)  # fmt: skip
+        return _rollout_rrr(
+            Kc, P.x_d, P.xd_d, P.qdd_d, P.tau_d, P.f_ff, P.f_des, P.vt_force, P.w_pos, P.w_force,
+            P.normal, P.plane_offset, P.contact_model, P.contact_k, P.contact_c, P.contact_exp,
+            P.ff_mode, P.torque_limit, P.dt, P.integrator, P.max_speed, P.penalty, P.q0, P.qd0,
+            gains, record, rec.q, rec.qd, rec.x, rec.xr, rec.f_contact, rec.f_int, rec.tau,
+        )  # fmt: skip
     return _rollout(
-        P.dh, P.base_R, P.base_p, P.mass, P.com, P.inertia, P.armature, P.gravity, P.tool, P.x_d, P.xd_d, P.qdd_d, P.tau_d, P.f_ff, P.f_des, P.vt_force, P.w_pos, P.w_force, P.normal, P.plane_offset, P.contact_model, P.contact_k, P.contact_c, P.contact_exp, P.ff_mode, P.torque_limit, P.dt, P.integrator, P.max_speed, P.penalty, P.q0, P.qd0,
+        P.dh, P.base_R, P.base_p, P.mass, P.com, P.inertia, P.armature, P.gravity, P.tool, P.x_d,
+        P.xd_d, P.qdd_d, P.tau_d, P.f_ff, P.f_des, P.vt_force, P.w_pos, P.w_force, P.normal,
+        P.plane_offset, P.contact_model, P.contact_k, P.contact_c, P.contact_exp, P.ff_mode,
+        P.torque_limit, P.dt, P.integrator, P.max_speed, P.penalty, P.q0, P.qd0,
         gains, record, rec.q, rec.qd, rec.x, rec.xr, rec.f_contact, rec.f_int, rec.tau,
     )  # fmt: skip
 

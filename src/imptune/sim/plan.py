@@ -118,6 +118,7 @@ def _prepare(scenario: Scenario) -> Prepared:
         ff_mode=_FF[c.feedforward], torque_limit=f64(limits), dt=float(sim.dt),
         integrator=_INTEGRATOR[sim.integrator], max_speed=float(sim.max_joint_speed),
         penalty=float(sim.divergence_penalty), q0=f64(q_d[0]), qd0=np.zeros(n),
+        closed_form=True,
     )  # fmt: skip
     if S < 1:
         raise ScenarioError("task: the run has no steps (durations shorter than simulation.dt)")
