@@ -133,7 +133,8 @@ def with_values(scenario: Scenario, values: dict[str, Any]) -> Scenario:
 
 
 def get_value(scenario: Scenario, dotted: str) -> Any:
-    node: Any = scenario_to_dict(scenario)
+    """The value at a dotted path (``None`` for an unset optional field)."""
+    node: Any = scenario.model_dump(mode="json")
     for key in dotted.replace("]", "").replace("[", ".").split("."):
         try:
             node = node[int(key)] if key.isdigit() else node[key]
