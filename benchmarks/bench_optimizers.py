@@ -12,7 +12,10 @@ Two measurements, printed as tables (no assertions):
    ngh=0.5). Every contender is stopped before exceeding the budget; the number of
    evaluations actually used is printed (the package can only run whole iterations
    and spends a full iteration on its initial population). Optionally the other
-   registered optimizers are run on the same budget (``--all``).
+   registered optimizers are run on the same budget (``--all``); the local methods
+   (Nelder-Mead, Hooke-Jeeves) then start from a uniform random point drawn from
+   the seed (their default start, the centre of the box, is the optimum of the
+   sphere and Rastrigin functions) and may stop before the budget.
 2. Bookkeeping overhead per iteration, objective excluded: the time of an
    iteration with a trivial objective, minus the time of the objective calls
    themselves, in ms per iteration, for both implementations.
@@ -25,7 +28,7 @@ reads ``ngh`` as a fraction of the half-range).
 
 Usage::
 
-    python benchmarks/bench_optimizers.py [--seeds 50] [--dim 3] [--iterations 100] [--all]
+    python benchmarks/bench_optimizers.py [--seeds 100] [--dim 3] [--iterations 100] [--all]
 """
 
 from __future__ import annotations
@@ -121,6 +124,8 @@ PACKAGE_DEFAULTS_AS_OURS = {"n": 15, "m": 5, "e": 1, "nep": 15, "nsp": 10, "ngh"
 def run_ours(method: str, fun: Batch, half: float, dim: int, budget: int,
              seed: int, options: dict | None = None) -> tuple[float, int]:
     """Best value and evaluations used by one of our optimizers within ``budget``."""
+    if method in ("nelder-mead", "hooke-jeeves") and options is None:
+        options = {"x0": np.random.default_rng(seed).uniform(-half, half, dim)}
     result = minimize(fun, [(-half, half)] * dim, method, seed=seed, max_evals=budget,
                       vectorized=True, options=options)
     return float(result.fun), int(result.nfev)
@@ -156,15 +161,15 @@ def quality(args: argparse.Namespace) -> None:
              lambda f, h, s, name=name: run_ours(name, f, h, args.dim, budget, s))
             for name in available_optimizers() if name != "bees"
         ]
-    print(f"| {'problem':10s} | {'optimizer':30s} | evals | {'median':>10s}  "
+    print(f"| {'problem':10s} | {'optimizer':34s} | evals | {'median':>10s}  "
           f"{'[q25, q75]':22s} |")
-    print(f"|{'-' * 12}|{'-' * 32}|-------|{'-' * 36}|")
+    print(f"|{'-' * 12}|{'-' * 36}|-------|{'-' * 36}|")
     for problem, (fun, half) in PROBLEMS.items():
         for label, run in contenders:
             results = [run(fun, half, seed) for seed in range(args.seeds)]
             values = [r[0] for r in results]
             evals = int(np.median([r[1] for r in results]))
-            print(f"| {problem:10s} | {label:30s} | {evals:5d} | {summary(values)} |")
+            print(f"| {problem:10s} | {label:34s} | {evals:5d} | {summary(values)} |")
 
 
 def overhead_ours(dim: int, iterations: int, vectorized: bool) -> float:
@@ -251,7 +256,7 @@ def overhead(args: argparse.Namespace) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=50, help="independent runs (>= 10)")
+    parser.add_argument("--seeds", type=int, default=100, help="independent runs (>= 10)")
     parser.add_argument("--dim", type=int, default=3, help="number of variables")
     parser.add_argument("--iterations", type=int, default=100,
                         help="budget = 10 + 32 * iterations evaluations")
