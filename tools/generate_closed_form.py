@@ -35,7 +35,9 @@ Run from the repository root::
     python tools/generate_closed_form.py          # (re)write the module
     python tools/generate_closed_form.py --check  # exit 1 if it is stale
 
-sympy is needed only here, never at run time.
+sympy is needed only here, never at run time. When the module changes, the
+script also touches ``src/imptune/sim/kernel.py``: Numba's cache only sees
+the source file of a compiled function, not the modules it calls.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from pathlib import Path
 import sympy as sp
 
 OUT = Path(__file__).resolve().parents[1] / "src" / "imptune" / "robot" / "closed_form_rrr.py"
+KERNEL = OUT.parents[1] / "sim" / "kernel.py"
 WIDTH = 99
 
 # -- symbols -------------------------------------------------------------------------------
@@ -632,8 +635,15 @@ def main(argv=None):
         same = OUT.exists() and OUT.read_text() == src
         print("up to date" if same else f"{OUT} is stale: run tools/generate_closed_form.py")
         return 0 if same else 1
+    changed = not OUT.exists() or OUT.read_text() != src
     OUT.write_text(src)
     print(f"wrote {OUT} ({len(src.splitlines())} lines)")
+    if changed:
+        # Numba's on-disk cache checks only the source file of a function, not
+        # what it calls: touch the kernel that inlines this module so its
+        # cached machine code is compiled again.
+        KERNEL.touch()
+        print(f"touched {KERNEL} (invalidates its Numba cache)")
     return 0
 
 
