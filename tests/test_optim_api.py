@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import gc
+import pickle
 import threading
 
 import numpy as np
@@ -218,7 +220,8 @@ def test_finished_optimizer_refuses_to_ask():
 
 
 def test_non_finite_penalty():
-    penalty = NonFinitePenalty()
+    penalty = pickle.loads(pickle.dumps(copy.deepcopy(NonFinitePenalty())))
+    assert penalty.worst is None
     assert np.array_equal(penalty(np.array([np.inf, np.inf])), [1e100, 1e100])
     out = penalty(np.array([1.0, -3.0, np.inf]))
     assert out.tolist() == [1.0, -3.0, 2.0]

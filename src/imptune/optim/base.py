@@ -298,11 +298,11 @@ class NonFinitePenalty:
         penalty = 1e100 if self.worst is None else self.worst + max(1.0, abs(self.worst))
         return np.where(finite, f, penalty)
 
-    def __getstate__(self) -> float | None:
-        return self.worst
+    def __getstate__(self) -> tuple[float | None]:
+        return (self.worst,)  # a tuple: a falsy state would skip __setstate__
 
-    def __setstate__(self, state: float | None) -> None:
-        self.worst = state
+    def __setstate__(self, state: tuple[float | None]) -> None:
+        (self.worst,) = state
 
 
 # ------------------------------------------------------------------------ interface
@@ -511,6 +511,8 @@ class Optimizer(abc.ABC):
         if inner["bounds"] != self.bounds:
             raise ValueError("load_state_dict: the snapshot was taken with different bounds")
         self.__dict__.update(copy.deepcopy(inner))
+        if self._pending is not None:  # deepcopy made the pending batch writable again
+            self._pending.setflags(write=False)
 
     # --------------------------------------------------------------------- options
     @classmethod

@@ -56,11 +56,11 @@ class _GeneratorRandn:
     def __call__(self, *shape: int) -> FloatArray:
         return self.rng.standard_normal(shape)
 
-    def __getstate__(self) -> np.random.Generator:
-        return self.rng
+    def __getstate__(self) -> tuple[np.random.Generator]:
+        return (self.rng,)
 
-    def __setstate__(self, state: np.random.Generator) -> None:
-        self.rng = state
+    def __setstate__(self, state: tuple[np.random.Generator]) -> None:
+        (self.rng,) = state
 
 
 @register_optimizer("cmaes")

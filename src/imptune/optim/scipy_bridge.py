@@ -28,6 +28,7 @@ The worker thread is a daemon; it is stopped by :meth:`close` (called by
 
 from __future__ import annotations
 
+import inspect
 import queue
 import threading
 import weakref
@@ -187,6 +188,12 @@ _DE_STRATEGIES = (
     "best2bin", "best2exp",
 )
 _DE_INITS = ("latinhypercube", "sobol", "halton", "random")
+# scipy >= 1.15 calls the generator argument ``rng``; older releases call it ``seed``.
+_DE_RNG_KEYWORD = (
+    "rng"
+    if "rng" in inspect.signature(scipy.optimize.differential_evolution).parameters
+    else "seed"
+)
 
 
 @register_optimizer("de")
@@ -283,7 +290,7 @@ class DifferentialEvolution(_ScipyBridge):
 
             return scipy.optimize.differential_evolution(
                 func, bounds, maxiter=_HUGE, polish=False, vectorized=True,
-                updating="deferred", rng=rng, **kwargs,
+                updating="deferred", **{_DE_RNG_KEYWORD: rng}, **kwargs,
             )
 
         return driver
