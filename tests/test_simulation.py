@@ -163,3 +163,14 @@ def test_bad_gains_are_rejected(paper):
         imptune.evaluate(paper, np.ones((4, 2)))
     with pytest.raises(ValueError, match="gains: must be finite"):
         imptune.evaluate(paper, [[np.nan, 1.0, 1.0]])
+
+
+def test_calibrated_scenario_reproduces_the_papers_figures():
+    """paper-calibrated matches Table 4 within 5 % and the force peaks within 15 %."""
+    sc = imptune.bundled_scenario("paper-calibrated")
+    initial = imptune.simulate(sc, PAPER_INITIAL)
+    optimum = imptune.simulate(sc, PAPER_OPTIMUM)
+    assert initial.objective == pytest.approx(6602.60, rel=0.05)
+    assert optimum.objective == pytest.approx(3374.35, rel=0.05)
+    assert optimum.metrics["force_peak_max_n"] == pytest.approx(54.01, rel=0.15)
+    assert optimum.metrics["force_peak_min_n"] == pytest.approx(31.21, rel=0.15)

@@ -28,14 +28,22 @@ PAPER = {
 
 
 def compare_force_methods(scenario: Scenario, gains) -> list[dict[str, float | str]]:
-    """The eq. 16 feed-forward against the virtual trajectory, same gains and plate."""
+    """The eq. 16 feed-forward against the virtual trajectory, same gains and plate.
+
+    The virtual trajectory is also run without integral action (i = 0), the
+    setting it is designed for.
+    """
     rows = []
-    for method in ("feedforward", "virtual-trajectory"):
+    g0 = list(gains)
+    cases = [("feedforward", g0), ("virtual-trajectory", g0),
+             ("virtual-trajectory, i = 0", [g0[0], g0[1], 0.0])]  # fmt: skip
+    for label, g in cases:
+        method = label.split(",")[0]
         sc = with_values(scenario, {"task.force_method": method})
-        r = simulate(sc, gains)
+        r = simulate(sc, g)
         m = r.metrics
         rows.append({
-            "method": method, "objective": r.objective,
+            "method": label, "objective": r.objective,
             "rms_force_error_n": m["rms_force_error_n"], "max_force_error_n": m["max_force_error_n"],
             "force_peak_max_n": m["force_peak_max_n"], "force_peak_min_n": m["force_peak_min_n"],
             "rms_position_error_mm": 1000 * m["rms_position_error_m"],
@@ -128,7 +136,7 @@ class Reproduction:
                 "",
                 "## Desired force: eq. 16 feed-forward against the virtual trajectory",
                 "",
-                f"Both at our optimum gains {np.round(t.x, 2).tolist()}:",
+                f"At the paper's optimum gains {list(PAPER['optimum_gains'])}:",
                 "",
                 force_methods_markdown(self.force_methods),
                 *(f"\nNote: {n}" for n in self.initial.notes),
@@ -160,7 +168,7 @@ def reproduce(
     paper_opt.save(out / "paper_optimum")
     initial.save(out / "paper_initial", figures=False)
     rep = Reproduction(scenario, initial, paper_opt, tuned,
-                       compare_force_methods(scenario, tuned.x))  # fmt: skip
+                       compare_force_methods(scenario, PAPER["optimum_gains"]))  # fmt: skip
     (out / "report.md").write_text(rep.markdown() + "\n")
     summary = {
         "paper": PAPER,
