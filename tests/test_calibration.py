@@ -51,8 +51,12 @@ value = {rb.metrics["force_peak_max_n"]!r}
     scen = tmp_path / "quick.toml"
     save_scenario(quick, scen)
     out = tmp_path / "cal"
-    assert main(["calibrate", "-s", str(scen), "-t", str(target_file), "-o", str(out),
-                 "--no-progress"]) == 0  # fmt: skip
+    assert (
+        main(
+            ["calibrate", "-s", str(scen), "-t", str(target_file), "-o", str(out), "--no-progress"]
+        )
+        == 0
+    )
     fitted = load_scenario(out / "calibrated.toml")
     assert fitted.plate.stiffness == pytest.approx(3.0e4, rel=0.05)
     table = json.loads((out / "calibration.json").read_text())[0]["table"]
@@ -61,27 +65,36 @@ value = {rb.metrics["force_peak_max_n"]!r}
 
 
 def test_variants_are_ranked(quick):
-    spec = CalibrationSpec.model_validate({
-        "optimizer": "random", "evals": 4,
-        "parameters": [{"path": "plate.damping", "min": 100, "max": 1000}],
-        "targets": [{"gains": GAINS_B, "value": imptune.simulate(quick, GAINS_B).objective}],
-        "variants": {"objective.position_unit": ["mm", "m"]},
-    })  # fmt: skip
+    spec = CalibrationSpec.model_validate(
+        {
+            "optimizer": "random",
+            "evals": 4,
+            "parameters": [{"path": "plate.damping", "min": 100, "max": 1000}],
+            "targets": [{"gains": GAINS_B, "value": imptune.simulate(quick, GAINS_B).objective}],
+            "variants": {"objective.position_unit": ["mm", "m"]},
+        }
+    )
     res = calibrate(quick, spec, progress=False)["results"]
-    assert [r["variant"]["objective.position_unit"] for r in res][0] == "m"
+    assert res[0]["variant"]["objective.position_unit"] == "m"
     assert res[0]["loss"] <= res[1]["loss"]
 
 
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ('evals = 3\n[[targets]]\ngains=[1,2,3]\nvalue=1\n', "parameters"),
-        ('[[parameters]]\npath="plate.stiffness"\nmin=5\nmax=1\n[[targets]]\ngains=[1,2,3]\n'
-         'value=1\n', "min (5.0) must be < max (1.0)"),
-        ('optimizer="nope"\n[[parameters]]\npath="plate.stiffness"\nmin=1\nmax=5\n[[targets]]\n'
-         'gains=[1,2,3]\nvalue=1\n', "unknown 'nope'"),
+        ("evals = 3\n[[targets]]\ngains=[1,2,3]\nvalue=1\n", "parameters"),
+        (
+            '[[parameters]]\npath="plate.stiffness"\nmin=5\nmax=1\n[[targets]]\ngains=[1,2,3]\n'
+            "value=1\n",
+            "min (5.0) must be < max (1.0)",
+        ),
+        (
+            'optimizer="nope"\n[[parameters]]\npath="plate.stiffness"\nmin=1\nmax=5\n[[targets]]\n'
+            "gains=[1,2,3]\nvalue=1\n",
+            "unknown 'nope'",
+        ),
     ],
-)  # fmt: skip
+)
 def test_bad_target_files(tmp_path, text, message):
     path = tmp_path / "t.toml"
     path.write_text(text)
@@ -90,11 +103,13 @@ def test_bad_target_files(tmp_path, text, message):
 
 
 def test_unknown_parameter_path_is_named(quick):
-    spec = CalibrationSpec.model_validate({
-        "parameters": [{"path": "plate.stiffnes", "min": 1, "max": 5}],
-        "targets": [{"gains": GAINS_B, "value": 1.0}],
-    })  # fmt: skip
-    with pytest.raises(ScenarioError, match="plate.stiffnes"):
+    spec = CalibrationSpec.model_validate(
+        {
+            "parameters": [{"path": "plate.stiffnes", "min": 1, "max": 5}],
+            "targets": [{"gains": GAINS_B, "value": 1.0}],
+        }
+    )
+    with pytest.raises(ScenarioError, match=r"plate\.stiffnes"):
         calibrate(quick, spec, progress=False)
 
 

@@ -22,8 +22,12 @@ def with_armature(robot: RobotModel) -> RobotModel:
 ROBOTS = {name: make() for name, make in PRESETS.items()}
 ROBOTS["paper+armature"] = with_armature(paper_robot())
 ROBOTS["paper+tilted-base"] = paper_robot().with_changes(
-    base=np.block([[pin.utils.rotate("y", 0.3), np.array([[0.1], [-0.2], [0.05]])],
-                   [np.zeros((1, 3)), np.ones((1, 1))]]),
+    base=np.block(
+        [
+            [pin.utils.rotate("y", 0.3), np.array([[0.1], [-0.2], [0.05]])],
+            [np.zeros((1, 3)), np.ones((1, 1))],
+        ]
+    ),
     tool=np.array([0.05, 0.0, 0.0]),
 )
 
@@ -70,9 +74,10 @@ def test_dynamics_match_pinocchio(robot_pin):
         tau = pin.rnea(model, data, q, qd, qdd)
         if np.linalg.cond(M) < 1e8:
             np.testing.assert_allclose(
-                robot.forward_dynamics(q, qd, tau), pin.aba(model, data, q, qd, tau),
+                robot.forward_dynamics(q, qd, tau),
+                pin.aba(model, data, q, qd, tau),
                 atol=TOL * max(1.0, np.linalg.cond(M) * 1e-6),
-            )  # fmt: skip
+            )
 
 
 @pytest.mark.parametrize("name", sorted(ROBOTS))
@@ -81,9 +86,10 @@ def test_trace_formulation_matches_rnea(name):
     robot = ROBOTS[name]
     for q, qd, qdd in random_states(robot, n=4, seed=1):
         np.testing.assert_allclose(
-            le.inverse_dynamics_le(robot, q, qd, qdd), robot.inverse_dynamics(q, qd, qdd),
+            le.inverse_dynamics_le(robot, q, qd, qdd),
+            robot.inverse_dynamics(q, qd, qdd),
             atol=TOL,
-        )  # fmt: skip
+        )
         M, _, g = le.lagrange_euler_terms(robot, q, qd)
         np.testing.assert_allclose(M, robot.mass_matrix(q), atol=TOL)
         np.testing.assert_allclose(g, robot.gravity(q), atol=TOL)

@@ -37,13 +37,20 @@ def hold_scenario(paper, **changes):
     [
         {},
         {"simulation.integrator": "rk4"},
-        {"controller.feedforward": "measured", "plate.model": "hunt-crossley",
-         "plate.stiffness": 3e6, "plate.damping": 2.0},
-        {"controller.feedforward": "gravity", "task.force_method": "virtual-trajectory",
-         "controller.torque_limits": [40.0, 80.0, 30.0]},
+        {
+            "controller.feedforward": "measured",
+            "plate.model": "hunt-crossley",
+            "plate.stiffness": 3e6,
+            "plate.damping": 2.0,
+        },
+        {
+            "controller.feedforward": "gravity",
+            "task.force_method": "virtual-trajectory",
+            "controller.torque_limits": [40.0, 80.0, 30.0],
+        },
     ],
     ids=["euler-desired-kv", "rk4", "measured-hc", "gravity-vt-limits"],
-)  # fmt: skip
+)
 def test_kernel_matches_numpy_reference(paper, changes):
     """The compiled step and the readable Lagrange-Euler step give the same run."""
     short = with_values(paper, {f"task.segments[{k}].duration": 0.05 for k in range(7)})
@@ -62,7 +69,9 @@ def test_kernel_matches_numpy_reference(paper, changes):
 
 def test_evaluate_equals_simulate(paper):
     rng = np.random.default_rng(0)
-    gains = np.vstack([PAPER_INITIAL, PAPER_OPTIMUM, rng.uniform([0, 0, 0], [250, 50, 20], (4, 3))])
+    gains = np.vstack(
+        [PAPER_INITIAL, PAPER_OPTIMUM, rng.uniform([0, 0, 0], [250, 50, 20], (4, 3))]
+    )
     batch = imptune.evaluate(paper, gains)
     single = [imptune.simulate(paper, g).objective for g in gains]
     np.testing.assert_array_equal(batch, single)
@@ -115,8 +124,9 @@ def test_divergence_is_reported_not_raised(paper):
     assert r.diverged and "t =" in r.status
     assert r.steps < r.planned_steps
     assert np.isfinite(r.objective) and r.objective >= sc.simulation.divergence_penalty
-    obj, status = imptune.evaluate(sc, [[250.0, 50.0, 20.0], [250.0, 50.0, 20.0]],
-                                   return_status=True)  # fmt: skip
+    obj, status = imptune.evaluate(
+        sc, [[250.0, 50.0, 20.0], [250.0, 50.0, 20.0]], return_status=True
+    )
     assert np.all(status != Kn.OK) and np.all(obj == r.objective)
 
 
@@ -125,9 +135,10 @@ def test_editing_a_link_length_simulates_that_robot(paper):
     assert prepare(longer).robot.dh[2, 0] == 1.1
     # point 5 is now reachable: no projection note
     assert not imptune.simulate(longer, PAPER_OPTIMUM).notes
-    assert imptune.simulate(longer, PAPER_OPTIMUM).objective != imptune.simulate(
-        paper, PAPER_OPTIMUM
-    ).objective
+    assert (
+        imptune.simulate(longer, PAPER_OPTIMUM).objective
+        != imptune.simulate(paper, PAPER_OPTIMUM).objective
+    )
 
 
 def test_unreachable_point_is_an_error_by_default(paper):
@@ -139,16 +150,30 @@ def test_unreachable_point_is_an_error_by_default(paper):
 def test_other_presets_simulate(paper):
     """Nothing is tied to 3 DOF: a planar 2R arm and a 6-DOF PUMA press on plates."""
     d = scenario_to_dict(paper)
-    planar = dict(d, robot={"preset": "planar-2r"},
-                  task=dict(d["task"], waypoints=[[1.2, 0, 0.25], [0.8, 0, 0.25], [0.8, 0, 0.8]],
-                            segments=d["task"]["segments"][:2], unreachable="error"))  # fmt: skip
+    planar = dict(
+        d,
+        robot={"preset": "planar-2r"},
+        task=dict(
+            d["task"],
+            waypoints=[[1.2, 0, 0.25], [0.8, 0, 0.25], [0.8, 0, 0.8]],
+            segments=d["task"]["segments"][:2],
+            unreachable="error",
+        ),
+    )
     r2 = imptune.simulate(imptune.scenario.scenario_from_dict(planar), [500.0, 60.0, 5.0])
     assert not r2.diverged and r2.q.shape[1] == 2
     assert 30 < np.median(r2.normal_force[r2.force_desired > 0]) < 70
-    puma = dict(d, robot={"preset": "puma560"}, plate=dict(d["plate"], point=[0, 0, -0.2]),
-                task=dict(d["task"], waypoints=[[0.5, 0.1, -0.2], [0.4, -0.2, -0.2],
-                                                [0.4, -0.2, 0.1]],
-                          segments=d["task"]["segments"][:2], unreachable="error"))  # fmt: skip
+    puma = dict(
+        d,
+        robot={"preset": "puma560"},
+        plate=dict(d["plate"], point=[0, 0, -0.2]),
+        task=dict(
+            d["task"],
+            waypoints=[[0.5, 0.1, -0.2], [0.4, -0.2, -0.2], [0.4, -0.2, 0.1]],
+            segments=d["task"]["segments"][:2],
+            unreachable="error",
+        ),
+    )
     r6 = imptune.simulate(imptune.scenario.scenario_from_dict(puma), [800.0, 80.0, 5.0])
     assert not r6.diverged and r6.q.shape[1] == 6
     pressing = r6.force_desired > 0

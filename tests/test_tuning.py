@@ -37,8 +37,23 @@ def test_resume_after_kill_equals_uninterrupted(quick, tmp_path):
     scen = tmp_path / "quick.toml"
     save_scenario(quick, scen)
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "imptune", "optimize", "-s", str(scen), "--iterations", "12",
-           "--seed", "3", "--out", str(out), "--no-progress", "--workers", "1"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "imptune",
+        "optimize",
+        "-s",
+        str(scen),
+        "--iterations",
+        "12",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--workers",
+        "1",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ckpt = out / "checkpoint.pkl"
     deadline = time.time() + 120
@@ -51,8 +66,14 @@ def test_resume_after_kill_equals_uninterrupted(quick, tmp_path):
     done = len(Checkpoint.load(ckpt).batch_sizes)
     assert 3 <= done < 12, "the run should have been killed mid-way"
     assert not (out / "results.json").exists()
-    resumed = tune(quick, settings(quick, iterations=12), out_dir=out, resume=True,
-                   progress=False, figures=False)  # fmt: skip
+    resumed = tune(
+        quick,
+        settings(quick, iterations=12),
+        out_dir=out,
+        resume=True,
+        progress=False,
+        figures=False,
+    )
     np.testing.assert_array_equal(resumed.x, full.x)
     assert resumed.fun == full.fun
     np.testing.assert_array_equal(resumed.optimize.history.f, full.optimize.history.f)
@@ -65,15 +86,26 @@ def test_resume_checks_the_scenario(quick, tmp_path):
     with pytest.raises(ValueError, match="another scenario"):
         tune(other, settings(other, iterations=4), out_dir=tmp_path, resume=True, progress=False)
     with pytest.raises(ValueError, match="seed differs"):
-        tune(quick, settings(quick, iterations=4, seed=9), out_dir=tmp_path, resume=True,
-             progress=False)  # fmt: skip
+        tune(
+            quick,
+            settings(quick, iterations=4, seed=9),
+            out_dir=tmp_path,
+            resume=True,
+            progress=False,
+        )
 
 
 def test_dask_gives_the_local_result(quick):
     """A local Dask cluster started here gives bit-identical results for the same seed."""
     local = tune(quick, settings(quick, iterations=3), progress=False, figures=False)
-    dask = tune(quick, settings(quick, iterations=3), dask="local", workers=2, progress=False,
-                figures=False)  # fmt: skip
+    dask = tune(
+        quick,
+        settings(quick, iterations=3),
+        dask="local",
+        workers=2,
+        progress=False,
+        figures=False,
+    )
     assert dask.evaluator.startswith("dask")
     np.testing.assert_array_equal(dask.optimize.history.f, local.optimize.history.f)
     np.testing.assert_array_equal(dask.x, local.x)
@@ -83,8 +115,12 @@ def test_optimize_cli_writes_results(quick, tmp_path, capsys):
     scen = tmp_path / "quick.toml"
     save_scenario(quick, scen)
     out = tmp_path / "opt"
-    assert main(["optimize", "-s", str(scen), "--iterations", "3", "--out", str(out),
-                 "--no-progress"]) == 0  # fmt: skip
+    assert (
+        main(
+            ["optimize", "-s", str(scen), "--iterations", "3", "--out", str(out), "--no-progress"]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "best gains" in printed
     res = json.loads((out / "results.json").read_text())
@@ -100,14 +136,46 @@ def test_optimize_cli_writes_results(quick, tmp_path, capsys):
 def test_reproduce_and_compare_cli(quick, tmp_path, capsys):
     scen = tmp_path / "quick.toml"
     save_scenario(quick, scen)
-    assert main(["reproduce", "-s", str(scen), "--iterations", "2", "--out",
-                 str(tmp_path / "rep"), "--no-progress"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "reproduce",
+                "-s",
+                str(scen),
+                "--iterations",
+                "2",
+                "--out",
+                str(tmp_path / "rep"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "6602.60" in out and "3374.35" in out and "54.01" in out
     report = (tmp_path / "rep" / "report.md").read_text()
-    assert "convergence.png" in report and (tmp_path / "rep" / "paper_optimum" / "force.png").exists()
-    assert main(["compare", "-s", str(scen), "--optimizers", "bees,random", "--seeds", "2",
-                 "--evals", "20", "--out", str(tmp_path / "cmp"), "--no-progress"]) == 0  # fmt: skip
+    assert (
+        "convergence.png" in report and (tmp_path / "rep" / "paper_optimum" / "force.png").exists()
+    )
+    assert (
+        main(
+            [
+                "compare",
+                "-s",
+                str(scen),
+                "--optimizers",
+                "bees,random",
+                "--seeds",
+                "2",
+                "--evals",
+                "20",
+                "--out",
+                str(tmp_path / "cmp"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
     assert set(data["best"]) == {"bees", "random"} and len(data["best"]["bees"]) == 2
 
@@ -136,7 +204,11 @@ def test_resume_of_an_empty_folder_is_an_error(tmp_path, capsys):
 
 
 def test_module_entry_point_runs():
-    r = subprocess.run([sys.executable, "-m", "imptune", "--version"], capture_output=True,
-                       text=True, env={**os.environ})  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "imptune", "--version"],
+        capture_output=True,
+        text=True,
+        env={**os.environ},
+    )
     assert r.returncode == 0 and "imptune" in r.stdout
     assert Path(imptune.__file__).exists()

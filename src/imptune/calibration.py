@@ -110,9 +110,8 @@ class CalibrationSpec(_Spec):
     @model_validator(mode="after")
     def _known_optimizer(self) -> CalibrationSpec:
         if self.optimizer not in available_optimizers():
-            raise ValueError(
-                f"optimizer: unknown {self.optimizer!r}; known: {', '.join(available_optimizers())}"
-            )
+            known = ", ".join(available_optimizers())
+            raise ValueError(f"optimizer: unknown {self.optimizer!r}; known: {known}")
         return self
 
 
@@ -162,8 +161,10 @@ class Calibrator:
 
     def parameter_values(self, u: np.ndarray) -> dict[str, float]:
         """Fitted value of each parameter as written in the spec (wildcards unexpanded)."""
-        return {p.path: 10.0**x if p.scale == "log" else float(x)
-                for p, x in zip(self.spec.parameters, u, strict=True)}  # fmt: skip
+        return {
+            p.path: 10.0**x if p.scale == "log" else float(x)
+            for p, x in zip(self.spec.parameters, u, strict=True)
+        }
 
     def values(self, u: np.ndarray) -> dict[str, float]:
         """Scenario paths to set (wildcards expanded)."""
@@ -175,8 +176,10 @@ class Calibrator:
 
     def achieved(self, scenario: Scenario) -> dict[tuple[float, ...], dict[str, float]]:
         runs = list(self._pool.map(lambda g: simulate(scenario, list(g)), self.gains))
-        return {g: {"objective": r.objective, **r.metrics, "diverged": float(r.diverged)}
-                for g, r in zip(self.gains, runs, strict=True)}  # fmt: skip
+        return {
+            g: {"objective": r.objective, **r.metrics, "diverged": float(r.diverged)}
+            for g, r in zip(self.gains, runs, strict=True)
+        }
 
     def loss(self, u: np.ndarray) -> float:
         try:
@@ -203,8 +206,15 @@ def _table(spec: CalibrationSpec, got) -> list[dict[str, Any]]:
     for kind, items in (("target", spec.targets), ("check", spec.checks)):
         for t in items:
             a = got[tuple(t.gains)].get(t.quantity, float("nan"))
-            rows.append({"kind": kind, "what": t.label(), "target": t.value, "achieved": a,
-                         "error_percent": 100.0 * (a - t.value) / t.value})  # fmt: skip
+            rows.append(
+                {
+                    "kind": kind,
+                    "what": t.label(),
+                    "target": t.value,
+                    "achieved": a,
+                    "error_percent": 100.0 * (a - t.value) / t.value,
+                }
+            )
     return rows
 
 
@@ -238,19 +248,28 @@ def calibrate(
                 bar.set_postfix(loss=f"{state.fun:.3g}", refresh=False)
 
         try:
-            res = minimize(cal.loss, cal.bounds(), spec.optimizer, seed=spec.seed,
-                           max_evals=spec.evals, options=spec.options, callback=cb)  # fmt: skip
+            res = minimize(
+                cal.loss,
+                cal.bounds(),
+                spec.optimizer,
+                seed=spec.seed,
+                max_evals=spec.evals,
+                options=spec.options,
+                callback=cb,
+            )
             fitted = cal.scenario_at(res.x)
             got = cal.achieved(fitted)
         finally:
             cal.close()
-        results.append({
-            "variant": variant,
-            "loss": float(res.fun),
-            "fitted": cal.parameter_values(res.x),
-            "table": _table(spec, got),
-            "scenario": fitted,
-        })  # fmt: skip
+        results.append(
+            {
+                "variant": variant,
+                "loss": float(res.fun),
+                "fitted": cal.parameter_values(res.x),
+                "table": _table(spec, got),
+                "scenario": fitted,
+            }
+        )
     if bar is not None:
         bar.close()
     results.sort(key=lambda r: r["loss"])
@@ -258,8 +277,10 @@ def calibrate(
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         best = results[0]["scenario"]
-        save_scenario(best.model_copy(update={"name": f"{scenario.name}-calibrated"}),
-                      out / "calibrated.toml")  # fmt: skip
+        save_scenario(
+            best.model_copy(update={"name": f"{scenario.name}-calibrated"}),
+            out / "calibrated.toml",
+        )
         plain = [{k: v for k, v in r.items() if k != "scenario"} for r in results]
         (out / "calibration.json").write_text(json.dumps(plain, indent=1, default=float))
         (out / "calibration.md").write_text(calibration_markdown(results) + "\n")
@@ -275,7 +296,9 @@ def calibration_markdown(results: list[dict[str, Any]]) -> str:
         lines += [f"Fitted: {fitted}", ""]
         lines += ["| | what | target | achieved | error |", "|---|---|---|---|---|"]
         for row in r["table"]:
-            lines.append(f"| {row['kind']} | {row['what']} | {row['target']:.2f} | "
-                         f"{row['achieved']:.2f} | {row['error_percent']:+.1f} % |")  # fmt: skip
+            lines.append(
+                f"| {row['kind']} | {row['what']} | {row['target']:.2f} | "
+                f"{row['achieved']:.2f} | {row['error_percent']:+.1f} % |"
+            )
         lines.append("")
     return "\n".join(lines)

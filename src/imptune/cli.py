@@ -34,9 +34,11 @@ def register(
 
 def scenario_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--scenario", "-s", default="paper",
+        "--scenario",
+        "-s",
+        default="paper",
         help="scenario TOML file, or the name of a bundled one (default: paper)",
-    )  # fmt: skip
+    )
 
 
 def read_scenario(spec: str) -> Scenario:
@@ -50,7 +52,9 @@ def parse_gains(text: str) -> np.ndarray:
     try:
         vals = np.array([float(v) for v in text.replace(" ", "").split(",") if v != ""])
     except ValueError:
-        raise ValueError(f"--gains: expected numbers like 238.84,49.62,10.66, got {text!r}") from None
+        raise ValueError(
+            f"--gains: expected numbers like 238.84,49.62,10.66, got {text!r}"
+        ) from None
     if vals.size not in (3, 9):
         raise ValueError(f"--gains: expected 3 values (k,b,i) or 9 per-axis, got {vals.size}")
     return vals

@@ -15,16 +15,23 @@ def _options(text: str | None) -> dict | None:
     try:
         value = json.loads(text)
     except json.JSONDecodeError as err:
-        raise ValueError(f"--options: expected a JSON object like '{{\"n\": 20}}': {err}") from None
+        raise ValueError(
+            f"--options: expected a JSON object like '{{\"n\": 20}}': {err}"
+        ) from None
     if not isinstance(value, dict):
         raise ValueError("--options: expected a JSON object")
     return value
 
 
 def _scale_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--dask", metavar="ADDRESS",
-                   help="evaluate on a Dask cluster (scheduler address, or 'local')")  # fmt: skip
-    p.add_argument("--workers", type=int, help="local threads / local Dask workers (default: all cores)")
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="evaluate on a Dask cluster (scheduler address, or 'local')",
+    )
+    p.add_argument(
+        "--workers", type=int, help="local threads / local Dask workers (default: all cores)"
+    )
 
 
 # -- optimize ------------------------------------------------------------------------
@@ -50,13 +57,22 @@ def run_optimize(args: argparse.Namespace) -> int:
         scenario, args.optimizer, args.seed, args.iterations, args.evals, _options(args.options)
     )
     out = args.resume or args.out
-    r = tune(scenario, settings, out_dir=out, resume=bool(args.resume), dask=args.dask,
-             workers=args.workers, progress=not args.no_progress)  # fmt: skip
+    r = tune(
+        scenario,
+        settings,
+        out_dir=out,
+        resume=bool(args.resume),
+        dask=args.dask,
+        workers=args.workers,
+        progress=not args.no_progress,
+    )
     g = ", ".join(f"{v:.4g}" for v in r.x)
     print(f"optimizer  {settings.optimizer} (seed {settings.seed}), {r.evaluator}")
     print(f"best gains {g}")
-    print(f"objective  {r.fun:.6g}  ({r.optimize.nfev} evaluations, {r.optimize.nit} iterations, "
-          f"{r.elapsed_s:.1f} s)")  # fmt: skip
+    print(
+        f"objective  {r.fun:.6g}  ({r.optimize.nfev} evaluations, {r.optimize.nit} iterations, "
+        f"{r.elapsed_s:.1f} s)"
+    )
     print(f"message    {r.optimize.message}")
     m = r.best_run.metrics
     print(f"force peaks {m['force_peak_max_n']:.2f} N / {m['force_peak_min_n']:.2f} N")
@@ -73,8 +89,9 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, help="Bees Algorithm iterations (default: 1000)")
     p.add_argument("--seed", type=int, help="random seed (default: tuning.seed)")
     p.add_argument("--out", "-o", default="out/reproduce", help="output folder")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the Bees Algorithm run saved in --out")  # fmt: skip
+    p.add_argument(
+        "--resume", action="store_true", help="continue the Bees Algorithm run saved in --out"
+    )
     p.add_argument("--no-progress", action="store_true")
     _scale_args(p)
 
@@ -83,23 +100,37 @@ def run_reproduce(args: argparse.Namespace) -> int:
     from imptune.reproduce import reproduce
 
     scenario = read_scenario(args.scenario)
-    report = reproduce(scenario, out_dir=args.out, iterations=args.iterations, seed=args.seed,
-                       dask=args.dask, workers=args.workers, resume=args.resume,
-                       progress=not args.no_progress)  # fmt: skip
+    report = reproduce(
+        scenario,
+        out_dir=args.out,
+        iterations=args.iterations,
+        seed=args.seed,
+        dask=args.dask,
+        workers=args.workers,
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
     print(report.table())
     print(f"\nwrote {Path(args.out) / 'report.md'} with figures")
     return 0
 
 
-register("reproduce", "the paper end to end: score its gains, run the Bees Algorithm, compare",
-         _reproduce_args, run_reproduce)  # fmt: skip
+register(
+    "reproduce",
+    "the paper end to end: score its gains, run the Bees Algorithm, compare",
+    _reproduce_args,
+    run_reproduce,
+)
 
 
 # -- compare ---------------------------------------------------------------------------
 def _compare_args(p: argparse.ArgumentParser) -> None:
     scenario_arg(p)
-    p.add_argument("--optimizers", default="bees,pso,de,cmaes,nelder-mead,random",
-                   help="comma-separated optimizer names")  # fmt: skip
+    p.add_argument(
+        "--optimizers",
+        default="bees,pso,de,cmaes,nelder-mead,random",
+        help="comma-separated optimizer names",
+    )
     p.add_argument("--seeds", type=int, default=10, help="runs per optimizer (seeds 0..N-1)")
     p.add_argument("--evals", type=int, default=640, help="evaluation budget per run")
     p.add_argument("--out", "-o", default="out/compare", help="output folder")
@@ -112,16 +143,27 @@ def run_compare(args: argparse.Namespace) -> int:
 
     scenario = read_scenario(args.scenario)
     names = [n.strip() for n in args.optimizers.split(",") if n.strip()]
-    table = compare(scenario, names, seeds=args.seeds, evals=args.evals, out_dir=args.out,
-                    dask=args.dask, workers=args.workers,
-                    progress=not args.no_progress)  # fmt: skip
+    table = compare(
+        scenario,
+        names,
+        seeds=args.seeds,
+        evals=args.evals,
+        out_dir=args.out,
+        dask=args.dask,
+        workers=args.workers,
+        progress=not args.no_progress,
+    )
     print(table.markdown())
     print(f"\nwrote {args.out}/compare.json, compare.md and convergence.png")
     return 0
 
 
-register("compare", "every optimizer at the same evaluation budget on the scenario",
-         _compare_args, run_compare)  # fmt: skip
+register(
+    "compare",
+    "every optimizer at the same evaluation budget on the scenario",
+    _compare_args,
+    run_compare,
+)
 
 
 # -- calibrate -------------------------------------------------------------------------
@@ -143,20 +185,28 @@ def run_calibrate(args: argparse.Namespace) -> int:
     print("fitted: " + ", ".join(f"{k} = {v:.6g}" for k, v in best["fitted"].items()))
     print(f"{'':8s} {'what':48s} {'target':>10s} {'achieved':>10s} {'error':>8s}")
     for row in best["table"]:
-        print(f"{row['kind']:8s} {row['what'][:48]:48s} {row['target']:10.2f} "
-              f"{row['achieved']:10.2f} {row['error_percent']:+7.1f}%")  # fmt: skip
+        print(
+            f"{row['kind']:8s} {row['what'][:48]:48s} {row['target']:10.2f} "
+            f"{row['achieved']:10.2f} {row['error_percent']:+7.1f}%"
+        )
     print(f"wrote {args.out}/calibrated.toml, calibration.md, calibration.json")
     return 0
 
 
-register("calibrate", "fit scenario parameters so simulated figures match targets",
-         _calibrate_args, run_calibrate)  # fmt: skip
+register(
+    "calibrate",
+    "fit scenario parameters so simulated figures match targets",
+    _calibrate_args,
+    run_calibrate,
+)
 
 
 # -- sensitivity -----------------------------------------------------------------------
 def _sensitivity_args(p: argparse.ArgumentParser) -> None:
     scenario_arg(p)
-    p.add_argument("--gains", "-g", default="79.17,32.41,6.65", help="k,b,i (default: paper optimum)")
+    p.add_argument(
+        "--gains", "-g", default="79.17,32.41,6.65", help="k,b,i (default: paper optimum)"
+    )
     p.add_argument("--grid", type=int, default=41, help="points per axis of the (k, b) map")
     p.add_argument("--out", "-o", default="out/sensitivity", help="output folder")
 
@@ -178,5 +228,9 @@ def run_sensitivity(args: argparse.Namespace) -> int:
     return 0
 
 
-register("sensitivity", "one-at-a-time sweeps of the unknowns and gains, and a (k, b) map",
-         _sensitivity_args, run_sensitivity)  # fmt: skip
+register(
+    "sensitivity",
+    "one-at-a-time sweeps of the unknowns and gains, and a (k, b) map",
+    _sensitivity_args,
+    run_sensitivity,
+)

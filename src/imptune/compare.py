@@ -25,22 +25,43 @@ class CompareTable:
     curves: dict[str, np.ndarray] = field(default_factory=dict)
 
     def rows(self) -> list[tuple[str, ...]]:
-        out = [("optimizer", "median best", "IQR", "min", "max", "median time [s]",
-                "gains of the best run")]  # fmt: skip
+        out = [
+            (
+                "optimizer",
+                "median best",
+                "IQR",
+                "min",
+                "max",
+                "median time [s]",
+                "gains of the best run",
+            )
+        ]
         order = sorted(self.best, key=lambda k: np.median(self.best[k]))
         for name in order:
             b = np.array(self.best[name])
             q1, q3 = np.percentile(b, [25, 75])
             g = self.gains[name][int(np.argmin(b))]
-            out.append((name, f"{np.median(b):.2f}", f"{q1:.2f} - {q3:.2f}", f"{b.min():.2f}",
-                        f"{b.max():.2f}", f"{np.median(self.seconds[name]):.2f}",
-                        ", ".join(f"{v:.2f}" for v in g)))  # fmt: skip
+            out.append(
+                (
+                    name,
+                    f"{np.median(b):.2f}",
+                    f"{q1:.2f} - {q3:.2f}",
+                    f"{b.min():.2f}",
+                    f"{b.max():.2f}",
+                    f"{np.median(self.seconds[name]):.2f}",
+                    ", ".join(f"{v:.2f}" for v in g),
+                )
+            )
         return out
 
     def markdown(self) -> str:
         rows = self.rows()
-        md = [f"Best objective after {self.evals} evaluations, {self.seeds} seeds each.", "",
-              "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]  # fmt: skip
+        md = [
+            f"Best objective after {self.evals} evaluations, {self.seeds} seeds each.",
+            "",
+            "| " + " | ".join(rows[0]) + " |",
+            "|" + "---|" * len(rows[0]),
+        ]
         md += ["| " + " | ".join(r) + " |" for r in rows[1:]]
         return "\n".join(md)
 
@@ -79,8 +100,15 @@ def compare(
             curves = []
             for seed in range(seeds):
                 t0 = time.perf_counter()
-                r = minimize(None, bounds, name, seed=seed, max_evals=evals, options=options,
-                             evaluator=evaluator)  # fmt: skip
+                r = minimize(
+                    None,
+                    bounds,
+                    name,
+                    seed=seed,
+                    max_evals=evals,
+                    options=options,
+                    evaluator=evaluator,
+                )
                 table.seconds[name].append(time.perf_counter() - t0)
                 table.best[name].append(float(r.fun))
                 table.gains[name].append(np.asarray(r.x).tolist())
@@ -98,8 +126,14 @@ def compare(
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        payload = {"evals": evals, "seeds": seeds, "scenario": scenario.name,
-                   "best": table.best, "gains": table.gains, "seconds": table.seconds}  # fmt: skip
+        payload = {
+            "evals": evals,
+            "seeds": seeds,
+            "scenario": scenario.name,
+            "best": table.best,
+            "gains": table.gains,
+            "seconds": table.seconds,
+        }
         (out / "compare.json").write_text(json.dumps(payload, indent=1))
         (out / "compare.md").write_text(table.markdown() + "\n")
         plot_convergence_bands(table.curves, out / "convergence.png", "evaluations")

@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 if TYPE_CHECKING:
     from imptune.sim.result import SimulationResult
@@ -44,10 +44,17 @@ def plot_force(r: SimulationResult):
         ax.plot(r.t, r.force_desired, "k--", lw=0.8, label="desired")
         m = r.metrics
         if np.isfinite(m.get("force_peak_max_n", np.nan)):
-            for key, tkey in (("force_peak_max_n", "time_of_force_peak_max_s"),
-                              ("force_peak_min_n", "time_of_force_peak_min_s")):  # fmt: skip
-                ax.annotate(f"{m[key]:.2f} N", (m[tkey], m[key]), textcoords="offset points",
-                            xytext=(6, 4), fontsize=8)  # fmt: skip
+            for key, tkey in (
+                ("force_peak_max_n", "time_of_force_peak_max_s"),
+                ("force_peak_min_n", "time_of_force_peak_min_s"),
+            ):
+                ax.annotate(
+                    f"{m[key]:.2f} N",
+                    (m[tkey], m[key]),
+                    textcoords="offset points",
+                    xytext=(6, 4),
+                    fontsize=8,
+                )
                 ax.plot(m[tkey], m[key], "o", ms=3, color="C3")
         ax.set_xlabel("time [s]")
         ax.set_ylabel("force [N]")

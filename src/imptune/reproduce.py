@@ -35,22 +35,31 @@ def compare_force_methods(scenario: Scenario, gains) -> list[dict[str, float | s
     """
     rows = []
     g0 = list(gains)
-    cases = [("feedforward", g0), ("virtual-trajectory", g0),
-             ("virtual-trajectory, i = 0", [g0[0], g0[1], 0.0])]  # fmt: skip
+    cases = [
+        ("feedforward", g0),
+        ("virtual-trajectory", g0),
+        ("virtual-trajectory, i = 0", [g0[0], g0[1], 0.0]),
+    ]
     for label, g in cases:
         method = label.split(",")[0]
         sc = with_values(scenario, {"task.force_method": method})
         r = simulate(sc, g)
         m = r.metrics
-        rows.append({
-            "method": label, "objective": r.objective,
-            "rms_force_error_n": m["rms_force_error_n"], "max_force_error_n": m["max_force_error_n"],
-            "force_peak_max_n": m["force_peak_max_n"], "force_peak_min_n": m["force_peak_min_n"],
-            "rms_position_error_mm": 1000 * m["rms_position_error_m"],
-            "max_position_error_mm": 1000 * m["max_position_error_m"],
-            "final_contact_force_n": float(r.normal_force[r.force_desired > 0][-1])
-            if np.any(r.force_desired > 0) else float("nan"),
-        })  # fmt: skip
+        rows.append(
+            {
+                "method": label,
+                "objective": r.objective,
+                "rms_force_error_n": m["rms_force_error_n"],
+                "max_force_error_n": m["max_force_error_n"],
+                "force_peak_max_n": m["force_peak_max_n"],
+                "force_peak_min_n": m["force_peak_min_n"],
+                "rms_position_error_mm": 1000 * m["rms_position_error_m"],
+                "max_position_error_mm": 1000 * m["max_position_error_m"],
+                "final_contact_force_n": float(r.normal_force[r.force_desired > 0][-1])
+                if np.any(r.force_desired > 0)
+                else float("nan"),
+            }
+        )
     return rows
 
 
@@ -82,21 +91,51 @@ class Reproduction:
         m_opt, m_ours = self.paper_optimum.metrics, self.tuned.best_run.metrics
         return [
             ("", "k", "b", "i", "paper objective", "our objective"),
-            ("initial (previous study)", *map("{:.2f}".format, P["initial_gains"]),
-             f"{P['initial_objective']:.2f}", f"{f:.2f}"),
-            ("paper's Bees Algorithm result", *map("{:.2f}".format, P["optimum_gains"]),
-             f"{P['optimum_objective']:.2f}", f"{fo:.2f}"),
-            (f"our Bees Algorithm result ({self.tuned.optimize.nit} it.)",
-             f"{k:.2f}", f"{b:.2f}", f"{i:.2f}", "-", f"{self.tuned.fun:.2f}"),
-            ("improvement over initial", "", "", "", f"{P['improvement_percent']:.1f} %",
-             f"{self.improvement_percent:.1f} % (paper's optimum: {100 * (1 - fo / f):.1f} %)"),
-            ("force peak max [N] (paper optimum / ours)", "", "", "",
-             f"{P['force_peak_max_n']:.2f}",
-             f"{m_opt['force_peak_max_n']:.2f} / {m_ours['force_peak_max_n']:.2f}"),
-            ("force peak min [N] (paper optimum / ours)", "", "", "",
-             f"{P['force_peak_min_n']:.2f}",
-             f"{m_opt['force_peak_min_n']:.2f} / {m_ours['force_peak_min_n']:.2f}"),
-        ]  # fmt: skip
+            (
+                "initial (previous study)",
+                *map("{:.2f}".format, P["initial_gains"]),
+                f"{P['initial_objective']:.2f}",
+                f"{f:.2f}",
+            ),
+            (
+                "paper's Bees Algorithm result",
+                *map("{:.2f}".format, P["optimum_gains"]),
+                f"{P['optimum_objective']:.2f}",
+                f"{fo:.2f}",
+            ),
+            (
+                f"our Bees Algorithm result ({self.tuned.optimize.nit} it.)",
+                f"{k:.2f}",
+                f"{b:.2f}",
+                f"{i:.2f}",
+                "-",
+                f"{self.tuned.fun:.2f}",
+            ),
+            (
+                "improvement over initial",
+                "",
+                "",
+                "",
+                f"{P['improvement_percent']:.1f} %",
+                f"{self.improvement_percent:.1f} % (paper's optimum: {100 * (1 - fo / f):.1f} %)",
+            ),
+            (
+                "force peak max [N] (paper optimum / ours)",
+                "",
+                "",
+                "",
+                f"{P['force_peak_max_n']:.2f}",
+                f"{m_opt['force_peak_max_n']:.2f} / {m_ours['force_peak_max_n']:.2f}",
+            ),
+            (
+                "force peak min [N] (paper optimum / ours)",
+                "",
+                "",
+                "",
+                f"{P['force_peak_min_n']:.2f}",
+                f"{m_opt['force_peak_min_n']:.2f} / {m_ours['force_peak_min_n']:.2f}",
+            ),
+        ]
 
     def table(self) -> str:
         rows = self.rows()
@@ -160,15 +199,29 @@ def reproduce(
     initial = simulate(scenario, PAPER["initial_gains"])
     paper_opt = simulate(scenario, PAPER["optimum_gains"])
     settings = TuningSettings.from_scenario(
-        scenario, optimizer="bees", seed=seed,
+        scenario,
+        optimizer="bees",
+        seed=seed,
         iterations=iterations or scenario.tuning.iterations,
-    )  # fmt: skip
-    tuned = tune(scenario, settings, out_dir=out, dask=dask, workers=workers, progress=progress,
-                 resume=resume)  # fmt: skip
+    )
+    tuned = tune(
+        scenario,
+        settings,
+        out_dir=out,
+        dask=dask,
+        workers=workers,
+        progress=progress,
+        resume=resume,
+    )
     paper_opt.save(out / "paper_optimum")
     initial.save(out / "paper_initial", figures=False)
-    rep = Reproduction(scenario, initial, paper_opt, tuned,
-                       compare_force_methods(scenario, PAPER["optimum_gains"]))  # fmt: skip
+    rep = Reproduction(
+        scenario,
+        initial,
+        paper_opt,
+        tuned,
+        compare_force_methods(scenario, PAPER["optimum_gains"]),
+    )
     (out / "report.md").write_text(rep.markdown() + "\n")
     summary = {
         "paper": PAPER,
@@ -185,6 +238,10 @@ def reproduce(
         },
     }
     (out / "reproduction.json").write_text(json.dumps(summary, indent=2, default=float))
-    np.savetxt(out / "convergence.csv", tuned.optimize.history.best_per_iteration,
-               header="best objective after each iteration", fmt="%.9g")  # fmt: skip
+    np.savetxt(
+        out / "convergence.csv",
+        tuned.optimize.history.best_per_iteration,
+        header="best objective after each iteration",
+        fmt="%.9g",
+    )
     return rep

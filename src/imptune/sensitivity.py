@@ -72,8 +72,9 @@ def sweep_gains(scenario: Scenario, gains, factors=FACTORS) -> dict[str, list[fl
     return {name: obj[j * n : (j + 1) * n].tolist() for j, name in enumerate("kbi")}
 
 
-def gain_map(scenario: Scenario, i_gain: float, k_range=(0.0, 250.0), b_range=(0.0, 50.0),
-             n: int = 41):  # fmt: skip
+def gain_map(
+    scenario: Scenario, i_gain: float, k_range=(0.0, 250.0), b_range=(0.0, 50.0), n: int = 41
+):
     """Objective over a (k, b) grid at fixed ``i``; returns (k, b, J) with J (n_b, n_k)."""
     k = np.linspace(*k_range, n)
     b = np.linspace(*b_range, n)
@@ -94,9 +95,14 @@ def sensitivity_study(scenario: Scenario, gains, out_dir: str | Path, n_map: int
     unknowns = sweep_unknowns(scenario, gains)
     gsweep = sweep_gains(scenario, gains)
     k, b, J = gain_map(scenario, float(gains[2]), n=n_map)
-    data = {"gains": list(map(float, gains)), "objective": base, "factors": FACTORS,
-            "unknowns": unknowns, "gains_sweep": gsweep,
-            "map": {"k": k.tolist(), "b": b.tolist(), "J": J.tolist(), "i": float(gains[2])}}  # fmt: skip
+    data = {
+        "gains": list(map(float, gains)),
+        "objective": base,
+        "factors": FACTORS,
+        "unknowns": unknowns,
+        "gains_sweep": gsweep,
+        "map": {"k": k.tolist(), "b": b.tolist(), "J": J.tolist(), "i": float(gains[2])},
+    }
     (out / "sensitivity.json").write_text(json.dumps(data, indent=1))
     with plt.rc_context(STYLE):
         fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.4), sharey=True)

@@ -53,7 +53,9 @@ def arm_geometry(model: RobotModel) -> ArmGeometry | None:
     if model.n_joints == 2:
         (a1, al1, d1, _), (a2, al2, d2, _) = dh
         if _angle_is(al1, 0.0) and _angle_is(al2, 0.0) and d1 == 0.0 and d2 == 0.0:
-            return ArmGeometry("planar-2r", model.base[:3, 3].copy(), float(a1), float(a2 + tool[0]))
+            return ArmGeometry(
+                "planar-2r", model.base[:3, 3].copy(), float(a1), float(a2 + tool[0])
+            )
     return None
 
 
@@ -66,9 +68,7 @@ def _planar(r: FloatArray, s: FloatArray, L1: float, L2: float, elbow: Elbow):
     return t1, t2
 
 
-def ik_closed_form(
-    model: RobotModel, geo: ArmGeometry, x: FloatArray, elbow: Elbow
-) -> FloatArray:
+def ik_closed_form(model: RobotModel, geo: ArmGeometry, x: FloatArray, elbow: Elbow) -> FloatArray:
     """Closed-form IK for points ``x`` (N, 3) -> joint angles (N, n)."""
     xb = (x - model.base[:3, 3]) @ model.base[:3, :3]  # base-frame coordinates
     off = model.dh[:, 3]
@@ -118,9 +118,7 @@ def inverse_kinematics(
     x = np.asarray(x, dtype=float)
     check = reachability(model, x[None, :])
     if not check.reachable[0]:
-        raise ValueError(
-            f"point {x.tolist()} is out of reach by {check.excess[0] * 1000:.1f} mm"
-        )
+        raise ValueError(f"point {x.tolist()} is out of reach by {check.excess[0] * 1000:.1f} mm")
     geo = arm_geometry(model)
     if geo is not None:
         return ik_closed_form(model, geo, x[None, :], elbow)[0]

@@ -89,9 +89,7 @@ def lagrange_euler_terms(
     M = np.zeros((n, n))
     for i in range(n):
         for k in range(n):
-            M[i, k] = sum(
-                np.trace(U[j][k] @ Jp[j] @ U[j][i].T) for j in range(max(i, k), n)
-            )
+            M[i, k] = sum(np.trace(U[j][k] @ Jp[j] @ U[j][i].T) for j in range(max(i, k), n))
     M += np.diag(model.armature)
     h = np.zeros(n)
     for i in range(n):

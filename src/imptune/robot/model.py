@@ -126,7 +126,16 @@ class RobotModel:
     def _kin(self, q: FloatArray) -> K.Workspace:
         ws = self.workspace()
         K.kinematics_for_dynamics(
-            self.packed_dh, self.base_R, self.base_p, self.com, self.inertia, q, ws.R, ws.o, ws.c, ws.Iw
+            self.packed_dh,
+            self.base_R,
+            self.base_p,
+            self.com,
+            self.inertia,
+            q,
+            ws.R,
+            ws.o,
+            ws.c,
+            ws.Iw,
         )
         return ws
 
@@ -178,9 +187,19 @@ class RobotModel:
         ws = self._kin(q_)
         tau = np.zeros(self.n_joints)
         K.rnea(
-            ws.R, ws.o, ws.c, ws.Iw, self.mass, self.armature, self.gravity_vector,
-            self._q(qd, "qd"), self._q(qdd, "qdd"), 1.0, tau, ws.rnea_work,
-        )  # fmt: skip
+            ws.R,
+            ws.o,
+            ws.c,
+            ws.Iw,
+            self.mass,
+            self.armature,
+            self.gravity_vector,
+            self._q(qd, "qd"),
+            self._q(qdd, "qdd"),
+            1.0,
+            tau,
+            ws.rnea_work,
+        )
         return tau
 
     def bias_forces(self, q: ArrayLike, qd: ArrayLike) -> FloatArray:

@@ -14,8 +14,14 @@ from imptune.scenario.schema import RobotSpec, Scenario
 
 
 def _rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
-    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
-                              np.cos(yaw), np.sin(yaw))  # fmt: skip
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
     Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
     Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
@@ -32,9 +38,7 @@ def build_robot(spec: RobotSpec) -> RobotModel:
         # a preset keeps its own base unless the scenario moves it
         if np.any(spec.base_rpy_deg) or np.any(spec.base_position):
             robot = robot.with_changes(base=base @ robot.base)
-        return robot.with_changes(
-            gravity_vector=np.array(spec.gravity), tool=np.array(spec.tool)
-        )
+        return robot.with_changes(gravity_vector=np.array(spec.gravity), tool=np.array(spec.tool))
     assert spec.links is not None
     dh, mass, com, inertia, arm = [], [], [], [], []
     for link in spec.links:

@@ -90,7 +90,9 @@ def bundled_scenario(name: str) -> Scenario:
 
 def bundled_scenarios() -> list[str]:
     folder = resources.files("imptune") / "data" / "scenarios"
-    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+    return sorted(
+        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
+    )
 
 
 def paper_scenario() -> Scenario:

@@ -43,7 +43,9 @@ class LinkSpec(_Spec):
         if self.shape == "custom" and (self.com is None or self.inertia is None):
             raise ValueError("shape = 'custom' needs both 'com' and 'inertia'")
         if self.shape == "rod" and (self.com is not None or self.inertia is not None):
-            raise ValueError("shape = 'rod' derives 'com' and 'inertia'; remove them or use 'custom'")
+            raise ValueError(
+                "shape = 'rod' derives 'com' and 'inertia'; remove them or use 'custom'"
+            )
         return self
 
 
@@ -180,13 +182,20 @@ class TuningSpec(_Spec):
     seed: Annotated[int, Field(ge=0)] = 0
     #: optimizer options; for the Bees Algorithm the paper's Table 3
     options: dict[str, float | int | bool | str] = {
-        "n": 10, "m": 7, "e": 4, "nep": 5, "nsp": 3, "ngh": 0.1,
-    }  # fmt: skip
+        "n": 10,
+        "m": 7,
+        "e": 4,
+        "nep": 5,
+        "nsp": 3,
+        "ngh": 0.1,
+    }
 
     @model_validator(mode="after")
     def _bounds(self) -> TuningSpec:
         if len(self.p_min) != len(self.p_max) or len(self.p_min) not in (3, 9):
-            raise ValueError("p_min and p_max: need 3 values (k, b, i) or 9 per-axis, equally many")
+            raise ValueError(
+                "p_min and p_max: need 3 values (k, b, i) or 9 per-axis, equally many"
+            )
         for j, (lo, hi) in enumerate(zip(self.p_min, self.p_max, strict=True)):
             if not lo < hi:
                 raise ValueError(f"p_min[{j}] = {lo} must be < p_max[{j}] = {hi}")

@@ -143,7 +143,9 @@ def joint_path(
     else:
         q0, res = ik_numeric(robot, x[0], np.full(n, 0.1))
         if res > 1e-8:
-            raise ValueError(f"task.waypoints[0]: inverse kinematics failed (residual {res:.2e} m)")
+            raise ValueError(
+                f"task.waypoints[0]: inverse kinematics failed (residual {res:.2e} m)"
+            )
         q = np.zeros((S, n))
         _clik(robot.packed_dh, robot.base_R, robot.base_p, robot.tool, q0, x, xd, dt, 0.2 / dt, q)
     qd = np.zeros((S, n))
@@ -157,6 +159,18 @@ def joint_path(
 def path_torques(robot: RobotModel, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> FloatArray:
     """Inverse-dynamics torques along the path, (S, n) [N m]."""
     tau = np.zeros_like(q)
-    _torques(robot.packed_dh, robot.base_R, robot.base_p, robot.com, robot.inertia, robot.mass,
-             robot.armature, robot.gravity_vector, q, qd, qdd, tau)  # fmt: skip
+    _torques(
+        robot.packed_dh,
+        robot.base_R,
+        robot.base_p,
+        robot.com,
+        robot.inertia,
+        robot.mass,
+        robot.armature,
+        robot.gravity_vector,
+        q,
+        qd,
+        qdd,
+        tau,
+    )
     return tau

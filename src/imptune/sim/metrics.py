@@ -47,15 +47,22 @@ def run_metrics(
         out["loss_of_contact_s"] = float(np.sum(~touching[window]) * dt)
     else:
         nan = float("nan")
-        out.update(force_peak_max_n=nan, force_peak_min_n=nan, time_of_force_peak_max_s=nan,
-                   time_of_force_peak_min_s=nan,
-                   loss_of_contact_s=float(np.sum(contact_segment) * dt))  # fmt: skip
+        out.update(
+            force_peak_max_n=nan,
+            force_peak_min_n=nan,
+            time_of_force_peak_max_s=nan,
+            time_of_force_peak_min_s=nan,
+            loss_of_contact_s=float(np.sum(contact_segment) * dt),
+        )
     if counted.any():
         ferr = normal_force[counted] - force_desired[counted]
         out["rms_force_error_n"] = float(np.sqrt(np.mean(ferr**2)))
         out["max_force_error_n"] = float(np.abs(ferr).max())
         out["iae_force_n_s"] = float(np.sum(np.abs(ferr)) * dt)
     else:
-        out.update(rms_force_error_n=float("nan"), max_force_error_n=float("nan"),
-                   iae_force_n_s=float("nan"))  # fmt: skip
+        out.update(
+            rms_force_error_n=float("nan"),
+            max_force_error_n=float("nan"),
+            iae_force_n_s=float("nan"),
+        )
     return out

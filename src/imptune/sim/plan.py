@@ -73,9 +73,10 @@ def _prepare(scenario: Scenario) -> Prepared:
     sim = scenario.simulation
     segs = scenario.task.segments
     durations = np.array([s.duration for s in segs])
-    path = sample_path(waypoints, durations, scenario.task.profile, sim.dt, scenario.task.final_hold)
+    task = scenario.task
+    path = sample_path(waypoints, durations, task.profile, sim.dt, task.final_hold)
     try:
-        q_d, qd_d, qdd_d = joint_path(robot, path.x, path.xd, path.xdd, sim.dt, scenario.task.elbow)
+        q_d, qd_d, qdd_d = joint_path(robot, path.x, path.xd, path.xdd, sim.dt, task.elbow)
     except ValueError as err:
         raise ScenarioError(str(err)) from None
     tau_d = path_torques(robot, q_d, qd_d, qdd_d)

@@ -83,9 +83,9 @@ def reference_rollout(
             tau_id = np.zeros_like(q)
         tau = np.clip(tau_id + J.T @ F, -P.torque_limit, P.torque_limit)  # eq. 15 + Fig. 2
         qdd, fn = accelerate(q, qd, tau, p, J, v)
-        objective += P.w_pos[s] * np.sum((P.x_d[s] - p) ** 2) + P.w_force[s] * (
-            fn - P.f_des[s]
-        ) ** 2
+        objective += (
+            P.w_pos[s] * np.sum((P.x_d[s] - p) ** 2) + P.w_force[s] * (fn - P.f_des[s]) ** 2
+        )
         for key, val in zip(out, (q, qd, p, fn * P.normal, tau)):
             out[key].append(np.array(val))
         if P.integrator == Kn.SEMI_IMPLICIT_EULER:

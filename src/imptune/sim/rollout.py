@@ -51,9 +51,15 @@ def _result(
     moving = path.segment[:k] < len(segs)
     counted = np.array([s.counts_force for s in segs])[seg] & moving
     metrics = run_metrics(
-        path.t[:k], rec.x[:k], path.x[:k], normal, P.f_des[:k],
-        prepared.contact_steps[:k], counted, P.dt,
-    )  # fmt: skip
+        path.t[:k],
+        rec.x[:k],
+        path.x[:k],
+        normal,
+        P.f_des[:k],
+        prepared.contact_steps[:k],
+        counted,
+        P.dt,
+    )
     metrics["objective_position"] = float(
         np.sum(P.w_pos[:k] * np.sum((path.x[:k] - rec.x[:k]) ** 2, axis=1))
     )
@@ -63,12 +69,27 @@ def _result(
     if diverged:
         text += f" at t = {k * P.dt:.3f} s (step {k} of {prepared.n_steps})"
     return SimulationResult(
-        scenario=sc, gains=g, t=path.t[:k], q=rec.q[:k], qd=rec.qd[:k], x=rec.x[:k],
-        x_desired=path.x[:k], x_reference=rec.xr[:k], contact_force=rec.f_contact[:k],
-        normal_force=normal, force_desired=P.f_des[:k], interaction_force=rec.f_int[:k],
-        tau=rec.tau[:k], objective=objective, status=text, diverged=diverged, steps=k,
-        planned_steps=prepared.n_steps, metrics=metrics, notes=list(prepared.notes),
-    )  # fmt: skip
+        scenario=sc,
+        gains=g,
+        t=path.t[:k],
+        q=rec.q[:k],
+        qd=rec.qd[:k],
+        x=rec.x[:k],
+        x_desired=path.x[:k],
+        x_reference=rec.xr[:k],
+        contact_force=rec.f_contact[:k],
+        normal_force=normal,
+        force_desired=P.f_des[:k],
+        interaction_force=rec.f_int[:k],
+        tau=rec.tau[:k],
+        objective=objective,
+        status=text,
+        diverged=diverged,
+        steps=k,
+        planned_steps=prepared.n_steps,
+        metrics=metrics,
+        notes=list(prepared.notes),
+    )
 
 
 def default_workers() -> int:

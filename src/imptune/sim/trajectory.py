@@ -45,7 +45,7 @@ def sample_path(
     """Sample the path at ``t_k = k dt`` for the whole run (segments plus final hold)."""
     ends = np.cumsum(durations)
     total = ends[-1] + final_hold
-    n_steps = int(round(total / dt))
+    n_steps = round(total / dt)
     t = np.arange(n_steps) * dt
     seg = np.searchsorted(ends, t, side="right")
     in_motion = seg < len(durations)

@@ -55,15 +55,19 @@ class DaskEvaluator:
         self._cluster: Any = None
         if address == "local":
             self._cluster = LocalCluster(
-                n_workers=n_workers or default_workers(), threads_per_worker=1,
-                processes=True, dashboard_address=None,
-            )  # fmt: skip
+                n_workers=n_workers or default_workers(),
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+            )
             self.client = Client(self._cluster)
         else:
             try:
                 self.client = Client(address, timeout="10s")
             except OSError as err:
-                raise ValueError(f"--dask: cannot reach the scheduler at {address!r}: {err}") from None
+                raise ValueError(
+                    f"--dask: cannot reach the scheduler at {address!r}: {err}"
+                ) from None
         self.description = f"dask at {self.client.scheduler.address}"
 
     def _n_workers(self) -> int:

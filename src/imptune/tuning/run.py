@@ -75,8 +75,15 @@ class TuningSettings:
             options = dict(t.options) if name == t.optimizer else {}
         if iterations is None and evals is None:
             iterations = t.iterations
-        settings = cls(name, t.seed if seed is None else seed, iterations, evals, options,
-                       list(t.p_min), list(t.p_max))  # fmt: skip
+        settings = cls(
+            name,
+            t.seed if seed is None else seed,
+            iterations,
+            evals,
+            options,
+            list(t.p_min),
+            list(t.p_max),
+        )
         # build it once now: bad options or bounds fail before any run starts
         make_optimizer(name, settings.bounds, seed=0, options=options).close()
         return settings
@@ -136,7 +143,9 @@ def _atomic_write(path: Path, write) -> None:
 def _check_resume(out: Path, scenario: Scenario, settings: TuningSettings) -> Checkpoint:
     saved_path = out / SETTINGS
     if not saved_path.is_file() or not (out / CHECKPOINT).is_file():
-        raise ValueError(f"--resume {out}: no run to resume there ({SETTINGS}/{CHECKPOINT} missing)")
+        raise ValueError(
+            f"--resume {out}: no run to resume there ({SETTINGS}/{CHECKPOINT} missing)"
+        )
     saved = json.loads(saved_path.read_text())
     if saved["scenario"] != scenario_to_dict(scenario):
         raise ValueError(
@@ -194,8 +203,9 @@ def tune(
         from tqdm.auto import tqdm
 
         unit = "it" if settings.iterations is not None else "eval"
-        bar = tqdm(total=total, unit=unit, desc=settings.optimizer, file=sys.stderr,
-                   dynamic_ncols=True)  # fmt: skip
+        bar = tqdm(
+            total=total, unit=unit, desc=settings.optimizer, file=sys.stderr, dynamic_ncols=True
+        )
         if checkpoint is not None:
             done = len(checkpoint.batch_sizes) if unit == "it" else len(checkpoint.f)
             bar.update(done)
@@ -215,21 +225,31 @@ def tune(
 
     try:
         res = minimize(
-            None, settings.bounds, settings.optimizer, seed=None if checkpoint else settings.seed,
-            max_iter=settings.iterations, max_evals=settings.evals, options=settings.options,
-            callback=callback, evaluator=evaluator, resume_from=checkpoint,
-        )  # fmt: skip
+            None,
+            settings.bounds,
+            settings.optimizer,
+            seed=None if checkpoint else settings.seed,
+            max_iter=settings.iterations,
+            max_evals=settings.evals,
+            options=settings.options,
+            callback=callback,
+            evaluator=evaluator,
+            resume_from=checkpoint,
+        )
     finally:
         if bar is not None:
             bar.close()
         evaluator.close()
     elapsed = time.perf_counter() - t0
     best = simulate(scenario, res.x)
-    result = TuningResult(np.asarray(res.x), float(res.fun), res, best, settings, elapsed,
-                          evaluator.description, out)  # fmt: skip
+    result = TuningResult(
+        np.asarray(res.x), float(res.fun), res, best, settings, elapsed, evaluator.description, out
+    )
     if out is not None:
         _atomic_write(out / CHECKPOINT, res.checkpoint.save)
-        _atomic_write(out / RESULTS, lambda p: p.write_text(json.dumps(result.to_dict(), indent=1)))
+        _atomic_write(
+            out / RESULTS, lambda p: p.write_text(json.dumps(result.to_dict(), indent=1))
+        )
         result.files.append(out / RESULTS)
         best.to_csv(out / "best_timeseries.csv")
         if figures:
