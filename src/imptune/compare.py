@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imptune.optim import available_optimizers, minimize
+from imptune.optim import available_optimizers, get_optimizer_class, minimize
 from imptune.plotting import plot_convergence_bands
 from imptune.scenario.schema import Scenario
 from imptune.tuning.evaluators import make_evaluator
@@ -76,7 +76,11 @@ def compare(
     workers: int | None = None,
     progress: bool = True,
 ) -> CompareTable:
-    """Run every optimizer with seeds 0..seeds-1 at the same evaluation budget."""
+    """Run every optimizer with seeds 0..seeds-1 at the same evaluation budget.
+
+    Optimizers with a start point (Nelder-Mead, Hooke-Jeeves) start from a
+    uniform random point drawn from the seed.
+    """
     unknown = [n for n in optimizers if n not in available_optimizers()]
     if unknown:
         raise ValueError(
@@ -98,7 +102,13 @@ def compare(
             options = dict(t.options) if name == t.optimizer else {}
             table.best[name], table.gains[name], table.seconds[name] = [], [], []
             curves = []
+            takes_start = "x0" in get_optimizer_class(name).option_names()
             for seed in range(seeds):
+                if takes_start:
+                    # local methods start at the box centre by default: one start
+                    # per seed makes their spread visible
+                    lo, hi = np.array(t.p_min), np.array(t.p_max)
+                    options["x0"] = np.random.default_rng(seed).uniform(lo, hi).tolist()
                 t0 = time.perf_counter()
                 r = minimize(
                     None,
