@@ -213,6 +213,14 @@ def reproduce(
         progress=progress,
         resume=resume,
     )
+    from imptune.plotting import plot_convergence
+
+    plot_convergence(
+        tuned.optimize.history.best_per_iteration,
+        out / "convergence.png",
+        reference={"paper's optimum under this model": paper_opt.objective},
+        title=f"Convergence of the objective (Bees Algorithm, {scenario.name})",
+    )
     paper_opt.save(out / "paper_optimum")
     initial.save(out / "paper_initial", figures=False)
     rep = Reproduction(

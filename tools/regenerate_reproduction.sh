@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Regenerate every figure and table of docs/reproduction.md (about 6 minutes on 2 cores).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+I="imptune"
+$I reproduce --scenario paper-calibrated --out out/reproduce-calibrated --no-progress
+$I reproduce --scenario paper --out out/reproduce-paper --no-progress
+$I calibrate --scenario paper --targets calibration/paper-identify.toml --out out/identify --no-progress
+$I calibrate --scenario paper --targets calibration/paper.toml --out out/calibrate --no-progress
+$I sensitivity --scenario paper-calibrated --out out/sensitivity-calibrated
+$I sensitivity --scenario paper --out out/sensitivity-paper
+$I compare --scenario paper-calibrated --seeds 10 --evals 640 \
+  --optimizers bees,pso,de,cmaes,nelder-mead,hooke-jeeves,random --out out/compare-calibrated --no-progress
+f=docs/figures
+mkdir -p $f
+cp out/reproduce-calibrated/convergence.png $f/fig4-convergence-calibrated.png
+cp out/reproduce-calibrated/paper_optimum/force.png $f/fig5-force-paper-optimum-calibrated.png
+cp out/reproduce-calibrated/force.png $f/fig5-force-our-optimum-calibrated.png
+cp out/reproduce-calibrated/paper_optimum/path.png $f/fig6-path-paper-optimum-calibrated.png
+cp out/reproduce-paper/paper_optimum/force.png $f/fig5-force-paper-optimum-default.png
+cp out/reproduce-paper/convergence.png $f/fig4-convergence-default.png
+cp out/sensitivity-calibrated/sensitivity_sweeps.png $f/sensitivity-sweeps-calibrated.png
+cp out/sensitivity-calibrated/sensitivity_kb_map.png $f/sensitivity-kb-map-calibrated.png
+cp out/sensitivity-paper/sensitivity_sweeps.png $f/sensitivity-sweeps-default.png
+cp out/compare-calibrated/convergence.png $f/compare-convergence-calibrated.png
