@@ -10,7 +10,9 @@ velocity ``v = J qd``:
 
 1. reference ``x_r = x_d - n * offset`` (offset > 0 only for the virtual
    trajectory), error ``e = x_r - p``, ``ed = xd_d - v``;
-2. eq. 12 + eq. 16: ``F = K e + B ed + I int(e) + F_ff``;
+2. eq. 12 + eq. 16: ``F = K e + B ed + I int(x_d - p) + F_ff`` (the integral
+   acts on the task-path error, so a virtual trajectory, whose reference lies
+   below the surface on purpose, does not wind it up);
 3. ``tau = tau_id + J^T F`` (eq. 15 + Fig. 2), clipped to the torque limits;
 4. plate force ``f_n n`` from the contact model, acting through ``J^T``;
 5. ``qdd = M^-1 (tau + J^T f_n n - h)``, then the integrator step.
@@ -206,6 +208,7 @@ def _rollout(
     e = np.zeros(3)
     F = np.zeros(3)
     integ = np.zeros(3)
+    dx = np.zeros(3)
     q = q0.copy()
     qd = qd0.copy()
     # RK4 stage buffers
@@ -228,6 +231,7 @@ def _rollout(
             xr = x_d[s, r] - off * normal[r]
             e[r] = xr - p[r]
             d = x_d[s, r] - p[r]
+            dx[r] = d
             pos_err2 += d * d
             F[r] = (gains[r] * e[r] + gains[3 + r] * (xd_d[s, r] - v[r])
                     + gains[6 + r] * integ[r] + f_ff[s, r])  # fmt: skip
@@ -294,8 +298,9 @@ def _rollout(
             for i in range(n):
                 q[i] += dt / 6.0 * (kq[0, i] + 2.0 * kq[1, i] + 2.0 * kq[2, i] + kq[3, i])
                 qd[i] += dt / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
+        # the integral acts on the task-path error (== e without a virtual trajectory)
         for r in range(3):
-            integ[r] += dt * e[r]
+            integ[r] += dt * dx[r]
         steps = s + 1
         fast = False
         for i in range(n):
@@ -480,9 +485,10 @@ def _rollout_rrr(
             qd0 += dt / 6.0 * (kv[0, 0] + 2.0 * kv[1, 0] + 2.0 * kv[2, 0] + kv[3, 0])
             qd1 += dt / 6.0 * (kv[0, 1] + 2.0 * kv[1, 1] + 2.0 * kv[2, 1] + kv[3, 1])
             qd2 += dt / 6.0 * (kv[0, 2] + 2.0 * kv[1, 2] + 2.0 * kv[2, 2] + kv[3, 2])
-        int0 += dt * e0
-        int1 += dt * e1
-        int2 += dt * e2
+        # the integral acts on the task-path error (== e without a virtual trajectory)
+        int0 += dt * dx0
+        int1 += dt * dx1
+        int2 += dt * dx2
         steps = s + 1
         finite = (math.isfinite(q0) and math.isfinite(qd0) and math.isfinite(q1)
                   and math.isfinite(qd1) and math.isfinite(q2) and math.isfinite(qd2))  # fmt: skip

@@ -100,7 +100,7 @@ def reference_rollout(
                 kv.append(accelerate(q1, qd1, tau, p1, J1, v1)[0])
             q = q + P.dt / 6 * (kq[0] + 2 * kq[1] + 2 * kq[2] + kq[3])
             qd = qd + P.dt / 6 * (kv[0] + 2 * kv[1] + 2 * kv[2] + kv[3])
-        integral = integral + P.dt * e
+        integral = integral + P.dt * (P.x_d[s] - p)  # task-path error, see kernel
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
             status = Kn.NON_FINITE
         elif np.abs(qd).max() > P.max_speed:
