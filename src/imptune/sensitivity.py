@@ -112,6 +112,8 @@ def sensitivity_study(scenario: Scenario, gains, out_dir: str | Path, n_map: int
             axes[1].plot(FACTORS, vals, "o-", ms=3, label=name)
         for ax, title in zip(axes, ("unknowns of the paper", "gains"), strict=True):
             ax.set_xscale("log")
+            ax.set_xticks(FACTORS, [f"{f:g}" for f in FACTORS])
+            ax.minorticks_off()
             ax.set_xlabel("factor on the nominal value")
             ax.set_title(f"objective vs {title}")
             ax.axhline(base, color="0.5", lw=0.8, ls="--")
