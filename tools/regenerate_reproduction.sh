@@ -7,6 +7,7 @@ $I reproduce --scenario paper-calibrated --out out/reproduce-calibrated --no-pro
 $I reproduce --scenario paper --out out/reproduce-paper --no-progress
 $I calibrate --scenario paper --targets calibration/paper-identify.toml --out out/identify --no-progress
 $I calibrate --scenario paper --targets calibration/paper.toml --out out/calibrate --no-progress
+$I calibrate --scenario paper --targets calibration/paper-free.toml --out out/free --no-progress
 $I sensitivity --scenario paper-calibrated --out out/sensitivity-calibrated
 $I sensitivity --scenario paper --out out/sensitivity-paper
 $I compare --scenario paper-calibrated --seeds 10 --evals 640 \
