@@ -199,3 +199,24 @@ def test_calibrated_scenario_reproduces_the_papers_figures():
     assert optimum.objective == pytest.approx(3374.35, rel=0.05)
     assert optimum.metrics["force_peak_max_n"] == pytest.approx(54.01, rel=0.15)
     assert optimum.metrics["force_peak_min_n"] == pytest.approx(31.21, rel=0.15)
+
+
+def test_scenario_by_name_or_path(tmp_path):
+    """simulate/evaluate take a Scenario, a TOML path or a bundled name."""
+    sc = imptune.bundled_scenario("paper")
+    path = tmp_path / "copy.toml"
+    imptune.save_scenario(sc, path)
+    by_obj = imptune.evaluate(sc, [PAPER_OPTIMUM])
+    assert imptune.evaluate("paper", [PAPER_OPTIMUM]) == by_obj
+    assert imptune.simulate(str(path), PAPER_OPTIMUM).objective == by_obj[0]
+    with pytest.raises(TypeError, match="scenario: expected a Scenario"):
+        imptune.simulate(3, PAPER_OPTIMUM)
+    with pytest.raises(ScenarioError, match="no bundled scenario 'papr'"):
+        imptune.simulate("papr", PAPER_OPTIMUM)
+
+
+def test_top_level_minimize_is_the_optimizer_family():
+    res = imptune.minimize(lambda x: float(np.sum(x**2)), [(-5, 5)] * 3, "bees", seed=1,
+                           max_evals=500)  # fmt: skip
+    assert res.nfev <= 500 and res.fun < 0.1
+    assert "bees" in imptune.available_optimizers()

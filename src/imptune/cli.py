@@ -11,11 +11,10 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 
-from imptune.scenario import Scenario, ScenarioError, bundled_scenario, load_scenario
+from imptune.scenario import Scenario, ScenarioError, as_scenario
 
 COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Callable, str]] = {}
 
@@ -42,10 +41,7 @@ def scenario_arg(p: argparse.ArgumentParser) -> None:
 
 
 def read_scenario(spec: str) -> Scenario:
-    path = Path(spec)
-    if path.suffix == ".toml" or path.exists():
-        return load_scenario(path)
-    return bundled_scenario(spec)
+    return as_scenario(spec)
 
 
 def parse_gains(text: str) -> np.ndarray:

@@ -7,7 +7,6 @@ value (all else fixed); the 2-D map scans (k, b) at fixed i.
 from __future__ import annotations
 
 import json
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -52,8 +51,7 @@ def sweep_unknowns(
             return float("nan")
         return float(evaluate(sc, [gains], workers=1)[0])
 
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        values = list(pool.map(run, jobs))
+    values = [run(job) for job in jobs]  # each run takes milliseconds
     for k, path in enumerate(unknowns):
         out[path] = values[k * len(factors) : (k + 1) * len(factors)]
     return out

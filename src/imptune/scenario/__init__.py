@@ -2,6 +2,7 @@
 
 from imptune.scenario.loader import (
     ScenarioError,
+    as_scenario,
     bundled_scenario,
     bundled_scenarios,
     get_value,
@@ -17,6 +18,7 @@ from imptune.scenario.schema import Scenario
 __all__ = [
     "Scenario",
     "ScenarioError",
+    "as_scenario",
     "bundled_scenario",
     "bundled_scenarios",
     "get_value",

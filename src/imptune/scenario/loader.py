@@ -95,6 +95,21 @@ def bundled_scenarios() -> list[str]:
     )
 
 
+def as_scenario(scenario: Scenario | str | Path) -> Scenario:
+    """A Scenario as given, or read from a TOML path, or a bundled one by name."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, (str, Path)):
+        path = Path(scenario)
+        if path.suffix == ".toml" or path.exists():
+            return load_scenario(path)
+        return bundled_scenario(str(scenario))
+    raise TypeError(
+        f"scenario: expected a Scenario, a TOML path or a bundled name, got "
+        f"{type(scenario).__name__}"
+    )
+
+
 def paper_scenario() -> Scenario:
     """The paper's scenario (``scenarios/paper.toml``), the default everywhere."""
     return bundled_scenario("paper")

@@ -8,6 +8,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from imptune.scenario.loader import as_scenario
 from imptune.scenario.schema import Scenario
 from imptune.sim import kernel as Kn
 from imptune.sim.metrics import run_metrics
@@ -25,13 +26,14 @@ def _resolve_gains(scenario: Scenario, gains: ArrayLike | None) -> FloatArray:
     return arr[0]
 
 
-def simulate(scenario: Scenario, gains: ArrayLike | None = None) -> SimulationResult:
+def simulate(scenario: Scenario | str, gains: ArrayLike | None = None) -> SimulationResult:
     """Simulate ``scenario`` with ``gains`` (k, b, i) or 9 per-axis values.
 
     ``gains=None`` takes ``scenario.controller.gains``. A diverging run is
     not an exception: the result says ``diverged`` and why, holds the series
     up to that step, and carries the finite penalty objective.
     """
+    scenario = as_scenario(scenario)
     prepared = prepare(scenario)
     g = _resolve_gains(scenario, gains)
     n, S = prepared.robot.n_joints, prepared.n_steps
@@ -101,7 +103,7 @@ def default_workers() -> int:
 
 
 def evaluate(
-    scenario: Scenario,
+    scenario: Scenario | str,
     gains: ArrayLike,
     workers: int | None = None,
     return_status: bool = False,
@@ -110,7 +112,7 @@ def evaluate(
 
     Parameters
     ----------
-    scenario : Scenario
+    scenario : Scenario, TOML path or bundled name (``"paper"``, ``"paper-calibrated"``)
     gains : (N, 3) ``k, b, i`` or (N, 9) per-axis gains
     workers : threads to use (default: all cores)
     return_status : also return the kernel status code of each run
@@ -120,7 +122,7 @@ def evaluate(
     -------
     objective : (N,) equal, value for value, to ``simulate(scenario, g).objective``
     """
-    prepared = prepare(scenario)
+    prepared = prepare(as_scenario(scenario))
     g = gains_to_axes(gains)
     N = g.shape[0]
     obj = np.zeros(N)
@@ -129,11 +131,18 @@ def evaluate(
     w = default_workers() if workers is None else int(workers)
     if w < 1:
         raise ValueError(f"workers: must be >= 1, got {workers}")
-    w = min(w, numba.config.NUMBA_NUM_THREADS)
-    previous = numba.get_num_threads()
-    numba.set_num_threads(w)
-    try:
-        Kn.rollout_batch(prepared.plan, g, obj, status, steps)
-    finally:
-        numba.set_num_threads(previous)
+    w = min(w, numba.config.NUMBA_NUM_THREADS, N)
+    if w == 1:
+        # one thread: stay out of Numba's threading layer, so that callers may
+        # run evaluate from several Python threads at once (Dask, thread pools)
+        rec = Kn.empty_recording(prepared.robot.n_joints, 0)
+        for k in range(N):
+            obj[k], status[k], steps[k] = Kn.rollout(prepared.plan, g[k], False, rec)
+    else:
+        previous = numba.get_num_threads()
+        numba.set_num_threads(w)
+        try:
+            Kn.rollout_batch(prepared.plan, g, obj, status, steps)
+        finally:
+            numba.set_num_threads(previous)
     return (obj, status) if return_status else obj
