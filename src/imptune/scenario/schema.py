@@ -190,6 +190,16 @@ class TuningSpec(_Spec):
         "ngh": 0.1,
     }
 
+    @field_validator("optimizer")
+    @classmethod
+    def _known(cls, v: str) -> str:
+        from imptune.optim import available_optimizers
+
+        known = available_optimizers()
+        if v not in known:
+            raise ValueError(f"unknown optimizer {v!r}; known: {', '.join(known)}")
+        return v
+
     @model_validator(mode="after")
     def _bounds(self) -> TuningSpec:
         if len(self.p_min) != len(self.p_max) or len(self.p_min) not in (3, 9):
