@@ -212,3 +212,18 @@ def test_module_entry_point_runs():
     )
     assert r.returncode == 0 and "imptune" in r.stdout
     assert Path(imptune.__file__).exists()
+
+
+def test_resume_from_the_folder_alone_extends_the_run(quick, tmp_path, capsys):
+    """`imptune optimize --resume DIR --iterations N` needs nothing else and equals a fresh N."""
+    scen = tmp_path / "quick.toml"
+    save_scenario(quick, scen)
+    a, b = tmp_path / "a", tmp_path / "b"
+    base = ["--no-progress", "--seed", "4"]
+    assert main(["optimize", "-s", str(scen), "--iterations", "2", "--out", str(a), *base]) == 0
+    assert main(["optimize", "--resume", str(a), "--iterations", "4", "--no-progress"]) == 0
+    assert main(["optimize", "-s", str(scen), "--iterations", "4", "--out", str(b), *base]) == 0
+    ra = json.loads((a / "results.json").read_text())
+    rb = json.loads((b / "results.json").read_text())
+    assert ra["nit"] == 4 and ra["history"]["f"] == rb["history"]["f"]
+    assert ra["best_gains"] == rb["best_gains"]

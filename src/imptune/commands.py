@@ -36,7 +36,11 @@ def _scale_args(p: argparse.ArgumentParser) -> None:
 
 # -- optimize ------------------------------------------------------------------------
 def _optimize_args(p: argparse.ArgumentParser) -> None:
-    scenario_arg(p)
+    p.add_argument(
+        "--scenario",
+        "-s",
+        help="scenario TOML file or bundled name (default: paper; with --resume: the saved one)",
+    )
     p.add_argument("--optimizer", help="optimizer name (default: the scenario's tuning.optimizer)")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--iterations", type=int, help="iterations (default: tuning.iterations)")
@@ -44,7 +48,11 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="random seed (default: tuning.seed)")
     p.add_argument("--options", help="optimizer options as JSON, e.g. '{\"ngh\": 0.05}'")
     p.add_argument("--out", "-o", default="out/optimize", help="output folder")
-    p.add_argument("--resume", metavar="DIR", help="continue the run saved in DIR")
+    p.add_argument(
+        "--resume",
+        metavar="DIR",
+        help="continue the run saved in DIR (its scenario and settings unless given)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _scale_args(p)
 
@@ -52,10 +60,23 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
 def run_optimize(args: argparse.Namespace) -> int:
     from imptune.tuning import TuningSettings, tune
 
-    scenario = read_scenario(args.scenario)
-    settings = TuningSettings.from_scenario(
-        scenario, args.optimizer, args.seed, args.iterations, args.evals, _options(args.options)
-    )
+    if args.resume and args.scenario is None:
+        # resume what is saved there; a new budget may extend it
+        from imptune.tuning.run import saved_run
+
+        scenario, settings = saved_run(args.resume)
+        if args.iterations is not None or args.evals is not None:
+            settings.iterations, settings.evals = args.iterations, args.evals
+    else:
+        scenario = read_scenario(args.scenario or "paper")
+        settings = TuningSettings.from_scenario(
+            scenario,
+            args.optimizer,
+            args.seed,
+            args.iterations,
+            args.evals,
+            _options(args.options),
+        )
     out = args.resume or args.out
     r = tune(
         scenario,

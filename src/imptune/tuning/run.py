@@ -140,6 +140,17 @@ def _atomic_write(path: Path, write) -> None:
     os.replace(tmp, path)
 
 
+def saved_run(out: str | Path) -> tuple[Scenario, TuningSettings]:
+    """The scenario and settings of the run saved in ``out`` (for ``--resume``)."""
+    path = Path(out) / SETTINGS
+    if not path.is_file():
+        raise ValueError(f"--resume {out}: no run to resume there ({SETTINGS} missing)")
+    saved = json.loads(path.read_text())
+    from imptune.scenario.loader import scenario_from_dict
+
+    return scenario_from_dict(saved["scenario"], str(path)), TuningSettings(**saved["settings"])
+
+
 def _check_resume(out: Path, scenario: Scenario, settings: TuningSettings) -> Checkpoint:
     saved_path = out / SETTINGS
     if not saved_path.is_file() or not (out / CHECKPOINT).is_file():
