@@ -39,7 +39,6 @@ A target file (TOML)::
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import tomllib
 from concurrent.futures import ThreadPoolExecutor
@@ -49,6 +48,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from imptune import jsonio
 from imptune.optim import available_optimizers, minimize
 from imptune.scenario.loader import (
     ScenarioError,
@@ -58,6 +58,7 @@ from imptune.scenario.loader import (
     with_values,
 )
 from imptune.scenario.schema import Scenario
+from imptune.sim.metrics import METRIC_NAMES
 from imptune.sim.rollout import simulate
 
 
@@ -81,7 +82,7 @@ class ParameterSpec(_Spec):
 
 
 class TargetSpec(_Spec):
-    gains: Annotated[list[float], Field(min_length=3, max_length=9)]
+    gains: list[float]
     quantity: str = "objective"
     value: float
     weight: Annotated[float, Field(ge=0)] = 1.0
@@ -91,6 +92,12 @@ class TargetSpec(_Spec):
     def _nonzero(self) -> TargetSpec:
         if self.value == 0:
             raise ValueError("value: must be non-zero (the mismatch is relative)")
+        if len(self.gains) not in (3, 9):
+            raise ValueError("gains: needs 3 values (k, b, i) or 9 per-axis")
+        if self.quantity not in METRIC_NAMES:
+            raise ValueError(
+                f"quantity: unknown {self.quantity!r}; known: {', '.join(METRIC_NAMES)}"
+            )
         return self
 
     def label(self) -> str:
@@ -109,6 +116,9 @@ class CalibrationSpec(_Spec):
 
     @model_validator(mode="after")
     def _known_optimizer(self) -> CalibrationSpec:
+        for key, values in self.variants.items():
+            if not values:
+                raise ValueError(f"variants.{key}: needs at least one value")
         if self.optimizer not in available_optimizers():
             known = ", ".join(available_optimizers())
             raise ValueError(f"optimizer: unknown {self.optimizer!r}; known: {known}")
@@ -282,7 +292,7 @@ def calibrate(
             out / "calibrated.toml",
         )
         plain = [{k: v for k, v in r.items() if k != "scenario"} for r in results]
-        (out / "calibration.json").write_text(json.dumps(plain, indent=1, default=float))
+        (out / "calibration.json").write_text(jsonio.dumps(plain))
         (out / "calibration.md").write_text(calibration_markdown(results) + "\n")
     return {"results": results}
 

@@ -106,7 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     _configure, run, _help = COMMANDS[args.command]
     try:
         return int(run(args) or 0)
-    except (ScenarioError, ValueError, FileNotFoundError) as err:
+    except (ScenarioError, ValueError, OSError) as err:
         msg = str(err).strip()
         print(f"error: {msg}", file=sys.stderr)
         return 2

@@ -60,6 +60,11 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
 def run_optimize(args: argparse.Namespace) -> int:
     from imptune.tuning import TuningSettings, tune
 
+    if args.resume and (args.optimizer or args.seed is not None or args.options):
+        raise ValueError(
+            "--resume continues the saved optimizer, seed and options; drop --optimizer, "
+            "--seed and --options (a new --iterations or --evals extends the run)"
+        )
     if args.resume and args.scenario is None:
         # resume what is saved there; a new budget may extend it
         from imptune.tuning.run import saved_run
@@ -237,7 +242,11 @@ def run_sensitivity(args: argparse.Namespace) -> int:
     from imptune.sensitivity import UNKNOWNS, sensitivity_study
 
     scenario = read_scenario(args.scenario)
-    gains = parse_gains(args.gains)[:3]
+    gains = parse_gains(args.gains)
+    if gains.size != 3:
+        raise ValueError("--gains: sensitivity takes three values k,b,i")
+    if args.grid < 2:
+        raise ValueError(f"--grid: must be >= 2, got {args.grid}")
     data = sensitivity_study(scenario, gains, args.out, n_map=args.grid)
     print(f"objective at {gains.tolist()}: {data['objective']:.6g}")
     print("factor      " + " ".join(f"{f:>9g}" for f in data["factors"]))

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from imptune import jsonio
 from imptune.optim import available_optimizers, get_optimizer_class, minimize
 from imptune.plotting import plot_convergence_bands
 from imptune.scenario.schema import Scenario
@@ -81,6 +81,8 @@ def compare(
     Optimizers with a start point (Nelder-Mead, Hooke-Jeeves) start from a
     uniform random point drawn from the seed.
     """
+    if not optimizers:
+        raise ValueError(f"--optimizers: none given; known: {', '.join(available_optimizers())}")
     unknown = [n for n in optimizers if n not in available_optimizers()]
     if unknown:
         raise ValueError(
@@ -144,7 +146,7 @@ def compare(
             "gains": table.gains,
             "seconds": table.seconds,
         }
-        (out / "compare.json").write_text(json.dumps(payload, indent=1))
+        (out / "compare.json").write_text(jsonio.dumps(payload))
         (out / "compare.md").write_text(table.markdown() + "\n")
         plot_convergence_bands(table.curves, out / "convergence.png", "evaluations")
     return table

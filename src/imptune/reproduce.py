@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from imptune import jsonio
 from imptune.scenario.loader import with_values
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
@@ -194,6 +194,13 @@ def reproduce(
     resume: bool = False,
 ) -> Reproduction:
     """Score the paper's gains, run the Bees Algorithm (Table 3), write the report."""
+    if len(scenario.tuning.p_min) != 3:
+        raise ValueError(
+            "tuning.p_min/p_max: reproduce tunes the paper's scalar k, b, i (3 values); use "
+            "imptune optimize for per-axis gains"
+        )
+    if iterations is not None and iterations < 1:
+        raise ValueError(f"--iterations: must be >= 1, got {iterations}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     initial = simulate(scenario, PAPER["initial_gains"])
@@ -202,7 +209,7 @@ def reproduce(
         scenario,
         optimizer="bees",
         seed=seed,
-        iterations=iterations or scenario.tuning.iterations,
+        iterations=scenario.tuning.iterations if iterations is None else iterations,
     )
     tuned = tune(
         scenario,
@@ -245,7 +252,7 @@ def reproduce(
             "force_methods": rep.force_methods,
         },
     }
-    (out / "reproduction.json").write_text(json.dumps(summary, indent=2, default=float))
+    (out / "reproduction.json").write_text(jsonio.dumps(summary, indent=2))
     np.savetxt(
         out / "convergence.csv",
         tuned.optimize.history.best_per_iteration,

@@ -6,11 +6,11 @@ value (all else fixed); the 2-D map scans (k, b) at fixed i.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from imptune import jsonio
 from imptune.scenario.loader import get_value, with_values
 from imptune.scenario.schema import Scenario
 from imptune.sim.rollout import evaluate
@@ -101,7 +101,7 @@ def sensitivity_study(scenario: Scenario, gains, out_dir: str | Path, n_map: int
         "gains_sweep": gsweep,
         "map": {"k": k.tolist(), "b": b.tolist(), "J": J.tolist(), "i": float(gains[2])},
     }
-    (out / "sensitivity.json").write_text(json.dumps(data, indent=1))
+    (out / "sensitivity.json").write_text(jsonio.dumps(data))
     with plt.rc_context(STYLE):
         fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.4), sharey=True)
         for path, vals in unknowns.items():

@@ -78,6 +78,14 @@ def reachable_waypoints(
     onto the workspace boundary, ``task.projection_margin`` inside.
     """
     pts = np.array(scenario.task.waypoints, dtype=float)
+    normal = np.array(scenario.plate.normal)
+    height = (pts - np.array(scenario.plate.point)) @ normal
+    for k in np.flatnonzero(height < -1e-9):
+        raise ScenarioError(
+            f"task.waypoints[{k}] (point {k + 1}) {pts[k].tolist()}: {-height[k] * 1000:.1f} mm "
+            "inside the plate; waypoints must lie on or above it (check plate.point and the "
+            "sign of plate.normal, which points out of the plate)"
+        )
     check = reachability(robot, pts)
     notes = []
     for k in np.flatnonzero(~check.reachable):

@@ -51,7 +51,8 @@ def format_validation_error(err: ValidationError, prefix: str = "") -> str:
         msg = msg.removeprefix("Value error, ")
         if e["type"] == "literal_error":
             msg = f"must be one of {e['ctx']['expected']}, got {e['input']!r}"
-        lines.append(f"{where}: {msg}")
+        # a cross-field check already names its field
+        lines.append(msg if where == "scenario" and ": " in msg else f"{where}: {msg}")
     return "\n".join(lines)
 
 
@@ -126,6 +127,8 @@ def save_scenario(scenario: Scenario, path: str | Path) -> None:
 def _set_path(data: dict[str, Any], dotted: str, value: Any) -> None:
     node: Any = data
     parts = dotted.replace("]", "").replace("[", ".").split(".")
+    if any(p.startswith("-") for p in parts):
+        raise KeyError(dotted)  # negative indices would silently pick from the end
     for key in parts[:-1]:
         node = node[int(key)] if key.isdigit() else node.setdefault(key, {})
     last = parts[-1]
@@ -144,7 +147,7 @@ def with_values(scenario: Scenario, values: dict[str, Any]) -> Scenario:
     for key, value in values.items():
         try:
             _set_path(data, key, value)
-        except (KeyError, IndexError, TypeError):
+        except (KeyError, IndexError, TypeError, AttributeError, ValueError):
             raise ScenarioError(f"{key}: no such field in the scenario") from None
     return scenario_from_dict(data, "changed scenario")
 

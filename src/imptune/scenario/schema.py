@@ -77,9 +77,16 @@ class PlateSpec(_Spec):
     model: Literal["kelvin-voigt", "hunt-crossley"] = "kelvin-voigt"
     stiffness: PositiveFloat = 1.0e5  # [N/m] (Hunt-Crossley: [N/m^exponent])
     #: Kelvin-Voigt: damping [N s/m]; Hunt-Crossley: damping factor [s/m] in
-    #: F = k x^p (1 + damping * xdot)
-    damping: NonNegFloat = 600.0
+    #: F = k x^p (1 + damping * xdot). The units differ, so the default does too:
+    #: 600 N s/m for Kelvin-Voigt, 1 s/m for Hunt-Crossley.
+    damping: NonNegFloat | None = None
     exponent: PositiveFloat = 1.5  # Hunt-Crossley only
+
+    @property
+    def damping_value(self) -> float:
+        if self.damping is not None:
+            return self.damping
+        return 600.0 if self.model == "kelvin-voigt" else 1.0
 
     @field_validator("normal")
     @classmethod
@@ -230,6 +237,21 @@ class Scenario(_Spec):
             raise ValueError("objective.sample_period: only used with reduction = 'sum'")
         if o.t_end is not None and o.t_end <= o.t_start:
             raise ValueError("objective.t_end: must be > objective.t_start")
+        total = self.duration
+        if o.t_start >= total:
+            raise ValueError(
+                f"objective.t_start: must be < the run's duration ({total:g} s), or nothing counts"
+            )
+        if o.sample_period is not None and o.sample_period > total:
+            raise ValueError(
+                f"objective.sample_period: must be <= the run's duration ({total:g} s)"
+            )
+        dt = self.simulation.dt
+        for k, seg in enumerate(self.task.segments):
+            if seg.duration < dt:
+                raise ValueError(
+                    f"task.segments[{k}].duration: must be >= simulation.dt ({dt:g} s)"
+                )
         if self.robot.links is not None and self.controller.torque_limits is not None:
             if len(self.controller.torque_limits) != len(self.robot.links):
                 raise ValueError(

@@ -7,6 +7,25 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
+#: Every figure a run reports (``SimulationResult.metrics`` keys), plus ``objective``.
+METRIC_NAMES = (
+    "objective",
+    "objective_position",
+    "objective_force",
+    "max_position_error_m",
+    "rms_position_error_m",
+    "iae_position_m_s",
+    "time_in_contact_s",
+    "force_peak_max_n",
+    "force_peak_min_n",
+    "time_of_force_peak_max_s",
+    "time_of_force_peak_min_s",
+    "loss_of_contact_s",
+    "rms_force_error_n",
+    "max_force_error_n",
+    "iae_force_n_s",
+)
+
 
 def run_metrics(
     t: FloatArray,

@@ -48,7 +48,10 @@ class Prepared:
 
 def gains_to_axes(gains: object, field_name: str = "gains") -> FloatArray:
     """(N, 3) scalar ``k, b, i`` or (N, 9) per-axis gains -> (N, 9), validated."""
-    g = np.atleast_2d(np.asarray(gains, dtype=float))
+    try:
+        g = np.atleast_2d(np.asarray(gains, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"{field_name}: expected numbers (k, b, i), got {gains!r}") from None
     if g.ndim != 2 or g.shape[1] not in (3, 9):
         raise ValueError(
             f"{field_name}: expected shape (N, 3) for k, b, i or (N, 9) per-axis, got "
@@ -61,6 +64,37 @@ def gains_to_axes(gains: object, field_name: str = "gains") -> FloatArray:
     if g.shape[1] == 3:
         g = np.repeat(g, 3, axis=1)
     return np.ascontiguousarray(g)
+
+
+def contact_stiffness_notes(scenario: Scenario, robot: RobotModel, q0: FloatArray) -> list[str]:
+    """A warning when the plate is too stiff or too damped for the explicit step.
+
+    Estimated at the start pose with the end-point mass along the normal,
+    ``m = 1 / (n^T J M^-1 J^T n)``; semi-implicit Euler needs ``w dt < 2`` and
+    ``c dt / m < 2``, and the note fires at half of either limit.
+    """
+    plate, dt = scenario.plate, scenario.simulation.dt
+    n = np.array(plate.normal)
+    J = robot.jacobian(q0)
+    try:
+        m = 1.0 / float(n @ J @ np.linalg.solve(robot.mass_matrix(q0), J.T @ n))
+    except (np.linalg.LinAlgError, ZeroDivisionError):
+        return []
+    force = max([s.force for s in scenario.task.segments] + [1.0])
+    if plate.model == "kelvin-voigt":
+        k, c = plate.stiffness, plate.damping_value
+    else:  # linearised at the largest desired force
+        p = plate.exponent
+        depth = (force / plate.stiffness) ** (1.0 / p)
+        k, c = p * force / depth, force * plate.damping_value
+    wdt, cdt = np.sqrt(k / m) * dt, c * dt / m
+    if wdt < 1.0 and cdt < 1.0:
+        return []
+    return [
+        f"plate contact is stiff for simulation.dt = {dt:g} s (omega dt = {wdt:.2f}, "
+        f"c dt / m = {cdt:.2f}, limit 2 for both, end-point mass {m:.2f} kg): forces may "
+        "ring or diverge; reduce simulation.dt or the plate stiffness/damping"
+    ]
 
 
 def _prepare(scenario: Scenario) -> Prepared:
@@ -81,7 +115,6 @@ def _prepare(scenario: Scenario) -> Prepared:
         raise ScenarioError(str(err)) from None
     tau_d = path_torques(robot, q_d, qd_d, qdd_d)
 
-    S = len(path.t)
     seg = np.minimum(path.segment, len(segs) - 1)
     moving = path.segment < len(segs)
     contact = np.array([s.contact for s in segs])[seg] & moving
@@ -115,14 +148,13 @@ def _prepare(scenario: Scenario) -> Prepared:
         w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float)),
         normal=f64(normal), plane_offset=float(normal @ np.array(scenario.plate.point)),
         contact_model=_CONTACT[scenario.plate.model], contact_k=float(scenario.plate.stiffness),
-        contact_c=float(scenario.plate.damping), contact_exp=float(scenario.plate.exponent),
+        contact_c=float(scenario.plate.damping_value), contact_exp=float(scenario.plate.exponent),
         ff_mode=_FF[c.feedforward], torque_limit=f64(limits), dt=float(sim.dt),
         integrator=_INTEGRATOR[sim.integrator], max_speed=float(sim.max_joint_speed),
         penalty=float(sim.divergence_penalty), q0=f64(q_d[0]), qd0=np.zeros(n),
         closed_form=True,
     )  # fmt: skip
-    if S < 1:
-        raise ScenarioError("task: the run has no steps (durations shorter than simulation.dt)")
+    notes = notes + contact_stiffness_notes(scenario, robot, q_d[0])
     return Prepared(scenario, robot, waypoints, path, q_d, plan, notes, contact)
 
 

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from imptune import jsonio
 from imptune.scenario.schema import Scenario
 
 FloatArray = NDArray[np.float64]
@@ -109,7 +109,7 @@ class SimulationResult:
         out.mkdir(parents=True, exist_ok=True)
         written = [self.to_csv(out / "timeseries.csv")]
         summary = out / "summary.json"
-        summary.write_text(json.dumps(self.to_dict(), indent=2, allow_nan=True))
+        summary.write_text(jsonio.dumps(self.to_dict(), indent=2))
         written.append(summary)
         if figures:
             written += self.plot(out_dir=out)

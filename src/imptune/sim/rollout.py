@@ -128,9 +128,13 @@ def evaluate(
     obj = np.zeros(N)
     status = np.zeros(N, dtype=np.int64)
     steps = np.zeros(N, dtype=np.int64)
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers):
+        raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
     w = default_workers() if workers is None else int(workers)
     if w < 1:
         raise ValueError(f"workers: must be >= 1, got {workers}")
+    if N == 0:
+        return (obj, status) if return_status else obj
     w = min(w, numba.config.NUMBA_NUM_THREADS, N)
     if w == 1:
         # one thread: stay out of Numba's threading layer, so that callers may

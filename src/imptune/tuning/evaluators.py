@@ -87,6 +87,8 @@ class DaskEvaluator:
 
 def make_evaluator(scenario: Scenario, dask: str | None = None, workers: int | None = None):
     """A local evaluator, or a Dask one when ``dask`` is an address or ``"local"``."""
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers: must be >= 1, got {workers}")
     if dask:
         return DaskEvaluator(scenario, dask, n_workers=workers)
     return LocalEvaluator(scenario, workers)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imptune import jsonio
 from imptune.optim import (
     Checkpoint,
     OptimizeResult,
@@ -145,10 +146,14 @@ def saved_run(out: str | Path) -> tuple[Scenario, TuningSettings]:
     path = Path(out) / SETTINGS
     if not path.is_file():
         raise ValueError(f"--resume {out}: no run to resume there ({SETTINGS} missing)")
-    saved = json.loads(path.read_text())
+    saved = _read_settings(path)
     from imptune.scenario.loader import scenario_from_dict
 
-    return scenario_from_dict(saved["scenario"], str(path)), TuningSettings(**saved["settings"])
+    try:
+        settings = TuningSettings(**saved["settings"])
+    except TypeError as err:
+        raise ValueError(f"--resume: {path}: not a saved run's settings ({err})") from None
+    return scenario_from_dict(saved["scenario"], str(path)), settings
 
 
 def _check_resume(out: Path, scenario: Scenario, settings: TuningSettings) -> Checkpoint:
@@ -157,7 +162,7 @@ def _check_resume(out: Path, scenario: Scenario, settings: TuningSettings) -> Ch
         raise ValueError(
             f"--resume {out}: no run to resume there ({SETTINGS}/{CHECKPOINT} missing)"
         )
-    saved = json.loads(saved_path.read_text())
+    saved = _read_settings(saved_path)
     if saved["scenario"] != scenario_to_dict(scenario):
         raise ValueError(
             f"--resume {out}: the run there was made with another scenario; pass the same "
@@ -165,12 +170,27 @@ def _check_resume(out: Path, scenario: Scenario, settings: TuningSettings) -> Ch
         )
     theirs, ours = saved["settings"], settings.to_dict()
     for key in ("optimizer", "seed", "options", "p_min", "p_max"):
-        if theirs[key] != ours[key]:
+        if theirs.get(key) != ours[key]:
             raise ValueError(
                 f"--resume {out}: {key} differs from the saved run ({theirs[key]!r} there, "
                 f"{ours[key]!r} now)"
             )
-    return Checkpoint.load(out / CHECKPOINT)
+    try:
+        return Checkpoint.load(out / CHECKPOINT)
+    except Exception as err:  # a truncated or foreign pickle
+        raise ValueError(
+            f"--resume {out}: {CHECKPOINT} is not a readable checkpoint ({err})"
+        ) from None
+
+
+def _read_settings(path: Path) -> dict[str, Any]:
+    try:
+        saved = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--resume: {path} is not valid JSON ({err})") from None
+    if not isinstance(saved, dict) or not {"scenario", "settings"} <= saved.keys():
+        raise ValueError(f"--resume: {path} is not a saved run (needs 'scenario' and 'settings')")
+    return saved
 
 
 def tune(
@@ -194,6 +214,9 @@ def tune(
     where an uninterrupted run with the same seed ends. ``stop_after`` stops
     after that many iterations (for tests of resuming).
     """
+    from imptune.scenario.loader import as_scenario
+
+    scenario = as_scenario(scenario)
     settings = settings or TuningSettings.from_scenario(scenario)
     out = Path(out_dir) if out_dir is not None else None
     checkpoint = None
@@ -201,9 +224,9 @@ def tune(
         out.mkdir(parents=True, exist_ok=True)
         if resume:
             checkpoint = _check_resume(out, scenario, settings)
-        else:
-            payload = {"settings": settings.to_dict(), "scenario": scenario_to_dict(scenario)}
-            _atomic_write(out / SETTINGS, lambda p: p.write_text(json.dumps(payload, indent=2)))
+        # written on resume too: a resumed run may carry a new budget
+        payload = {"settings": settings.to_dict(), "scenario": scenario_to_dict(scenario)}
+        _atomic_write(out / SETTINGS, lambda p: p.write_text(json.dumps(payload, indent=2)))
     elif resume:
         raise ValueError("resume: needs the run's output folder")
 
@@ -258,9 +281,7 @@ def tune(
     )
     if out is not None:
         _atomic_write(out / CHECKPOINT, res.checkpoint.save)
-        _atomic_write(
-            out / RESULTS, lambda p: p.write_text(json.dumps(result.to_dict(), indent=1))
-        )
+        _atomic_write(out / RESULTS, lambda p: p.write_text(jsonio.dumps(result.to_dict())))
         result.files.append(out / RESULTS)
         best.to_csv(out / "best_timeseries.csv")
         if figures:
