@@ -78,7 +78,7 @@ def test_calibration_spec_errors():
     with pytest.raises(ValueError, match="quantity: unknown 'peak'"):
         CalibrationSpec.model_validate({**base, "targets": [target],
                                         "checks": [{**target, "quantity": "peak"}]})  # fmt: skip
-    with pytest.raises(ValueError, match="variants.plate.model: needs at least one value"):
+    with pytest.raises(ValueError, match=r"variants\.plate\.model: needs at least one value"):
         CalibrationSpec.model_validate({**base, "targets": [target],
                                         "variants": {"plate.model": []}})  # fmt: skip
     with pytest.raises(ValueError, match="gains: needs 3 values"):

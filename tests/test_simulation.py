@@ -48,8 +48,9 @@ def hold_scenario(paper, **changes):
             "task.force_method": "virtual-trajectory",
             "controller.torque_limits": [40.0, 80.0, 30.0],
         },
+        {"plate.friction": 0.4, "simulation.integrator": "rk4"},
     ],
-    ids=["euler-desired-kv", "rk4", "measured-hc", "gravity-vt-limits"],
+    ids=["euler-desired-kv", "rk4", "measured-hc", "gravity-vt-limits", "friction-rk4"],
 )
 def test_kernel_matches_numpy_reference(paper, changes):
     """The compiled step and the readable Lagrange-Euler step give the same run."""
@@ -220,3 +221,43 @@ def test_top_level_minimize_is_the_optimizer_family():
                            max_evals=500)  # fmt: skip
     assert res.nfev <= 500 and res.fun < 0.1
     assert "bees" in imptune.available_optimizers()
+
+
+@pytest.mark.parametrize("closed_form", [True, False])
+def test_plate_friction_opposes_sliding(paper, closed_form):
+    """Sliding on the plate, the tangential plate force is mu f_n against the velocity."""
+    mu = 0.3
+    sc = with_values(paper, {"plate.friction": mu})
+    prepared = prepare(sc)
+    plan = prepared.plan._replace(closed_form=closed_form)
+    rec = Kn.empty_recording(3, prepared.n_steps)
+    Kn.rollout(plan, gains_to_axes(PAPER_OPTIMUM)[0], True, rec)
+    n = np.array(sc.plate.normal)
+    k = np.arange(500, 1500)  # mid-segment 1 -> 2, sliding at about 0.7 m/s
+    fn = rec.f_contact[k] @ n
+    ft = rec.f_contact[k] - fn[:, None] * n
+    v = np.gradient(rec.x[:, :2], sc.simulation.dt, axis=0)[k]
+    assert np.all(fn > 10.0)
+    np.testing.assert_allclose(np.linalg.norm(ft, axis=1) / fn, mu, rtol=0.01)
+    cosine = np.sum(ft[:, :2] * v, axis=1) / (
+        np.linalg.norm(ft[:, :2], axis=1) * np.linalg.norm(v, axis=1)
+    )
+    assert np.all(cosine < -0.99)
+    frictionless = imptune.simulate(paper, PAPER_OPTIMUM)
+    assert np.abs(frictionless.contact_force[:, :2]).max() == 0.0
+
+
+def test_friction_fast_and_generic_paths_agree(paper):
+    sc = with_values(paper, {"plate.friction": 0.5})
+    prepared = prepare(sc)
+    g = gains_to_axes(PAPER_INITIAL)[0]
+    runs = []
+    for closed_form in (True, False):
+        rec = Kn.empty_recording(3, prepared.n_steps)
+        runs.append(
+            (Kn.rollout(prepared.plan._replace(closed_form=closed_form), g, True, rec), rec)
+        )
+    (fa, _, _), ra = runs[0]
+    (fb, _, _), rb = runs[1]
+    assert fa == pytest.approx(fb, rel=1e-9)
+    np.testing.assert_allclose(ra.f_contact, rb.f_contact, atol=1e-6)

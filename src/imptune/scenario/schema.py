@@ -81,6 +81,10 @@ class PlateSpec(_Spec):
     #: 600 N s/m for Kelvin-Voigt, 1 s/m for Hunt-Crossley.
     damping: NonNegFloat | None = None
     exponent: PositiveFloat = 1.5  # Hunt-Crossley only
+    #: Coulomb friction coefficient (0: frictionless, as in the paper) and the
+    #: slip speed below which it is smoothed (keeps the explicit step stable)
+    friction: NonNegFloat = 0.0
+    friction_velocity: PositiveFloat = 0.02  # [m/s]
 
     @property
     def damping_value(self) -> float:

@@ -15,7 +15,8 @@ velocity ``v = J qd``:
    below the surface on purpose, does not wind it up);
 3. ``tau = tau_id + J^T F`` (eq. 15 + Fig. 2), clipped to the torque limits;
 4. plate force ``f_n n`` from the contact model, acting through ``J^T``;
-5. ``qdd = M^-1 (tau + J^T f_n n - h)``, then the integrator step.
+5. ``qdd = M^-1 (tau + J^T (f_n n + f_t) - h)`` (``f_t``: optional plate friction),
+   then the integrator step.
 
 The control torque is held over the step (a sampled controller); RK4 only
 refines the physics within the step.
@@ -87,6 +88,8 @@ class KernelPlan(NamedTuple):
     contact_k: float
     contact_c: float
     contact_exp: float
+    friction_mu: float  # Coulomb coefficient (0: frictionless, the paper)
+    friction_v: float  # regularising slip speed [m/s]
     # controller and run
     ff_mode: int
     torque_limit: np.ndarray  # (n,) [N m], inf for none
@@ -143,6 +146,23 @@ def contact_force(normal, plane_offset, model, k, c, expo, p, v):
 
 
 @njit(**_HOT)
+def friction_force(nx, ny, nz, v0, v1, v2, fn, mu, v_eps):
+    """Plate friction on the end point, ``-mu f_n v_t / sqrt(|v_t|^2 + v_eps^2)``.
+
+    Coulomb friction against the tangential velocity ``v_t``, smoothed below
+    ``v_eps`` so the explicit step does not chatter; zero when ``mu = 0``.
+    """
+    if mu == 0.0 or fn == 0.0:
+        return 0.0, 0.0, 0.0
+    vn = nx * v0 + ny * v1 + nz * v2
+    t0 = v0 - vn * nx
+    t1 = v1 - vn * ny
+    t2 = v2 - vn * nz
+    scale = -mu * fn / math.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + v_eps * v_eps)
+    return scale * t0, scale * t1, scale * t2
+
+
+@njit(**_HOT)
 def _virtual_offset(model, k, expo, force, kn):
     """How far below the surface to aim so the steady push equals ``force``."""
     if force <= 0.0:
@@ -168,15 +188,16 @@ def _sense(dh, base_R, base_p, com, inertia, tool, q, qd, R, o, c, Iw, p, J, v):
 
 
 @njit(**_HOT)
-def _accelerate(mass, armature, gravity, normal, fn, qd, tau, R, o, c, Iw, J, M, L, h, work,
-                zero, rhs, qdd):  # fmt: skip
-    """Joint accelerations at the sensed state under plate force ``fn``; False if M is singular."""
+def _accelerate(mass, armature, gravity, normal, fn, ft, qd, tau, R, o, c, Iw, J, M, L, h,
+                work, zero, rhs, qdd):  # fmt: skip
+    """Joint accelerations under plate force ``fn n + ft``; False if M is singular."""
     n = qd.shape[0]
     K.rnea(R, o, c, Iw, mass, armature, gravity, qd, zero, 1.0, h, work)
     K.mass_matrix(R, o, c, Iw, mass, armature, M)
     for i in range(n):
         rhs[i] = tau[i] - h[i] + fn * (J[0, i] * normal[0] + J[1, i] * normal[1]
                                        + J[2, i] * normal[2])  # fmt: skip
+        rhs[i] += J[0, i] * ft[0] + J[1, i] * ft[1] + J[2, i] * ft[2]
     return K.cholesky_solve(M, rhs, L, qdd)
 
 
@@ -184,8 +205,9 @@ def _accelerate(mass, armature, gravity, normal, fn, qd, tau, R, o, c, Iw, J, M,
 def _rollout(
     dh, base_R, base_p, mass, com, inertia, armature, gravity, tool, x_d, xd_d, qdd_d, tau_d, f_ff,
     f_des, vt_force, w_pos, w_force, normal, plane_offset, contact_model, contact_k, contact_c,
-    contact_exp, ff_mode, torque_limit, dt, integrator, max_speed, penalty, q0, qd0,
-    gains, record, rec_q, rec_qd, rec_x, rec_xr, rec_f_contact, rec_f_int, rec_tau,
+    contact_exp, friction_mu, friction_v, ff_mode, torque_limit, dt, integrator, max_speed,
+    penalty, q0, qd0, gains, record, rec_q, rec_qd, rec_x, rec_xr, rec_f_contact, rec_f_int,
+    rec_tau,
 ):  # fmt: skip
     """Body of :func:`rollout` on unpacked arrays (no tuple access in the hot loop)."""
     n = q0.shape[0]
@@ -209,6 +231,7 @@ def _rollout(
     F = np.zeros(3)
     integ = np.zeros(3)
     dx = np.zeros(3)
+    ft = np.zeros(3)
     q = q0.copy()
     qd = qd0.copy()
     # RK4 stage buffers
@@ -252,8 +275,10 @@ def _rollout(
             tau[i] = min(max(t, -lim), lim)
         fn = contact_force(normal, plane_offset, contact_model, contact_k, contact_c, contact_exp,
                            p, v)  # fmt: skip
-        ok = _accelerate(mass, armature, gravity, normal, fn, qd, tau, R, o, c, Iw, J, M, L, h,
-                         work, zero, rhs, qdd)  # fmt: skip
+        ft[0], ft[1], ft[2] = friction_force(normal[0], normal[1], normal[2], v[0], v[1], v[2],
+                                             fn, friction_mu, friction_v)  # fmt: skip
+        ok = _accelerate(mass, armature, gravity, normal, fn, ft, qd, tau, R, o, c, Iw, J, M, L,
+                         h, work, zero, rhs, qdd)  # fmt: skip
         if not ok:
             status = SINGULAR
             break
@@ -267,7 +292,7 @@ def _rollout(
             for r in range(3):
                 rec_x[s, r] = p[r]
                 rec_xr[s, r] = e[r] + p[r]
-                rec_f_contact[s, r] = fn * normal[r]
+                rec_f_contact[s, r] = fn * normal[r] + ft[r]
                 rec_f_int[s, r] = F[r]
         if integrator == SEMI_IMPLICIT_EULER:
             for i in range(n):
@@ -285,8 +310,11 @@ def _rollout(
                 _sense(dh, base_R, base_p, com, inertia, tool, q1, qd1, R, o, c, Iw, p, J, v)
                 f1 = contact_force(normal, plane_offset, contact_model, contact_k, contact_c,
                                    contact_exp, p, v)  # fmt: skip
-                ok = _accelerate(mass, armature, gravity, normal, f1, qd1, tau, R, o, c, Iw, J, M,
-                                 L, h, work, zero, rhs, qdd)  # fmt: skip
+                ft[0], ft[1], ft[2] = friction_force(
+                    normal[0], normal[1], normal[2], v[0], v[1], v[2], f1, friction_mu, friction_v
+                )
+                ok = _accelerate(mass, armature, gravity, normal, f1, ft, qd1, tau, R, o, c, Iw, J,
+                                 M, L, h, work, zero, rhs, qdd)  # fmt: skip
                 if not ok:
                     break
                 for i in range(n):
@@ -321,13 +349,16 @@ def _rollout(
 
 
 @njit(**_HOT)
-def _rrr_accel(t, tau0, tau1, tau2, fn, nx, ny, nz):
+def _rrr_accel(t, tau0, tau1, tau2, fn, nx, ny, nz, f0, f1, f2):
     """Closed-form twin of :func:`_accelerate`: ``(ok, qdd0, qdd1, qdd2)`` at terms ``t``."""
     (_p0, _p1, _p2, J00, J01, J02, J10, J11, J12, J20, J21, J22,
      M00, M01, M02, M11, M12, M22, c0, c1, c2, g0, g1, g2) = t  # fmt: skip
     b0 = tau0 - (c0 + g0) + fn * (J00 * nx + J10 * ny + J20 * nz)
     b1 = tau1 - (c1 + g1) + fn * (J01 * nx + J11 * ny + J21 * nz)
     b2 = tau2 - (c2 + g2) + fn * (J02 * nx + J12 * ny + J22 * nz)
+    b0 += J00 * f0 + J10 * f1 + J20 * f2
+    b1 += J01 * f0 + J11 * f1 + J21 * f2
+    b2 += J02 * f0 + J12 * f1 + J22 * f2
     return CF.solve(M00, M01, M02, M11, M12, M22, b0, b1, b2)
 
 
@@ -357,8 +388,8 @@ def _contact_scalar(nx, ny, nz, plane_offset, model, k, c, expo, p0, p1, p2, v0,
 @njit(**_JIT)
 def _rollout_rrr(
     Kc, x_d, xd_d, qdd_d, tau_d, f_ff, f_des, vt_force, w_pos, w_force, normal, plane_offset,
-    contact_model, contact_k, contact_c, contact_exp, ff_mode, torque_limit, dt, integrator,
-    max_speed, penalty, q_init, qd_init,
+    contact_model, contact_k, contact_c, contact_exp, friction_mu, friction_v, ff_mode,
+    torque_limit, dt, integrator, max_speed, penalty, q_init, qd_init,
     gains, record, rec_q, rec_qd, rec_x, rec_xr, rec_f_contact, rec_f_int, rec_tau,
 ):  # fmt: skip
     """:func:`_rollout` for an arm :mod:`imptune.robot.closed_form_rrr` handles.
@@ -420,7 +451,8 @@ def _rollout_rrr(
         tau2 = min(max(u2 + J02 * F0 + J12 * F1 + J22 * F2, -lim2), lim2)
         fn = _contact_scalar(nx, ny, nz, plane_offset, contact_model, contact_k, contact_c,
                              contact_exp, p0, p1, p2, v0, v1, v2)  # fmt: skip
-        ok, a0, a1, a2 = _rrr_accel(t, tau0, tau1, tau2, fn, nx, ny, nz)
+        ft0, ft1, ft2 = friction_force(nx, ny, nz, v0, v1, v2, fn, friction_mu, friction_v)
+        ok, a0, a1, a2 = _rrr_accel(t, tau0, tau1, tau2, fn, nx, ny, nz, ft0, ft1, ft2)
         if not ok:
             status = SINGULAR
             break
@@ -442,9 +474,9 @@ def _rollout_rrr(
             rec_xr[s, 0] = e0 + p0
             rec_xr[s, 1] = e1 + p1
             rec_xr[s, 2] = e2 + p2
-            rec_f_contact[s, 0] = fn * nx
-            rec_f_contact[s, 1] = fn * ny
-            rec_f_contact[s, 2] = fn * nz
+            rec_f_contact[s, 0] = fn * nx + ft0
+            rec_f_contact[s, 1] = fn * ny + ft1
+            rec_f_contact[s, 2] = fn * nz + ft2
             rec_f_int[s, 0] = F0
             rec_f_int[s, 1] = F1
             rec_f_int[s, 2] = F2
@@ -471,7 +503,8 @@ def _rollout_rrr(
                 f1 = _contact_scalar(nx, ny, nz, plane_offset, contact_model, contact_k,
                                      contact_c, contact_exp, ts[0], ts[1], ts[2],
                                      w0, w1, w2)  # fmt: skip
-                ok, b0, b1, b2 = _rrr_accel(ts, tau0, tau1, tau2, f1, nx, ny, nz)
+                r0, r1, r2 = friction_force(nx, ny, nz, w0, w1, w2, f1, friction_mu, friction_v)
+                ok, b0, b1, b2 = _rrr_accel(ts, tau0, tau1, tau2, f1, nx, ny, nz, r0, r1, r2)
                 if not ok:
                     break
                 kq[stage, 0], kq[stage, 1], kq[stage, 2] = z0, z1, z2
@@ -543,14 +576,16 @@ def rollout(P, gains, record, rec):
         return _rollout_rrr(
             Kc, P.x_d, P.xd_d, P.qdd_d, P.tau_d, P.f_ff, P.f_des, P.vt_force, P.w_pos, P.w_force,
             P.normal, P.plane_offset, P.contact_model, P.contact_k, P.contact_c, P.contact_exp,
-            P.ff_mode, P.torque_limit, P.dt, P.integrator, P.max_speed, P.penalty, P.q0, P.qd0,
+            P.friction_mu, P.friction_v, P.ff_mode, P.torque_limit, P.dt, P.integrator,
+            P.max_speed, P.penalty, P.q0, P.qd0,
             gains, record, rec.q, rec.qd, rec.x, rec.xr, rec.f_contact, rec.f_int, rec.tau,
         )  # fmt: skip
     return _rollout(
         P.dh, P.base_R, P.base_p, P.mass, P.com, P.inertia, P.armature, P.gravity, P.tool, P.x_d,
         P.xd_d, P.qdd_d, P.tau_d, P.f_ff, P.f_des, P.vt_force, P.w_pos, P.w_force, P.normal,
-        P.plane_offset, P.contact_model, P.contact_k, P.contact_c, P.contact_exp, P.ff_mode,
-        P.torque_limit, P.dt, P.integrator, P.max_speed, P.penalty, P.q0, P.qd0,
+        P.plane_offset, P.contact_model, P.contact_k, P.contact_c, P.contact_exp, P.friction_mu,
+        P.friction_v, P.ff_mode, P.torque_limit, P.dt, P.integrator, P.max_speed, P.penalty,
+        P.q0, P.qd0,
         gains, record, rec.q, rec.qd, rec.x, rec.xr, rec.f_contact, rec.f_int, rec.tau,
     )  # fmt: skip
 

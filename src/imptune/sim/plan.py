@@ -87,6 +87,8 @@ def contact_stiffness_notes(scenario: Scenario, robot: RobotModel, q0: FloatArra
         p = plate.exponent
         depth = (force / plate.stiffness) ** (1.0 / p)
         k, c = p * force / depth, force * plate.damping_value
+    # smoothed friction acts like a damper of mu f / v_eps below the slip speed
+    c += plate.friction * force / plate.friction_velocity
     wdt, cdt = np.sqrt(k / m) * dt, c * dt / m
     if wdt < 1.0 and cdt < 1.0:
         return []
@@ -148,7 +150,10 @@ def _prepare(scenario: Scenario) -> Prepared:
         w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float)),
         normal=f64(normal), plane_offset=float(normal @ np.array(scenario.plate.point)),
         contact_model=_CONTACT[scenario.plate.model], contact_k=float(scenario.plate.stiffness),
-        contact_c=float(scenario.plate.damping_value), contact_exp=float(scenario.plate.exponent),
+        contact_c=float(scenario.plate.damping_value),
+        friction_mu=float(scenario.plate.friction),
+        friction_v=float(scenario.plate.friction_velocity),
+        contact_exp=float(scenario.plate.exponent),
         ff_mode=_FF[c.feedforward], torque_limit=f64(limits), dt=float(sim.dt),
         integrator=_INTEGRATOR[sim.integrator], max_speed=float(sim.max_joint_speed),
         penalty=float(sim.divergence_penalty), q0=f64(q_d[0]), qd0=np.zeros(n),

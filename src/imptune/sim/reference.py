@@ -31,6 +31,14 @@ def plate_force(P: Kn.KernelPlan, p: FloatArray, v: FloatArray) -> float:
     return max(f, 0.0)
 
 
+def plate_friction(P: Kn.KernelPlan, v: FloatArray, fn: float) -> FloatArray:
+    """Coulomb friction against the tangential velocity, smoothed below ``friction_v``."""
+    if P.friction_mu == 0.0 or fn == 0.0:
+        return np.zeros(3)
+    v_t = v - (P.normal @ v) * P.normal
+    return -P.friction_mu * fn * v_t / np.sqrt(v_t @ v_t + P.friction_v**2)
+
+
 def reference_rollout(
     prepared: Prepared, gains: FloatArray, n_steps: int | None = None
 ) -> dict[str, FloatArray | float | int]:
@@ -59,8 +67,9 @@ def reference_rollout(
     def accelerate(q, qd, tau, p, J, v):
         M, h, g = le.lagrange_euler_terms(robot, q, qd)
         fn = plate_force(P, p, v)
-        rhs = tau - h - g + J.T @ (fn * P.normal)
-        return np.linalg.solve(M, rhs), fn
+        f_plate = fn * P.normal + plate_friction(P, v, fn)
+        rhs = tau - h - g + J.T @ f_plate
+        return np.linalg.solve(M, rhs), fn, f_plate
 
     for s in range(S):
         p, J, v = sense(q, qd)
@@ -82,11 +91,11 @@ def reference_rollout(
         else:
             tau_id = np.zeros_like(q)
         tau = np.clip(tau_id + J.T @ F, -P.torque_limit, P.torque_limit)  # eq. 15 + Fig. 2
-        qdd, fn = accelerate(q, qd, tau, p, J, v)
+        qdd, fn, f_plate = accelerate(q, qd, tau, p, J, v)
         objective += (
             P.w_pos[s] * np.sum((P.x_d[s] - p) ** 2) + P.w_force[s] * (fn - P.f_des[s]) ** 2
         )
-        for key, val in zip(out, (q, qd, p, fn * P.normal, tau)):
+        for key, val in zip(out, (q, qd, p, f_plate, tau)):
             out[key].append(np.array(val))
         if P.integrator == Kn.SEMI_IMPLICIT_EULER:
             qd = qd + P.dt * qdd
