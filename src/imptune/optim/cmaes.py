@@ -23,11 +23,13 @@ interface. A batch is one CMA-ES generation.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import cma
 import numpy as np
 from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:  # cma imports scipy.stats and matplotlib: about 0.9 s, only when used
+    import cma
 
 from ._validation import check_int, check_real
 from .base import (
@@ -150,6 +152,8 @@ class CMAES(Optimizer):
         opts.update(self.cma_options)
         if popsize is not None:
             opts["popsize"] = popsize
+        import cma
+
         return cma.CMAEvolutionStrategy(np.asarray(u0, dtype=float), self.sigma0, opts)
 
     def _ask(self) -> FloatArray:
