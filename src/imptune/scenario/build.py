@@ -80,7 +80,7 @@ def reachable_waypoints(
     pts = np.array(scenario.task.waypoints, dtype=float)
     normal = np.array(scenario.plate.normal)
     height = (pts - np.array(scenario.plate.point)) @ normal
-    for k in np.flatnonzero(height < -1e-9):
+    for k in np.flatnonzero(height < -1e-6):  # 1 um: room for values typed with 6 decimals
         raise ScenarioError(
             f"task.waypoints[{k}] (point {k + 1}) {pts[k].tolist()}: {-height[k] * 1000:.1f} mm "
             "inside the plate; waypoints must lie on or above it (check plate.point and the "

@@ -39,8 +39,10 @@ def run_metrics(
 ) -> dict[str, float]:
     """Standard metrics of one run; all series have one row per completed step.
 
-    Force figures are taken on contact segments after the first touch of the
-    plate (before it the force is zero by construction, not by error).
+    Force errors are taken on contact segments after the first touch of the
+    plate (before it the force is zero by construction, not by error); force
+    peaks from the moment the force first reaches its target (the paper's two
+    peaks: the overshoot and the dip at a corner, not the initial loading).
     """
     err = np.linalg.norm(x_desired - x, axis=1)
     touching = normal_force > 0.0
@@ -57,12 +59,18 @@ def run_metrics(
     else:
         window[:] = False
     counted = force_counted & window
+    # peaks: once the force has first reached its target, so that the initial
+    # loading ramp (zero force at the first touch) is not reported as a dip
+    peaks = window.copy()
+    reached = np.flatnonzero(window & (force_desired > 0) & (normal_force >= force_desired))
+    if reached.size:
+        peaks[: reached[0]] = False
     if window.any():
-        f = normal_force[window]
+        f = normal_force[peaks]
         out["force_peak_max_n"] = float(f.max())
         out["force_peak_min_n"] = float(f.min())
-        out["time_of_force_peak_max_s"] = float(t[window][np.argmax(f)])
-        out["time_of_force_peak_min_s"] = float(t[window][np.argmin(f)])
+        out["time_of_force_peak_max_s"] = float(t[peaks][np.argmax(f)])
+        out["time_of_force_peak_min_s"] = float(t[peaks][np.argmin(f)])
         out["loss_of_contact_s"] = float(np.sum(~touching[window]) * dt)
     else:
         nan = float("nan")
