@@ -172,7 +172,7 @@ def _check_resume(out: Path, scenario: Scenario, settings: TuningSettings) -> Ch
     for key in ("optimizer", "seed", "options", "p_min", "p_max"):
         if theirs.get(key) != ours[key]:
             raise ValueError(
-                f"--resume {out}: {key} differs from the saved run ({theirs[key]!r} there, "
+                f"--resume {out}: {key} differs from the saved run ({theirs.get(key)!r} there, "
                 f"{ours[key]!r} now)"
             )
     try:
