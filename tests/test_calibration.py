@@ -120,3 +120,15 @@ def test_sensitivity_sweeps_and_map(quick):
     k, b, J = gain_map(quick, GAINS_B[2], n=5)
     assert J.shape == (5, 5) and np.all(np.isfinite(J))
     assert J[2, 2] == imptune.evaluate(quick, [[k[2], b[2], GAINS_B[2]]])[0]
+
+
+def test_parameter_paths_take_slices(quick):
+    from imptune.calibration import _expand
+
+    assert _expand(quick, "task.segments[0:3].duration") == [
+        f"task.segments[{k}].duration" for k in range(3)
+    ]
+    assert len(_expand(quick, "task.segments[3:].duration")) == 4
+    assert len(_expand(quick, "task.segments[*].duration")) == 7
+    with pytest.raises(ScenarioError, match="selects no item"):
+        _expand(quick, "task.segments[9:].duration")

@@ -17,7 +17,7 @@ A target file (TOML)::
     seed = 0
 
     [[parameters]]
-    path = "plate.stiffness"   # dotted scenario path; [*] sets every list item
+    path = "plate.stiffness"   # dotted scenario path; [*] or a slice [0:3] sets list items
     min = 1e4
     max = 1e6
     scale = "log"
@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -138,15 +139,25 @@ def load_calibration(path: str | Path) -> CalibrationSpec:
         raise ScenarioError(f"{path}:\n" + format_validation_error(err)) from None
 
 
+_RANGE = re.compile(r"\[(\*|\d*:\d*)\]")
+
+
 def _expand(scenario: Scenario, path: str) -> list[str]:
-    """``task.segments[*].duration`` -> one path per list item."""
-    if "[*]" not in path:
+    """``task.segments[*].duration`` (or ``[0:3]``, a slice) -> one path per item."""
+    m = _RANGE.search(path)
+    if m is None:
         return [path]
-    head, tail = path.split("[*]", 1)
+    head, tail = path[: m.start()], path[m.end() :]
     items = get_value(scenario, head)
     if not isinstance(items, list):
         raise ScenarioError(f"{path}: {head} is not a list")
-    return [p for k in range(len(items)) for p in _expand(scenario, f"{head}[{k}]{tail}")]
+    index = range(len(items))
+    if m.group(1) != "*":
+        lo, hi = (int(v) if v else None for v in m.group(1).split(":"))
+        index = index[slice(lo, hi)]
+        if not index:
+            raise ScenarioError(f"{path}: the slice selects no item of {head}")
+    return [p for k in index for p in _expand(scenario, f"{head}[{k}]{tail}")]
 
 
 class Calibrator:
