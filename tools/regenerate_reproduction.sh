@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
-# Regenerate every figure and table of docs/reproduction.md (about 6 minutes on 2 cores).
+# Regenerate every figure and table of docs/reproduction.md (about 12 minutes on 2 cores).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 I="imptune"
 $I reproduce --scenario paper-calibrated --out out/reproduce-calibrated --no-progress
 $I reproduce --scenario paper --out out/reproduce-paper --no-progress
 $I calibrate --scenario paper --targets calibration/paper-identify.toml --out out/identify --no-progress
+$I calibrate --scenario paper --targets calibration/paper-identify-hunt-crossley.toml --out out/identify-hunt-crossley --no-progress
+$I calibrate --scenario paper --targets calibration/paper-identify-split-timing.toml --out out/identify-split-timing --no-progress
 $I calibrate --scenario paper --targets calibration/paper.toml --out out/calibrate --no-progress
 $I calibrate --scenario paper --targets calibration/paper-free.toml --out out/free --no-progress
 $I sensitivity --scenario paper-calibrated --out out/sensitivity-calibrated
