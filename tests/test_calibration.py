@@ -132,3 +132,14 @@ def test_parameter_paths_take_slices(quick):
     assert len(_expand(quick, "task.segments[*].duration")) == 7
     with pytest.raises(ScenarioError, match="selects no item"):
         _expand(quick, "task.segments[9:].duration")
+
+
+def test_parameters_that_cannot_make_a_scenario_fail_before_the_fit(quick):
+    spec = CalibrationSpec.model_validate(
+        {
+            "parameters": [{"path": "objective.sample_period", "min": 0.001, "max": 0.1}],
+            "targets": [{"gains": GAINS_B, "value": 1.0}],
+        }
+    )
+    with pytest.raises(ScenarioError, match="sample_period: only used with reduction = 'sum'"):
+        calibrate(quick, spec, progress=False)

@@ -172,6 +172,10 @@ class Calibrator:
                 get_value(scenario, p)  # unknown fields fail here, naming the path
         gains = {tuple(t.gains) for t in (*spec.targets, *spec.checks)}
         self.gains = sorted(gains)
+        # a parameter set that can never make a valid scenario fails now, not as
+        # a fit whose every evaluation is silently infinite
+        centre = np.array([(lo + hi) / 2.0 for lo, hi in self.bounds()])
+        self.scenario_at(centre)
         self._pool = ThreadPoolExecutor(max_workers=2)
 
     def bounds(self) -> list[tuple[float, float]]:
