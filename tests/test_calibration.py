@@ -143,3 +143,23 @@ def test_parameters_that_cannot_make_a_scenario_fail_before_the_fit(quick):
     )
     with pytest.raises(ScenarioError, match="sample_period: only used with reduction = 'sum'"):
         calibrate(quick, spec, progress=False)
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted(
+        (__import__("pathlib").Path(__file__).resolve().parents[1] / "calibration").glob("*.toml")
+    ),
+    ids=lambda p: p.stem,
+)
+def test_shipped_calibration_files_are_valid(path):
+    """Every target file in calibration/ loads, and its parameters fit the paper scenario."""
+    import itertools
+
+    from imptune.calibration import Calibrator
+
+    spec = load_calibration(path)
+    base = imptune.paper_scenario()
+    for combo in itertools.product(*spec.variants.values()):
+        variant = with_values(base, dict(zip(spec.variants, combo, strict=True)))
+        Calibrator(variant, spec).close()
