@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # -- 2. compiled kernel, one core -----------------------------------------------------------
     empty = Kn.empty_recording(prepared.robot.n_joints, 0)
-    generic_plan = P._replace(closed_form=False)
+    generic_plan = P._replace(dynamics=Kn.GENERIC)
     results = {}
     for label, plan in (("fast", P), ("generic", generic_plan)):
         results[label] = Kn.rollout(plan, g, False, empty)  # compile or load, and warm up

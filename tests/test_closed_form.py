@@ -142,10 +142,10 @@ def run_both(scenario, gains, steps=None):
     """Record the fast and the generic rollout of ``scenario``."""
     prepared = prepare(scenario)
     P = prepared.plan
-    assert P.closed_form and cf.applies(P.dh)
+    assert P.dynamics == Kn.CLOSED_FORM and cf.applies(P.robot.dh)
     g = gains_to_axes(gains)[0]
     out = []
-    for plan in (P, P._replace(closed_form=False)):
+    for plan in (P, P._replace(dynamics=Kn.GENERIC)):
         rec = Kn.empty_recording(prepared.robot.n_joints, prepared.n_steps)
         res = Kn.rollout(plan, g, True, rec)
         out.append((res, rec))

@@ -229,7 +229,7 @@ def test_plate_friction_opposes_sliding(paper, closed_form):
     mu = 0.3
     sc = with_values(paper, {"plate.friction": mu})
     prepared = prepare(sc)
-    plan = prepared.plan._replace(closed_form=closed_form)
+    plan = prepared.plan._replace(dynamics=Kn.CLOSED_FORM if closed_form else Kn.GENERIC)
     rec = Kn.empty_recording(3, prepared.n_steps)
     Kn.rollout(plan, gains_to_axes(PAPER_OPTIMUM)[0], True, rec)
     n = np.array(sc.plate.normal)
@@ -255,7 +255,15 @@ def test_friction_fast_and_generic_paths_agree(paper):
     for closed_form in (True, False):
         rec = Kn.empty_recording(3, prepared.n_steps)
         runs.append(
-            (Kn.rollout(prepared.plan._replace(closed_form=closed_form), g, True, rec), rec)
+            (
+                Kn.rollout(
+                    prepared.plan._replace(dynamics=Kn.CLOSED_FORM if closed_form else Kn.GENERIC),
+                    g,
+                    True,
+                    rec,
+                ),
+                rec,
+            )
         )
     (fa, _, _), ra = runs[0]
     (fb, _, _), rb = runs[1]

@@ -9,6 +9,7 @@ Tuning      : :func:`minimize` (any registered optimizer), :func:`available_opti
               :func:`tune` (a scenario's gains, with checkpoints and Dask)
 """
 
+import imptune.numba_setup  # noqa: F401  (first: where kernels are cached)
 from imptune.optim import available_optimizers, make_optimizer, minimize
 from imptune.robot import RobotModel, inverse_kinematics, paper_robot, reachability, robot_preset
 from imptune.scenario import (

@@ -1,9 +1,14 @@
-"""The compiled closed-loop kernel: impedance controller + robot + plate contact.
+"""The compiled closed loop: impedance controller + robot + plate, many rollouts in lockstep.
 
-One call runs a whole scenario for one gain vector (:func:`rollout`), or a
-batch of gain vectors in parallel threads (:func:`rollout_batch`). The
-readable NumPy twin of this step is :mod:`imptune.sim.reference`; the tests
-hold the two together.
+One call advances a *block* of ``LANES`` rollouts (one gain vector each) of
+the same scenario step by step together. Every per-rollout quantity is an
+array whose last, contiguous axis is the lane, so the loops over lanes
+compile to SIMD code (AVX2 / AVX-512); rollouts that diverge or finish are
+masked out without stopping the others. :func:`run_block` is the one entry
+point; ``simulate`` runs a block with one active lane and records it,
+``evaluate`` runs blocks in threads (``imptune.sim.rollout``). The readable
+NumPy twin of the step is :mod:`imptune.sim.reference`; the tests hold the
+two together.
 
 Per step ``k`` (time ``t_k = k dt``), with the end point ``p`` and its
 velocity ``v = J qd``:
@@ -14,25 +19,24 @@ velocity ``v = J qd``:
    acts on the task-path error, so a virtual trajectory, whose reference lies
    below the surface on purpose, does not wind it up);
 3. ``tau = tau_id + J^T F`` (eq. 15 + Fig. 2), clipped to the torque limits;
-4. plate force ``f_n n`` from the contact model, acting through ``J^T``;
-5. ``qdd = M^-1 (tau + J^T (f_n n + f_t) - h)`` (``f_t``: optional plate friction),
-   then the integrator step.
+4. plate force ``f_n n + f_t`` (:mod:`imptune.sim.laws`), acting through ``J^T``;
+5. ``qdd = M^-1 (tau + J^T (f_n n + f_t) - h)``, then the integrator step.
 
 The control torque is held over the step (a sampled controller); RK4 only
 refines the physics within the step.
 
-Two implementations of that step, chosen per rollout by :func:`rollout`:
+Only the dynamics (``p, J, M, h, g`` at a state) differ between robots:
 
-- the generic one (:func:`_rollout`) for any serial chain: world-frame
-  kinematics, RNEA for ``h``, the mass matrix from link Jacobians and a
-  Cholesky solve (:mod:`imptune.robot.kernels`);
-- a fast one (:func:`_rollout_rrr`) for 3-joint arms whose joints 2 and 3
-  are parallel, the paper's among them: the same step on scalars with
-  closed-form ``p, J, M, h`` (:mod:`imptune.robot.closed_form_rrr`,
-  generated with sympy from the D-H model; the robot's numbers are read from
-  the plan at run time) and an adjugate 3 x 3 solve. It is about 9x faster
-  and agrees with the generic step to rounding (``KernelPlan.closed_form =
-  False`` forces the generic one; see docs/performance.md).
+- :func:`_dynamics_closed_form` for 3-joint arms whose joints 2 and 3 are
+  parallel, the paper's among them: the closed form of
+  :mod:`imptune.robot.closed_form_rrr` as a sparse table of nonzero products
+  specialised to the robot when the plan is built
+  (:mod:`imptune.robot.closed_form_table`); vectorised across lanes;
+- :func:`_dynamics_generic` for any serial chain: world-frame kinematics and
+  recursive Newton-Euler (:mod:`imptune.robot.kernels`), lane by lane.
+
+Everything else (control law, contact, solve, objective, integrator,
+divergence checks) is written once, below and in :mod:`imptune.sim.laws`.
 """
 
 from __future__ import annotations
@@ -41,10 +45,12 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from imptune.robot import closed_form_rrr as CF
+from imptune.numba_setup import JIT
 from imptune.robot import kernels as K
+from imptune.robot.closed_form_table import ClosedFormTable
+from imptune.sim import laws
 
 OK, NON_FINITE, TOO_FAST, SINGULAR = 0, 1, 2, 3
 STATUS_TEXT = {
@@ -54,14 +60,19 @@ STATUS_TEXT = {
     SINGULAR: "the mass matrix became singular",
 }
 FF_DESIRED, FF_MEASURED, FF_GRAVITY, FF_NONE = 0, 1, 2, 3
-KELVIN_VOIGT, HUNT_CROSSLEY = 0, 1
+KELVIN_VOIGT, HUNT_CROSSLEY = laws.KELVIN_VOIGT, laws.HUNT_CROSSLEY
 SEMI_IMPLICIT_EULER, RK4 = 0, 1
+CLOSED_FORM, GENERIC = 0, 1
+
+#: Rollouts per compiled block (the SIMD batch width).
+LANES = 16
+#: Gains per rollout: ``kx ky kz bx by bz ix iy iz``.
+N_GAINS = 9
 
 
-class KernelPlan(NamedTuple):
-    """Everything the kernel reads; built once per scenario (see plan.py)."""
+class RobotData(NamedTuple):
+    """The robot's numbers (shapes in :mod:`imptune.robot.kernels`)."""
 
-    # robot (see imptune.robot.kernels for shapes)
     dh: np.ndarray
     base_R: np.ndarray
     base_p: np.ndarray
@@ -71,42 +82,69 @@ class KernelPlan(NamedTuple):
     armature: np.ndarray
     gravity: np.ndarray
     tool: np.ndarray
-    # task, per step (S steps)
+
+
+class TaskData(NamedTuple):
+    """The task, one row per step (S steps)."""
+
     x_d: np.ndarray  # (S, 3) desired end point [m]
     xd_d: np.ndarray  # (S, 3) desired end-point velocity [m/s]
     qdd_d: np.ndarray  # (S, n) desired joint acceleration (measured feed-forward)
-    tau_d: np.ndarray  # (S, n) inverse dynamics along the desired path
+    tau_d: np.ndarray  # (S, n) inverse dynamics along the desired path [N m]
     f_ff: np.ndarray  # (S, 3) eq. 16 force feed-forward [N]
     f_des: np.ndarray  # (S,) desired normal force in the objective [N]
     vt_force: np.ndarray  # (S,) force the virtual trajectory is planned for [N]
+
+
+class SurfaceData(NamedTuple):
+    """The plate: a plane ``n . x = offset`` with its contact law."""
+
+    normal: np.ndarray  # (3,) unit, pointing out of the plate
+    offset: float  # n . point [m]
+    model: int  # KELVIN_VOIGT or HUNT_CROSSLEY
+    stiffness: float
+    damping: float
+    exponent: float
+    friction: float  # Coulomb coefficient (0: frictionless, the paper)
+    friction_speed: float  # regularising slip speed [m/s]
+
+
+class ControllerData(NamedTuple):
+    feedforward: int  # FF_DESIRED, FF_MEASURED, FF_GRAVITY or FF_NONE
+    torque_limit: np.ndarray  # (n,) [N m], inf for none
+
+
+class ObjectiveData(NamedTuple):
     w_pos: np.ndarray  # (S,) weight of |x_d - p|^2 (unit and dt included)
     w_force: np.ndarray  # (S,) weight of (f_n - f_des)^2 (dt included)
-    # plate
-    normal: np.ndarray  # (3,)
-    plane_offset: float  # n . point [m]
-    contact_model: int
-    contact_k: float
-    contact_c: float
-    contact_exp: float
-    friction_mu: float  # Coulomb coefficient (0: frictionless, the paper)
-    friction_v: float  # regularising slip speed [m/s]
-    # controller and run
-    ff_mode: int
-    torque_limit: np.ndarray  # (n,) [N m], inf for none
+
+
+class RunData(NamedTuple):
     dt: float
-    integrator: int
-    max_speed: float
+    integrator: int  # SEMI_IMPLICIT_EULER or RK4
+    max_speed: float  # [rad/s]
     penalty: float
     q0: np.ndarray  # (n,)
     qd0: np.ndarray  # (n,)
-    # speed switch, not physics: use the closed-form dynamics of
-    # imptune.robot.closed_form_rrr when the arm's structure allows (results
-    # agree with the generic path to rounding); False forces the generic path
-    closed_form: bool = True
+
+
+class KernelPlan(NamedTuple):
+    """Everything the kernel reads; built once per scenario (see plan.py)."""
+
+    robot: RobotData
+    task: TaskData
+    surface: SurfaceData
+    controller: ControllerData
+    objective: ObjectiveData
+    run: RunData
+    closed_form: ClosedFormTable  # empty when the robot has no closed form
+    # CLOSED_FORM when the table applies, else GENERIC; GENERIC may be forced
+    # (the results agree to rounding; see docs/performance.md)
+    dynamics: int = CLOSED_FORM
 
 
 class Recording(NamedTuple):
-    """Per-step series filled when ``record`` is true (else zero-length arrays)."""
+    """Per-step series of lane 0 when ``record`` is true (else zero-length arrays)."""
 
     q: np.ndarray  # (S, n)
     qd: np.ndarray  # (S, n)
@@ -124,481 +162,451 @@ def empty_recording(n: int, steps: int = 0) -> Recording:
     )  # fmt: skip
 
 
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
-# helpers of the hot loop are inlined by Numba: a call passing the plan
-# (a tuple of arrays) costs reference-count updates on every array
-_HOT = {**_JIT, "inline": "always"}
+@njit(**{**JIT, "inline": "always"})
+def dynamics_rows(n):
+    """Row offsets of ``p, J, M, h, g`` in the dynamics block ``D`` and its row count.
 
-
-@njit(**_HOT)
-def contact_force(normal, plane_offset, model, k, c, expo, p, v):
-    """Normal plate force [N] (>= 0: the plate pushes, never pulls)."""
-    n = normal
-    depth = plane_offset - (n[0] * p[0] + n[1] * p[1] + n[2] * p[2])
-    if depth <= 0.0:
-        return 0.0
-    rate = -(n[0] * v[0] + n[1] * v[1] + n[2] * v[2])
-    if model == KELVIN_VOIGT:
-        f = k * depth + c * rate
-    else:
-        f = k * depth**expo * (1.0 + c * rate)
-    return f if f > 0.0 else 0.0
-
-
-@njit(**_HOT)
-def friction_force(nx, ny, nz, v0, v1, v2, fn, mu, v_eps):
-    """Plate friction on the end point, ``-mu f_n v_t / sqrt(|v_t|^2 + v_eps^2)``.
-
-    Coulomb friction against the tangential velocity ``v_t``, smoothed below
-    ``v_eps`` so the explicit step does not chatter; zero when ``mu = 0``.
+    ``D`` (rows, LANES): ``p`` (3), ``J`` row-major (3 n), ``M`` row-major (n n),
+    ``h = c + g`` (n) and ``g`` (n); see :func:`closed_form_rows`.
     """
-    if mu == 0.0 or fn == 0.0:
-        return 0.0, 0.0, 0.0
-    vn = nx * v0 + ny * v1 + nz * v2
-    t0 = v0 - vn * nx
-    t1 = v1 - vn * ny
-    t2 = v2 - vn * nz
-    scale = -mu * fn / math.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + v_eps * v_eps)
-    return scale * t0, scale * t1, scale * t2
+    P0, J0 = 0, 3
+    M0 = J0 + 3 * n
+    H0 = M0 + n * n
+    G0 = H0 + n
+    return P0, J0, M0, H0, G0, G0 + n
 
 
-@njit(**_HOT)
-def _virtual_offset(model, k, expo, force, kn):
-    """How far below the surface to aim so the steady push equals ``force``."""
-    if force <= 0.0:
-        return 0.0
-    if model == KELVIN_VOIGT:
-        depth = force / k
-    else:
-        depth = (force / k) ** (1.0 / expo)
-    return depth + (force / kn if kn > 0.0 else 0.0)
-
-
-@njit(**_HOT)
-def _sense(dh, base_R, base_p, com, inertia, tool, q, qd, R, o, c, Iw, p, J, v):
-    K.kinematics_for_dynamics(dh, base_R, base_p, com, inertia, q, R, o, c, Iw)
-    K.end_point(R, o, tool, p)
-    K.point_jacobian(R, o, p, J)
-    n = q.shape[0]
+def closed_form_rows() -> dict[str, tuple[int, ...]]:
+    """Where each output of the RRR closed form lands in ``D`` (M symmetric, h = c + g)."""
+    _, J0, M0, H0, G0, _ = dynamics_rows(3)
+    rows: dict[str, tuple[int, ...]] = {f"p{r}": (r,) for r in range(3)}
+    rows.update({f"J{r}{c}": (J0 + 3 * r + c,) for r in range(3) for c in range(3)})
     for r in range(3):
-        s = 0.0
+        for c in range(r, 3):
+            rows[f"M{r}{c}"] = tuple(sorted({M0 + 3 * r + c, M0 + 3 * c + r}))
+        rows[f"c{r}_"] = (H0 + r,)
+        rows[f"g{r}"] = (H0 + r, G0 + r)
+    return rows
+
+
+_INLINE = {**JIT, "inline": "always"}
+
+
+@njit(**_INLINE)
+def _dynamics_closed_form(table, q, qd, F, D):
+    """Fill ``D`` for all lanes from the sparse closed form (vectorised)."""
+    W = q.shape[1]
+    off = table.offsets
+    for l in range(W):
+        s0, c0 = laws.sincos(q[0, l] + off[0])
+        s10, c10 = laws.sincos(q[1, l] + off[1])
+        s01, c01 = laws.sincos(q[2, l] + off[2])
+        c11 = c10 * c01 - s10 * s01
+        s11 = s10 * c01 + c10 * s01
+        c20 = c10 * c10 - s10 * s10
+        s20 = s10 * c10 + c10 * s10
+        c21 = c10 * c11 - s10 * s11
+        s21 = s10 * c11 + c10 * s11
+        c22 = c11 * c11 - s11 * s11
+        s22 = s11 * c11 + c11 * s11
+        F[0, l] = 1.0
+        F[1, l] = c0
+        F[2, l] = s0
+        F[3, l] = c01
+        F[4, l] = s01
+        F[5, l] = c10
+        F[6, l] = s10
+        F[7, l] = c11
+        F[8, l] = s11
+        F[9, l] = c20
+        F[10, l] = s20
+        F[11, l] = c21
+        F[12, l] = s21
+        F[13, l] = c22
+        F[14, l] = s22
+        F[15, l] = qd[0, l] * qd[0, l]
+        F[16, l] = qd[0, l] * qd[1, l]
+        F[17, l] = qd[0, l] * qd[2, l]
+        F[18, l] = qd[1, l] * qd[1, l]
+        F[19, l] = qd[1, l] * qd[2, l]
+        F[20, l] = qd[2, l] * qd[2, l]
+    D[:, :] = 0.0
+    coef, dest, fa, fb = table.coef, table.dest, table.fa, table.fb
+    for t in range(coef.shape[0]):
+        c = coef[t]
+        r, a, b = dest[t], fa[t], fb[t]
+        for l in range(W):
+            D[r, l] += c * (F[a, l] * F[b, l])
+
+
+@njit(**_INLINE)
+def _dynamics_generic(robot, need_gravity, q, qd, D, ws):
+    """Fill ``D`` lane by lane with RNEA and the link-Jacobian mass matrix."""
+    R, o, c, Iw, p, J, M, h, zero, work, ql, qdl = ws
+    n, W = q.shape
+    _, J0, M0, H0, G0, _ = dynamics_rows(n)
+    for l in range(W):
         for i in range(n):
-            s += J[r, i] * qd[i]
-        v[r] = s
-
-
-@njit(**_HOT)
-def _accelerate(mass, armature, gravity, normal, fn, ft, qd, tau, R, o, c, Iw, J, M, L, h,
-                work, zero, rhs, qdd):  # fmt: skip
-    """Joint accelerations under plate force ``fn n + ft``; False if M is singular."""
-    n = qd.shape[0]
-    K.rnea(R, o, c, Iw, mass, armature, gravity, qd, zero, 1.0, h, work)
-    K.mass_matrix(R, o, c, Iw, mass, armature, M)
-    for i in range(n):
-        rhs[i] = tau[i] - h[i] + fn * (J[0, i] * normal[0] + J[1, i] * normal[1]
-                                       + J[2, i] * normal[2])  # fmt: skip
-        rhs[i] += J[0, i] * ft[0] + J[1, i] * ft[1] + J[2, i] * ft[2]
-    return K.cholesky_solve(M, rhs, L, qdd)
-
-
-@njit(**_JIT)
-def _rollout(
-    dh, base_R, base_p, mass, com, inertia, armature, gravity, tool, x_d, xd_d, qdd_d, tau_d, f_ff,
-    f_des, vt_force, w_pos, w_force, normal, plane_offset, contact_model, contact_k, contact_c,
-    contact_exp, friction_mu, friction_v, ff_mode, torque_limit, dt, integrator, max_speed,
-    penalty, q0, qd0, gains, record, rec_q, rec_qd, rec_x, rec_xr, rec_f_contact, rec_f_int,
-    rec_tau,
-):  # fmt: skip
-    """Body of :func:`rollout` on unpacked arrays (no tuple access in the hot loop)."""
-    n = q0.shape[0]
-    S = x_d.shape[0]
-    R = np.zeros((n + 1, 3, 3))
-    o = np.zeros((n + 1, 3))
-    c = np.zeros((n, 3))
-    Iw = np.zeros((n, 3, 3))
-    M = np.zeros((n, n))
-    L = np.zeros((n, n))
-    work = np.zeros((n, 12))
-    p = np.zeros(3)
-    J = np.zeros((3, n))
-    v = np.zeros(3)
-    h = np.zeros(n)
-    zero = np.zeros(n)
-    rhs = np.zeros(n)
-    tau = np.zeros(n)
-    qdd = np.zeros(n)
-    e = np.zeros(3)
-    F = np.zeros(3)
-    integ = np.zeros(3)
-    dx = np.zeros(3)
-    ft = np.zeros(3)
-    q = q0.copy()
-    qd = qd0.copy()
-    # RK4 stage buffers
-    q1 = np.zeros(n)
-    qd1 = np.zeros(n)
-    kq = np.zeros((4, n))
-    kv = np.zeros((4, n))
-    nx, ny, nz = normal[0], normal[1], normal[2]
-    kn = gains[0] * nx * nx + gains[1] * ny * ny + gains[2] * nz * nz
-    objective = 0.0
-    status = OK
-    steps = 0
-    for s in range(S):
-        _sense(dh, base_R, base_p, com, inertia, tool, q, qd, R, o, c, Iw, p, J, v)
-        off = 0.0
-        if vt_force[s] > 0.0:
-            off = _virtual_offset(contact_model, contact_k, contact_exp, vt_force[s], kn)
-        pos_err2 = 0.0
+            ql[i] = q[i, l]
+            qdl[i] = qd[i, l]
+        K.kinematics_for_dynamics(robot.dh, robot.base_R, robot.base_p, robot.com,
+                                  robot.inertia, ql, R, o, c, Iw)  # fmt: skip
+        K.end_point(R, o, robot.tool, p)
+        K.point_jacobian(R, o, p, J)
+        K.rnea(R, o, c, Iw, robot.mass, robot.armature, robot.gravity, qdl, zero, 1.0, h, work)
+        K.mass_matrix(R, o, c, Iw, robot.mass, robot.armature, M)
         for r in range(3):
-            xr = x_d[s, r] - off * normal[r]
-            e[r] = xr - p[r]
-            d = x_d[s, r] - p[r]
-            dx[r] = d
-            pos_err2 += d * d
-            F[r] = (gains[r] * e[r] + gains[3 + r] * (xd_d[s, r] - v[r])
-                    + gains[6 + r] * integ[r] + f_ff[s, r])  # fmt: skip
-        # inverse-dynamics torque (Fig. 2) plus J^T F (eq. 15)
-        if ff_mode == FF_DESIRED:
+            D[r, l] = p[r]
             for i in range(n):
-                tau[i] = tau_d[s, i]
-        elif ff_mode == FF_MEASURED:
-            K.rnea(R, o, c, Iw, mass, armature, gravity, qd, qdd_d[s], 1.0, tau, work)
-        elif ff_mode == FF_GRAVITY:
-            K.rnea(R, o, c, Iw, mass, armature, gravity, zero, zero, 1.0, tau, work)
-        else:
-            for i in range(n):
-                tau[i] = 0.0
+                D[J0 + r * n + i, l] = J[r, i]
         for i in range(n):
-            t = tau[i] + J[0, i] * F[0] + J[1, i] * F[1] + J[2, i] * F[2]
-            lim = torque_limit[i]
-            tau[i] = min(max(t, -lim), lim)
-        fn = contact_force(normal, plane_offset, contact_model, contact_k, contact_c, contact_exp,
-                           p, v)  # fmt: skip
-        ft[0], ft[1], ft[2] = friction_force(normal[0], normal[1], normal[2], v[0], v[1], v[2],
-                                             fn, friction_mu, friction_v)  # fmt: skip
-        ok = _accelerate(mass, armature, gravity, normal, fn, ft, qd, tau, R, o, c, Iw, J, M, L,
-                         h, work, zero, rhs, qdd)  # fmt: skip
-        if not ok:
-            status = SINGULAR
+            D[H0 + i, l] = h[i]
+            for j in range(n):
+                D[M0 + i * n + j, l] = M[i, j]
+        if need_gravity:
+            K.rnea(R, o, c, Iw, robot.mass, robot.armature, robot.gravity, zero, zero, 1.0,
+                   h, work)  # fmt: skip
+            for i in range(n):
+                D[G0 + i, l] = h[i]
+
+
+@njit(**_INLINE)
+def _dynamics(kind, plan, q, qd, F, D, ws):
+    if kind == CLOSED_FORM:
+        _dynamics_closed_form(plan.closed_form, q, qd, F, D)
+    else:
+        _dynamics_generic(plan.robot, plan.controller.feedforward == FF_GRAVITY, q, qd, D, ws)
+
+
+@njit(**_INLINE)
+def _velocity(n, D, qd, v):
+    """End-point velocity ``v = J qd`` (3, W)."""
+    J0 = dynamics_rows(n)[1]
+    W = qd.shape[1]
+    for r in range(3):
+        for l in range(W):
+            v[r, l] = 0.0
+        for i in range(n):
+            for l in range(W):
+                v[r, l] += D[J0 + r * n + i, l] * qd[i, l]
+
+
+@njit(**_INLINE)
+def _accelerate(surface, n, D, qd, tau, v, fn, ft, L, rhs, qdd, ok, tmp):
+    """Plate force and joint accelerations ``qdd`` for every lane; ``ok`` False if M singular.
+
+    Every loop over lanes is innermost and branch-free, so it compiles to SIMD.
+    """
+    _, J0, M0, H0, _, _ = dynamics_rows(n)
+    W = qd.shape[1]
+    nx, ny, nz = surface.normal[0], surface.normal[1], surface.normal[2]
+    model, k, c, expo = surface.model, surface.stiffness, surface.damping, surface.exponent
+    mu, v_eps, offset = surface.friction, surface.friction_speed, surface.offset
+    for l in range(W):
+        depth = offset - (nx * D[0, l] + ny * D[1, l] + nz * D[2, l])
+        vn = nx * v[0, l] + ny * v[1, l] + nz * v[2, l]
+        f = laws.normal_force(model, k, c, expo, depth, -vn)
+        fn[l] = f
+        t0 = v[0, l] - vn * nx
+        t1 = v[1, l] - vn * ny
+        t2 = v[2, l] - vn * nz
+        scale = laws.friction_scale(f, mu, v_eps, t0, t1, t2)
+        ft[0, l] = scale * t0
+        ft[1, l] = scale * t1
+        ft[2, l] = scale * t2
+    for i in range(n):
+        for l in range(W):
+            fx = fn[l] * nx + ft[0, l]
+            fy = fn[l] * ny + ft[1, l]
+            fz = fn[l] * nz + ft[2, l]
+            rhs[i, l] = (tau[i, l] - D[H0 + i, l]) + (
+                D[J0 + i, l] * fx + D[J0 + n + i, l] * fy + D[J0 + 2 * n + i, l] * fz
+            )
+    # Cholesky M = L L^T per lane; a pivot below 1e-12 of its diagonal entry
+    # (lost to rounding) means M is singular here
+    for l in range(W):
+        ok[l] = True
+    for j in range(n):
+        for l in range(W):
+            tmp[l] = D[M0 + j * n + j, l]
+        for kk in range(j):
+            for l in range(W):
+                tmp[l] -= L[j, kk, l] * L[j, kk, l]
+        for l in range(W):
+            piv = tmp[l]
+            good = piv > 1e-12 * D[M0 + j * n + j, l]
+            ok[l] = ok[l] and good
+            L[j, j, l] = math.sqrt(piv if good else 1.0)
+        for i in range(j + 1, n):
+            for l in range(W):
+                tmp[l] = D[M0 + i * n + j, l]
+            for kk in range(j):
+                for l in range(W):
+                    tmp[l] -= L[i, kk, l] * L[j, kk, l]
+            for l in range(W):
+                L[i, j, l] = tmp[l] / L[j, j, l]
+    for i in range(n):
+        for l in range(W):
+            qdd[i, l] = rhs[i, l]
+        for kk in range(i):
+            for l in range(W):
+                qdd[i, l] -= L[i, kk, l] * qdd[kk, l]
+        for l in range(W):
+            qdd[i, l] = qdd[i, l] / L[i, i, l]
+    for i in range(n - 1, -1, -1):
+        for kk in range(i + 1, n):
+            for l in range(W):
+                qdd[i, l] -= L[kk, i, l] * qdd[kk, l]
+        for l in range(W):
+            qdd[i, l] = qdd[i, l] / L[i, i, l]
+
+
+@njit(**_INLINE)
+def _control(plan, s, n, gains, D, integ, v, e, Fi, tau):
+    """Eqs. 12, 15, 16 for every lane: interaction force ``Fi`` and clipped torque ``tau``."""
+    task, surface, ctrl = plan.task, plan.surface, plan.controller
+    _, J0, M0, H0, G0, _ = dynamics_rows(n)
+    W = gains.shape[1]
+    normal = surface.normal
+    nx, ny, nz = normal[0], normal[1], normal[2]
+    force = task.vt_force[s]
+    model, k, expo = surface.model, surface.stiffness, surface.exponent
+    xd0, xd1, xd2 = task.x_d[s, 0], task.x_d[s, 1], task.x_d[s, 2]
+    for l in range(W):
+        kn = gains[0, l] * nx * nx + gains[1, l] * ny * ny + gains[2, l] * nz * nz
+        off = laws.virtual_offset(model, k, expo, force, kn)
+        e[0, l] = (xd0 - off * nx) - D[0, l]
+        e[1, l] = (xd1 - off * ny) - D[1, l]
+        e[2, l] = (xd2 - off * nz) - D[2, l]
+    for r in range(3):
+        vd, ff = task.xd_d[s, r], task.f_ff[s, r]
+        for l in range(W):
+            Fi[r, l] = (gains[r, l] * e[r, l] + gains[3 + r, l] * (vd - v[r, l])
+                        + gains[6 + r, l] * integ[r, l] + ff)  # fmt: skip
+    mode = ctrl.feedforward
+    for i in range(n):
+        if mode == FF_DESIRED:
+            u = task.tau_d[s, i]
+            for l in range(W):
+                tau[i, l] = u
+        elif mode == FF_MEASURED:
+            for l in range(W):
+                tau[i, l] = D[H0 + i, l]
+            for j in range(n):
+                a = task.qdd_d[s, j]
+                for l in range(W):
+                    tau[i, l] += D[M0 + i * n + j, l] * a
+        elif mode == FF_GRAVITY:
+            for l in range(W):
+                tau[i, l] = D[G0 + i, l]
+        else:
+            for l in range(W):
+                tau[i, l] = 0.0
+        lim = ctrl.torque_limit[i]
+        for l in range(W):
+            t = tau[i, l] + (D[J0 + i, l] * Fi[0, l] + D[J0 + n + i, l] * Fi[1, l]
+                             + D[J0 + 2 * n + i, l] * Fi[2, l])  # fmt: skip
+            tau[i, l] = min(max(t, -lim), lim)
+
+
+@njit(**JIT)
+def _lockstep(kind, plan, gains, active, record, rec, objective, status, steps):
+    """Advance every lane of ``gains`` (9, W) through the whole task; see :func:`run_block`."""
+    task, surface, obj, run = plan.task, plan.surface, plan.objective, plan.run
+    n = run.q0.shape[0]
+    W = gains.shape[1]
+    S = task.x_d.shape[0]
+    rows = dynamics_rows(n)[5]
+    dt = run.dt
+    q = np.empty((n, W))
+    qd = np.empty((n, W))
+    for i in range(n):
+        for l in range(W):
+            q[i, l] = run.q0[i]
+            qd[i, l] = run.qd0[i]
+    D = np.zeros((rows, W))
+    F = np.zeros((21, W))
+    v = np.zeros((3, W))
+    e = np.zeros((3, W))
+    Fi = np.zeros((3, W))
+    integ = np.zeros((3, W))
+    dx = np.zeros((3, W))
+    tau = np.zeros((n, W))
+    fn = np.zeros(W)
+    tmp = np.zeros(W)
+    ft = np.zeros((3, W))
+    L = np.zeros((n, n, W))
+    rhs = np.zeros((n, W))
+    qdd = np.zeros((n, W))
+    ok = np.ones(W, dtype=np.bool_)
+    bad = np.zeros(W, dtype=np.int64)
+    ok_all = np.ones(W, dtype=np.bool_)
+    alive = np.empty(W, dtype=np.bool_)
+    q1 = np.zeros((n, W))
+    qd1 = np.zeros((n, W))
+    kq = np.zeros((4, n, W))
+    kv = np.zeros((4, n, W))
+    ws = (
+        np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3)),
+        np.zeros(3), np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n),
+        np.zeros((n, 12)), np.zeros(n), np.zeros(n),
+    )  # fmt: skip
+    n_alive = 0
+    for l in range(W):
+        alive[l] = active[l]
+        objective[l] = 0.0
+        status[l] = OK
+        steps[l] = 0
+        n_alive += 1 if active[l] else 0
+    for s in range(S):
+        if n_alive == 0:
             break
-        ferr = fn - f_des[s]
-        objective += w_pos[s] * pos_err2 + w_force[s] * ferr * ferr
-        if record:
+        _dynamics(kind, plan, q, qd, F, D, ws)
+        _velocity(n, D, qd, v)
+        _control(plan, s, n, gains, D, integ, v, e, Fi, tau)
+        _accelerate(surface, n, D, qd, tau, v, fn, ft, L, rhs, qdd, ok, tmp)
+        wp, wf, fd = obj.w_pos[s], obj.w_force[s], task.f_des[s]
+        for l in range(W):
+            dx0 = task.x_d[s, 0] - D[0, l]
+            dx1 = task.x_d[s, 1] - D[1, l]
+            dx2 = task.x_d[s, 2] - D[2, l]
+            dx[0, l] = dx0
+            dx[1, l] = dx1
+            dx[2, l] = dx2
+            ferr = fn[l] - fd
+            term = wp * (dx0 * dx0 + dx1 * dx1 + dx2 * dx2) + wf * (ferr * ferr)
+            objective[l] += term if (alive[l] and ok[l]) else 0.0
+        if record and alive[0] and ok[0]:
             for i in range(n):
-                rec_q[s, i] = q[i]
-                rec_qd[s, i] = qd[i]
-                rec_tau[s, i] = tau[i]
+                rec.q[s, i] = q[i, 0]
+                rec.qd[s, i] = qd[i, 0]
+                rec.tau[s, i] = tau[i, 0]
             for r in range(3):
-                rec_x[s, r] = p[r]
-                rec_xr[s, r] = e[r] + p[r]
-                rec_f_contact[s, r] = fn * normal[r] + ft[r]
-                rec_f_int[s, r] = F[r]
-        if integrator == SEMI_IMPLICIT_EULER:
+                rec.x[s, r] = D[r, 0]
+                rec.xr[s, r] = e[r, 0] + D[r, 0]
+                rec.f_contact[s, r] = fn[0] * surface.normal[r] + ft[r, 0]
+                rec.f_int[s, r] = Fi[r, 0]
+        if run.integrator == SEMI_IMPLICIT_EULER:
             for i in range(n):
-                qd[i] += dt * qdd[i]
-                q[i] += dt * qd[i]
+                for l in range(W):
+                    qd[i, l] += dt * qdd[i, l]
+                    q[i, l] += dt * qd[i, l]
         else:
             for i in range(n):
-                kq[0, i] = qd[i]
-                kv[0, i] = qdd[i]
+                for l in range(W):
+                    kq[0, i, l] = qd[i, l]
+                    kv[0, i, l] = qdd[i, l]
+            for l in range(W):
+                ok_all[l] = ok[l]
             for stage in range(1, 4):
                 a = 0.5 * dt if stage < 3 else dt
                 for i in range(n):
-                    q1[i] = q[i] + a * kq[stage - 1, i]
-                    qd1[i] = qd[i] + a * kv[stage - 1, i]
-                _sense(dh, base_R, base_p, com, inertia, tool, q1, qd1, R, o, c, Iw, p, J, v)
-                f1 = contact_force(normal, plane_offset, contact_model, contact_k, contact_c,
-                                   contact_exp, p, v)  # fmt: skip
-                ft[0], ft[1], ft[2] = friction_force(
-                    normal[0], normal[1], normal[2], v[0], v[1], v[2], f1, friction_mu, friction_v
-                )
-                ok = _accelerate(mass, armature, gravity, normal, f1, ft, qd1, tau, R, o, c, Iw, J,
-                                 M, L, h, work, zero, rhs, qdd)  # fmt: skip
-                if not ok:
-                    break
+                    for l in range(W):
+                        q1[i, l] = q[i, l] + a * kq[stage - 1, i, l]
+                        qd1[i, l] = qd[i, l] + a * kv[stage - 1, i, l]
+                _dynamics(kind, plan, q1, qd1, F, D, ws)
+                _velocity(n, D, qd1, v)
+                _accelerate(surface, n, D, qd1, tau, v, fn, ft, L, rhs, qdd, ok, tmp)
                 for i in range(n):
-                    kq[stage, i] = qd1[i]
-                    kv[stage, i] = qdd[i]
-            if not ok:
-                status = SINGULAR
-                break
+                    for l in range(W):
+                        kq[stage, i, l] = qd1[i, l]
+                        kv[stage, i, l] = qdd[i, l]
+                for l in range(W):
+                    ok_all[l] = ok_all[l] and ok[l]
             for i in range(n):
-                q[i] += dt / 6.0 * (kq[0, i] + 2.0 * kq[1, i] + 2.0 * kq[2, i] + kq[3, i])
-                qd[i] += dt / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
+                for l in range(W):
+                    q[i, l] += dt / 6.0 * (kq[0, i, l] + 2.0 * kq[1, i, l] + 2.0 * kq[2, i, l]
+                                           + kq[3, i, l])  # fmt: skip
+                    qd[i, l] += dt / 6.0 * (kv[0, i, l] + 2.0 * kv[1, i, l]
+                                            + 2.0 * kv[2, i, l] + kv[3, i, l])  # fmt: skip
+            for l in range(W):
+                ok[l] = ok_all[l]
         # the integral acts on the task-path error (== e without a virtual trajectory)
         for r in range(3):
-            integ[r] += dt * dx[r]
-        steps = s + 1
-        fast = False
+            for l in range(W):
+                integ[r, l] += dt * dx[r, l]
+        # lanes that ended this step: singular (step not completed), non-finite, too fast
+        for l in range(W):
+            bad[l] = NON_FINITE if not ok[l] else OK
         for i in range(n):
-            if not (math.isfinite(q[i]) and math.isfinite(qd[i])):
-                status = NON_FINITE
-            elif abs(qd[i]) > max_speed:
-                fast = True
-        if status == OK and fast:
-            status = TOO_FAST
-        if status != OK:
-            break
-    if status != OK or not math.isfinite(objective):
-        if status == OK:
-            status = NON_FINITE
-        # diverging later is better than diverging sooner, and both worse than any run
-        objective = penalty * (2.0 - steps / S)
-    return objective, status, steps
+            for l in range(W):
+                x, xd = q[i, l], qd[i, l]
+                finite = (x - x == 0.0) and (xd - xd == 0.0)
+                code = OK if finite else NON_FINITE
+                code = TOO_FAST if (finite and abs(xd) > run.max_speed) else code
+                bad[l] = max(bad[l], code)
+        ended = False
+        for l in range(W):
+            ended = ended or (alive[l] and (bad[l] != OK or not ok[l]))
+        if ended:
+            for l in range(W):
+                if not alive[l] or (bad[l] == OK and ok[l]):
+                    continue
+                status[l] = SINGULAR if not ok[l] else bad[l]
+                steps[l] = s if not ok[l] else s + 1
+                alive[l] = False
+                n_alive -= 1
+                for i in range(n):  # park the lane on a harmless state
+                    q[i, l] = run.q0[i]
+                    qd[i, l] = run.qd0[i]
+    for l in range(W):
+        if alive[l]:
+            steps[l] = S
+    for l in range(W):
+        if status[l] != OK or not math.isfinite(objective[l]):
+            if status[l] == OK:
+                status[l] = NON_FINITE
+            # diverging later is better than diverging sooner, and both worse than any run
+            objective[l] = run.penalty * (2.0 - steps[l] / S)
 
 
-@njit(**_HOT)
-def _rrr_accel(t, tau0, tau1, tau2, fn, nx, ny, nz, f0, f1, f2):
-    """Closed-form twin of :func:`_accelerate`: ``(ok, qdd0, qdd1, qdd2)`` at terms ``t``."""
-    (_p0, _p1, _p2, J00, J01, J02, J10, J11, J12, J20, J21, J22,
-     M00, M01, M02, M11, M12, M22, c0, c1, c2, g0, g1, g2) = t  # fmt: skip
-    b0 = tau0 - (c0 + g0) + fn * (J00 * nx + J10 * ny + J20 * nz)
-    b1 = tau1 - (c1 + g1) + fn * (J01 * nx + J11 * ny + J21 * nz)
-    b2 = tau2 - (c2 + g2) + fn * (J02 * nx + J12 * ny + J22 * nz)
-    b0 += J00 * f0 + J10 * f1 + J20 * f2
-    b1 += J01 * f0 + J11 * f1 + J21 * f2
-    b2 += J02 * f0 + J12 * f1 + J22 * f2
-    return CF.solve(M00, M01, M02, M11, M12, M22, b0, b1, b2)
+@njit(**JIT)
+def _block_closed_form(plan, gains, active, record, rec, objective, status, steps):
+    _lockstep(CLOSED_FORM, plan, gains, active, record, rec, objective, status, steps)
 
 
-@njit(**_HOT)
-def _rrr_velocity(t, qd0, qd1, qd2):
-    """End-point velocity ``v = J qd`` from the closed-form terms ``t``."""
-    v0 = t[3] * qd0 + t[4] * qd1 + t[5] * qd2
-    v1 = t[6] * qd0 + t[7] * qd1 + t[8] * qd2
-    v2 = t[9] * qd0 + t[10] * qd1 + t[11] * qd2
-    return v0, v1, v2
+@njit(**JIT)
+def _block_generic(plan, gains, active, record, rec, objective, status, steps):
+    _lockstep(GENERIC, plan, gains, active, record, rec, objective, status, steps)
 
 
-@njit(**_HOT)
-def _contact_scalar(nx, ny, nz, plane_offset, model, k, c, expo, p0, p1, p2, v0, v1, v2):
-    """:func:`contact_force` on scalars (same arithmetic, same order)."""
-    depth = plane_offset - (nx * p0 + ny * p1 + nz * p2)
-    if depth <= 0.0:
-        return 0.0
-    rate = -(nx * v0 + ny * v1 + nz * v2)
-    if model == KELVIN_VOIGT:
-        f = k * depth + c * rate
-    else:
-        f = k * depth**expo * (1.0 + c * rate)
-    return f if f > 0.0 else 0.0
-
-
-@njit(**_JIT)
-def _rollout_rrr(
-    Kc, x_d, xd_d, qdd_d, tau_d, f_ff, f_des, vt_force, w_pos, w_force, normal, plane_offset,
-    contact_model, contact_k, contact_c, contact_exp, friction_mu, friction_v, ff_mode,
-    torque_limit, dt, integrator, max_speed, penalty, q_init, qd_init,
-    gains, record, rec_q, rec_qd, rec_x, rec_xr, rec_f_contact, rec_f_int, rec_tau,
-):  # fmt: skip
-    """:func:`_rollout` for an arm :mod:`imptune.robot.closed_form_rrr` handles.
-
-    The same step in the same order, on scalars: the state lives in
-    registers, and kinematics plus dynamics come from the closed form with
-    the robot's coefficients ``Kc`` (computed once, before the loop).
-    """
-    S = x_d.shape[0]
-    q0, q1, q2 = q_init[0], q_init[1], q_init[2]
-    qd0, qd1, qd2 = qd_init[0], qd_init[1], qd_init[2]
-    nx, ny, nz = normal[0], normal[1], normal[2]
-    kx, ky, kz = gains[0], gains[1], gains[2]
-    bx, by, bz = gains[3], gains[4], gains[5]
-    ix, iy, iz = gains[6], gains[7], gains[8]
-    lim0, lim1, lim2 = torque_limit[0], torque_limit[1], torque_limit[2]
-    kn = kx * nx * nx + ky * ny * ny + kz * nz * nz
-    int0 = 0.0
-    int1 = 0.0
-    int2 = 0.0
-    kq = np.zeros((4, 3))
-    kv = np.zeros((4, 3))
-    objective = 0.0
-    status = OK
-    steps = 0
-    ok = True
-    for s in range(S):
-        t = CF.terms(Kc, q0, q1, q2, qd0, qd1, qd2)
-        p0, p1, p2 = t[0], t[1], t[2]
-        J00, J01, J02, J10, J11, J12, J20, J21, J22 = t[3:12]
-        v0, v1, v2 = _rrr_velocity(t, qd0, qd1, qd2)
-        off = 0.0
-        if vt_force[s] > 0.0:
-            off = _virtual_offset(contact_model, contact_k, contact_exp, vt_force[s], kn)
-        e0 = (x_d[s, 0] - off * nx) - p0
-        e1 = (x_d[s, 1] - off * ny) - p1
-        e2 = (x_d[s, 2] - off * nz) - p2
-        dx0 = x_d[s, 0] - p0
-        dx1 = x_d[s, 1] - p1
-        dx2 = x_d[s, 2] - p2
-        pos_err2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
-        F0 = kx * e0 + bx * (xd_d[s, 0] - v0) + ix * int0 + f_ff[s, 0]
-        F1 = ky * e1 + by * (xd_d[s, 1] - v1) + iy * int1 + f_ff[s, 1]
-        F2 = kz * e2 + bz * (xd_d[s, 2] - v2) + iz * int2 + f_ff[s, 2]
-        if ff_mode == FF_DESIRED:
-            u0, u1, u2 = tau_d[s, 0], tau_d[s, 1], tau_d[s, 2]
-        elif ff_mode == FF_MEASURED:
-            a0, a1, a2 = qdd_d[s, 0], qdd_d[s, 1], qdd_d[s, 2]
-            M00, M01, M02, M11, M12, M22 = t[12:18]
-            u0 = (M00 * a0 + M01 * a1 + M02 * a2) + (t[18] + t[21])
-            u1 = (M01 * a0 + M11 * a1 + M12 * a2) + (t[19] + t[22])
-            u2 = (M02 * a0 + M12 * a1 + M22 * a2) + (t[20] + t[23])
-        elif ff_mode == FF_GRAVITY:
-            u0, u1, u2 = t[21], t[22], t[23]
-        else:
-            u0, u1, u2 = 0.0, 0.0, 0.0
-        tau0 = min(max(u0 + J00 * F0 + J10 * F1 + J20 * F2, -lim0), lim0)
-        tau1 = min(max(u1 + J01 * F0 + J11 * F1 + J21 * F2, -lim1), lim1)
-        tau2 = min(max(u2 + J02 * F0 + J12 * F1 + J22 * F2, -lim2), lim2)
-        fn = _contact_scalar(nx, ny, nz, plane_offset, contact_model, contact_k, contact_c,
-                             contact_exp, p0, p1, p2, v0, v1, v2)  # fmt: skip
-        ft0, ft1, ft2 = friction_force(nx, ny, nz, v0, v1, v2, fn, friction_mu, friction_v)
-        ok, a0, a1, a2 = _rrr_accel(t, tau0, tau1, tau2, fn, nx, ny, nz, ft0, ft1, ft2)
-        if not ok:
-            status = SINGULAR
-            break
-        ferr = fn - f_des[s]
-        objective += w_pos[s] * pos_err2 + w_force[s] * ferr * ferr
-        if record:
-            rec_q[s, 0] = q0
-            rec_q[s, 1] = q1
-            rec_q[s, 2] = q2
-            rec_qd[s, 0] = qd0
-            rec_qd[s, 1] = qd1
-            rec_qd[s, 2] = qd2
-            rec_tau[s, 0] = tau0
-            rec_tau[s, 1] = tau1
-            rec_tau[s, 2] = tau2
-            rec_x[s, 0] = p0
-            rec_x[s, 1] = p1
-            rec_x[s, 2] = p2
-            rec_xr[s, 0] = e0 + p0
-            rec_xr[s, 1] = e1 + p1
-            rec_xr[s, 2] = e2 + p2
-            rec_f_contact[s, 0] = fn * nx + ft0
-            rec_f_contact[s, 1] = fn * ny + ft1
-            rec_f_contact[s, 2] = fn * nz + ft2
-            rec_f_int[s, 0] = F0
-            rec_f_int[s, 1] = F1
-            rec_f_int[s, 2] = F2
-        if integrator == SEMI_IMPLICIT_EULER:
-            qd0 += dt * a0
-            qd1 += dt * a1
-            qd2 += dt * a2
-            q0 += dt * qd0
-            q1 += dt * qd1
-            q2 += dt * qd2
-        else:
-            kq[0, 0], kq[0, 1], kq[0, 2] = qd0, qd1, qd2
-            kv[0, 0], kv[0, 1], kv[0, 2] = a0, a1, a2
-            for stage in range(1, 4):
-                h = 0.5 * dt if stage < 3 else dt
-                y0 = q0 + h * kq[stage - 1, 0]
-                y1 = q1 + h * kq[stage - 1, 1]
-                y2 = q2 + h * kq[stage - 1, 2]
-                z0 = qd0 + h * kv[stage - 1, 0]
-                z1 = qd1 + h * kv[stage - 1, 1]
-                z2 = qd2 + h * kv[stage - 1, 2]
-                ts = CF.terms(Kc, y0, y1, y2, z0, z1, z2)
-                w0, w1, w2 = _rrr_velocity(ts, z0, z1, z2)
-                f1 = _contact_scalar(nx, ny, nz, plane_offset, contact_model, contact_k,
-                                     contact_c, contact_exp, ts[0], ts[1], ts[2],
-                                     w0, w1, w2)  # fmt: skip
-                r0, r1, r2 = friction_force(nx, ny, nz, w0, w1, w2, f1, friction_mu, friction_v)
-                ok, b0, b1, b2 = _rrr_accel(ts, tau0, tau1, tau2, f1, nx, ny, nz, r0, r1, r2)
-                if not ok:
-                    break
-                kq[stage, 0], kq[stage, 1], kq[stage, 2] = z0, z1, z2
-                kv[stage, 0], kv[stage, 1], kv[stage, 2] = b0, b1, b2
-            if not ok:
-                status = SINGULAR
-                break
-            q0 += dt / 6.0 * (kq[0, 0] + 2.0 * kq[1, 0] + 2.0 * kq[2, 0] + kq[3, 0])
-            q1 += dt / 6.0 * (kq[0, 1] + 2.0 * kq[1, 1] + 2.0 * kq[2, 1] + kq[3, 1])
-            q2 += dt / 6.0 * (kq[0, 2] + 2.0 * kq[1, 2] + 2.0 * kq[2, 2] + kq[3, 2])
-            qd0 += dt / 6.0 * (kv[0, 0] + 2.0 * kv[1, 0] + 2.0 * kv[2, 0] + kv[3, 0])
-            qd1 += dt / 6.0 * (kv[0, 1] + 2.0 * kv[1, 1] + 2.0 * kv[2, 1] + kv[3, 1])
-            qd2 += dt / 6.0 * (kv[0, 2] + 2.0 * kv[1, 2] + 2.0 * kv[2, 2] + kv[3, 2])
-        # the integral acts on the task-path error (== e without a virtual trajectory)
-        int0 += dt * dx0
-        int1 += dt * dx1
-        int2 += dt * dx2
-        steps = s + 1
-        finite = (math.isfinite(q0) and math.isfinite(qd0) and math.isfinite(q1)
-                  and math.isfinite(qd1) and math.isfinite(q2) and math.isfinite(qd2))  # fmt: skip
-        if not finite:
-            status = NON_FINITE
-            break
-        if abs(qd0) > max_speed or abs(qd1) > max_speed or abs(qd2) > max_speed:
-            status = TOO_FAST
-            break
-    if status != OK or not math.isfinite(objective):
-        if status == OK:
-            status = NON_FINITE
-        objective = penalty * (2.0 - steps / S)
-    return objective, status, steps
-
-
-@njit(**_JIT)
-def _use_closed_form(closed_form, dh):
-    return closed_form and CF.applies(dh)
-
-
-@njit(**_JIT)
-def _closed_form_constants(dh, base_R, base_p, mass, com, inertia, armature, gravity, tool):
-    Kc = np.zeros(CF.N_CONSTANTS)
-    CF.constants(dh, base_R, base_p, mass, com, inertia, armature, gravity, tool, Kc)
-    return Kc
-
-
-@njit(**_JIT)
-def rollout(P, gains, record, rec):
-    """Simulate the scenario for one gain vector.
+def run_block(
+    plan: KernelPlan, gains: np.ndarray, record: Recording | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Run up to ``LANES`` rollouts of ``plan`` in lockstep.
 
     Parameters
     ----------
-    P : KernelPlan
-    gains : (9,) ``[kx, ky, kz, bx, by, bz, ix, iy, iz]``
-    record : bool, fill ``rec`` (a :class:`Recording` with S rows)
+    plan : KernelPlan
+    gains : (N, 9) per-axis gains ``kx ky kz bx by bz ix iy iz``, ``1 <= N <= LANES``
+    record : fill this :class:`Recording` (S rows) with the series of row 0
 
     Returns
     -------
-    objective : float (the divergence penalty if the run diverged)
-    status : int (OK, NON_FINITE, TOO_FAST, SINGULAR)
-    steps : int, steps completed
-
-    An arm :mod:`imptune.robot.closed_form_rrr` handles (the paper's) runs
-    :func:`_rollout_rrr` unless ``P.closed_form`` is False; any other arm
-    runs the generic :func:`_rollout`. Both give the same run to rounding.
+    objective : (N,) float (the divergence penalty where a run diverged)
+    status : (N,) int (OK, NON_FINITE, TOO_FAST, SINGULAR)
+    steps : (N,) int, steps completed
     """
-    if _use_closed_form(P.closed_form, P.dh):
-        Kc = _closed_form_constants(P.dh, P.base_R, P.base_p, P.mass, P.com, P.inertia,
-                                    P.armature, P.gravity, P.tool)  # fmt: skip
-        return _rollout_rrr(
-            Kc, P.x_d, P.xd_d, P.qdd_d, P.tau_d, P.f_ff, P.f_des, P.vt_force, P.w_pos, P.w_force,
-            P.normal, P.plane_offset, P.contact_model, P.contact_k, P.contact_c, P.contact_exp,
-            P.friction_mu, P.friction_v, P.ff_mode, P.torque_limit, P.dt, P.integrator,
-            P.max_speed, P.penalty, P.q0, P.qd0,
-            gains, record, rec.q, rec.qd, rec.x, rec.xr, rec.f_contact, rec.f_int, rec.tau,
-        )  # fmt: skip
-    return _rollout(
-        P.dh, P.base_R, P.base_p, P.mass, P.com, P.inertia, P.armature, P.gravity, P.tool, P.x_d,
-        P.xd_d, P.qdd_d, P.tau_d, P.f_ff, P.f_des, P.vt_force, P.w_pos, P.w_force, P.normal,
-        P.plane_offset, P.contact_model, P.contact_k, P.contact_c, P.contact_exp, P.friction_mu,
-        P.friction_v, P.ff_mode, P.torque_limit, P.dt, P.integrator, P.max_speed, P.penalty,
-        P.q0, P.qd0,
-        gains, record, rec.q, rec.qd, rec.x, rec.xr, rec.f_contact, rec.f_int, rec.tau,
-    )  # fmt: skip
+    N = gains.shape[0]
+    if not 1 <= N <= LANES:
+        raise ValueError(f"gains: a block holds 1 to {LANES} rows, got {N}")
+    block = np.empty((N_GAINS, LANES))
+    block[:, :N] = gains.T
+    block[:, N:] = gains[-1][:, None]  # idle lanes repeat a real row, masked out
+    active = np.zeros(LANES, dtype=np.bool_)
+    active[:N] = True
+    objective = np.zeros(LANES)
+    status = np.zeros(LANES, dtype=np.int64)
+    steps = np.zeros(LANES, dtype=np.int64)
+    rec = record if record is not None else empty_recording(plan.run.q0.shape[0])
+    kernel = _block_closed_form if plan.dynamics == CLOSED_FORM else _block_generic
+    kernel(plan, block, active, record is not None, rec, objective, status, steps)
+    return objective[:N], status[:N], steps[:N]
 
 
-@njit(parallel=True, **_JIT)
-def rollout_batch(P, gains, objective, status, steps):
-    """Run :func:`rollout` for every row of ``gains`` (N, 9), in parallel threads."""
-    rec = Recording(
-        np.zeros((0, 1)), np.zeros((0, 1)), np.zeros((0, 3)), np.zeros((0, 3)),
-        np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 1)),
-    )  # fmt: skip
-    for k in prange(gains.shape[0]):
-        f, st, ns = rollout(P, gains[k], False, rec)
-        objective[k] = f
-        status[k] = st
-        steps[k] = ns
+def rollout(
+    plan: KernelPlan, gains: np.ndarray, record: bool = False, rec: Recording | None = None
+) -> tuple[float, int, int]:
+    """One rollout: ``(objective, status, steps)``; fills ``rec`` when ``record``."""
+    obj, st, ns = run_block(plan, np.asarray(gains, dtype=float)[None, :], rec if record else None)
+    return float(obj[0]), int(st[0]), int(ns[0])

@@ -8,6 +8,8 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
+from imptune.robot import closed_form_rrr as CF
+from imptune.robot import closed_form_table as CT
 from imptune.robot.model import RobotModel
 from imptune.scenario.build import build_robot, reachable_waypoints
 from imptune.scenario.loader import ScenarioError
@@ -99,6 +101,19 @@ def contact_stiffness_notes(scenario: Scenario, robot: RobotModel, q0: FloatArra
     ]
 
 
+def closed_form_table(robot: Kn.RobotData) -> CT.ClosedFormTable | None:
+    """The robot's closed form as nonzero products, or None if it has none."""
+    if not CF.applies.py_func(robot.dh):
+        return None
+    K = np.zeros(CF.N_CONSTANTS)
+    # run once per plan: plain Python is a millisecond, compiling it seconds
+    r = robot
+    CF.constants.py_func(
+        r.dh, r.base_R, r.base_p, r.mass, r.com, r.inertia, r.armature, r.gravity, r.tool, K
+    )
+    return CT.table(K, Kn.closed_form_rows())
+
+
 def _prepare(scenario: Scenario) -> Prepared:
     robot = build_robot(scenario.robot)
     n = robot.n_joints
@@ -141,23 +156,37 @@ def _prepare(scenario: Scenario) -> Prepared:
 
     limits = np.full(n, np.inf) if c.torque_limits is None else np.array(c.torque_limits)
     f64 = np.ascontiguousarray
-    plan = Kn.KernelPlan(
+    plate = scenario.plate
+    robot_data = Kn.RobotData(
         dh=robot.packed_dh, base_R=f64(robot.base_R), base_p=f64(robot.base_p),
         mass=f64(robot.mass), com=f64(robot.com), inertia=f64(robot.inertia),
         armature=f64(robot.armature), gravity=f64(robot.gravity_vector), tool=f64(robot.tool),
-        x_d=f64(path.x), xd_d=f64(path.xd), qdd_d=f64(qdd_d), tau_d=f64(tau_d),
-        f_ff=f64(f_ff), f_des=f64(force.astype(float)), vt_force=f64(vt_force.astype(float)),
-        w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float)),
-        normal=f64(normal), plane_offset=float(normal @ np.array(scenario.plate.point)),
-        contact_model=_CONTACT[scenario.plate.model], contact_k=float(scenario.plate.stiffness),
-        contact_c=float(scenario.plate.damping_value),
-        friction_mu=float(scenario.plate.friction),
-        friction_v=float(scenario.plate.friction_velocity),
-        contact_exp=float(scenario.plate.exponent),
-        ff_mode=_FF[c.feedforward], torque_limit=f64(limits), dt=float(sim.dt),
-        integrator=_INTEGRATOR[sim.integrator], max_speed=float(sim.max_joint_speed),
-        penalty=float(sim.divergence_penalty), q0=f64(q_d[0]), qd0=np.zeros(n),
-        closed_form=True,
+    )  # fmt: skip
+    table = closed_form_table(robot_data)
+    plan = Kn.KernelPlan(
+        robot=robot_data,
+        task=Kn.TaskData(
+            x_d=f64(path.x), xd_d=f64(path.xd), qdd_d=f64(qdd_d), tau_d=f64(tau_d),
+            f_ff=f64(f_ff), f_des=f64(force.astype(float)),
+            vt_force=f64(vt_force.astype(float)),
+        ),
+        surface=Kn.SurfaceData(
+            normal=f64(normal), offset=float(normal @ np.array(plate.point)),
+            model=_CONTACT[plate.model], stiffness=float(plate.stiffness),
+            damping=float(plate.damping_value), exponent=float(plate.exponent),
+            friction=float(plate.friction), friction_speed=float(plate.friction_velocity),
+        ),
+        controller=Kn.ControllerData(feedforward=_FF[c.feedforward], torque_limit=f64(limits)),
+        objective=Kn.ObjectiveData(
+            w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float))
+        ),
+        run=Kn.RunData(
+            dt=float(sim.dt), integrator=_INTEGRATOR[sim.integrator],
+            max_speed=float(sim.max_joint_speed), penalty=float(sim.divergence_penalty),
+            q0=f64(q_d[0]), qd0=np.zeros(n),
+        ),
+        closed_form=table if table is not None else CT.empty_table(),
+        dynamics=Kn.CLOSED_FORM if table is not None else Kn.GENERIC,
     )  # fmt: skip
     notes = notes + contact_stiffness_notes(scenario, robot, q_d[0])
     return Prepared(scenario, robot, waypoints, path, q_d, plan, notes, contact)

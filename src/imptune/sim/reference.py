@@ -18,25 +18,25 @@ from imptune.sim.plan import Prepared
 FloatArray = NDArray[np.float64]
 
 
-def plate_force(P: Kn.KernelPlan, p: FloatArray, v: FloatArray) -> float:
+def plate_force(surface: Kn.SurfaceData, p: FloatArray, v: FloatArray) -> float:
     """Normal force of the plate on the end point [N]; zero out of contact, never pulling."""
-    depth = P.plane_offset - P.normal @ p
+    depth = surface.offset - surface.normal @ p
     if depth <= 0.0:
         return 0.0
-    rate = -P.normal @ v
-    if P.contact_model == Kn.KELVIN_VOIGT:
-        f = P.contact_k * depth + P.contact_c * rate
+    rate = -surface.normal @ v
+    if surface.model == Kn.KELVIN_VOIGT:
+        f = surface.stiffness * depth + surface.damping * rate
     else:
-        f = P.contact_k * depth**P.contact_exp * (1.0 + P.contact_c * rate)
+        f = surface.stiffness * depth**surface.exponent * (1.0 + surface.damping * rate)
     return max(f, 0.0)
 
 
-def plate_friction(P: Kn.KernelPlan, v: FloatArray, fn: float) -> FloatArray:
-    """Coulomb friction against the tangential velocity, smoothed below ``friction_v``."""
-    if P.friction_mu == 0.0 or fn == 0.0:
+def plate_friction(surface: Kn.SurfaceData, v: FloatArray, fn: float) -> FloatArray:
+    """Coulomb friction against the tangential velocity, smoothed below ``friction_speed``."""
+    if surface.friction == 0.0 or fn == 0.0:
         return np.zeros(3)
-    v_t = v - (P.normal @ v) * P.normal
-    return -P.friction_mu * fn * v_t / np.sqrt(v_t @ v_t + P.friction_v**2)
+    v_t = v - (surface.normal @ v) * surface.normal
+    return -surface.friction * fn * v_t / np.sqrt(v_t @ v_t + surface.friction_speed**2)
 
 
 def reference_rollout(
@@ -47,12 +47,19 @@ def reference_rollout(
     Returns the objective, the status code and the recorded series
     (``q, qd, x, f_contact, tau``) with one row per step.
     """
-    P = prepared.plan
+    plan = prepared.plan
+    task, surface, ctrl, obj, run = (
+        plan.task,
+        plan.surface,
+        plan.controller,
+        plan.objective,
+        plan.run,
+    )
     robot = prepared.robot
-    S = P.x_d.shape[0] if n_steps is None else n_steps
+    S = task.x_d.shape[0] if n_steps is None else n_steps
     Kp, Bd, Ki = gains[0:3], gains[3:6], gains[6:9]
-    kn = P.normal @ (Kp * P.normal)
-    q, qd = P.q0.copy(), P.qd0.copy()
+    kn = surface.normal @ (Kp * surface.normal)
+    q, qd = run.q0.copy(), run.qd0.copy()
     integral = np.zeros(3)
     out = {k: [] for k in ("q", "qd", "x", "f_contact", "tau")}
     objective, status = 0.0, Kn.OK
@@ -66,56 +73,58 @@ def reference_rollout(
 
     def accelerate(q, qd, tau, p, J, v):
         M, h, g = le.lagrange_euler_terms(robot, q, qd)
-        fn = plate_force(P, p, v)
-        f_plate = fn * P.normal + plate_friction(P, v, fn)
+        fn = plate_force(surface, p, v)
+        f_plate = fn * surface.normal + plate_friction(surface, v, fn)
         rhs = tau - h - g + J.T @ f_plate
         return np.linalg.solve(M, rhs), fn, f_plate
 
     for s in range(S):
         p, J, v = sense(q, qd)
         offset = 0.0
-        if P.vt_force[s] > 0.0:
-            depth = (P.vt_force[s] / P.contact_k) ** (
-                1.0 if P.contact_model == Kn.KELVIN_VOIGT else 1.0 / P.contact_exp
+        force = task.vt_force[s]
+        if force > 0.0:
+            depth = (force / surface.stiffness) ** (
+                1.0 if surface.model == Kn.KELVIN_VOIGT else 1.0 / surface.exponent
             )
-            offset = depth + (P.vt_force[s] / kn if kn > 0 else 0.0)
-        e = P.x_d[s] - offset * P.normal - p
-        F = Kp * e + Bd * (P.xd_d[s] - v) + Ki * integral + P.f_ff[s]  # eqs. 12 and 16
-        if P.ff_mode == Kn.FF_DESIRED:
-            tau_id = P.tau_d[s]
-        elif P.ff_mode == Kn.FF_MEASURED:
+            offset = depth + (force / kn if kn > 0 else 0.0)
+        e = task.x_d[s] - offset * surface.normal - p
+        F = Kp * e + Bd * (task.xd_d[s] - v) + Ki * integral + task.f_ff[s]  # eqs. 12 and 16
+        if ctrl.feedforward == Kn.FF_DESIRED:
+            tau_id = task.tau_d[s]
+        elif ctrl.feedforward == Kn.FF_MEASURED:
             M, h, g = le.lagrange_euler_terms(robot, q, qd)
-            tau_id = M @ P.qdd_d[s] + h + g
-        elif P.ff_mode == Kn.FF_GRAVITY:
+            tau_id = M @ task.qdd_d[s] + h + g
+        elif ctrl.feedforward == Kn.FF_GRAVITY:
             tau_id = le.lagrange_euler_terms(robot, q, np.zeros_like(q))[2]
         else:
             tau_id = np.zeros_like(q)
-        tau = np.clip(tau_id + J.T @ F, -P.torque_limit, P.torque_limit)  # eq. 15 + Fig. 2
+        tau = np.clip(tau_id + J.T @ F, -ctrl.torque_limit, ctrl.torque_limit)  # eq. 15 + Fig. 2
         qdd, fn, f_plate = accelerate(q, qd, tau, p, J, v)
         objective += (
-            P.w_pos[s] * np.sum((P.x_d[s] - p) ** 2) + P.w_force[s] * (fn - P.f_des[s]) ** 2
+            obj.w_pos[s] * np.sum((task.x_d[s] - p) ** 2)
+            + obj.w_force[s] * (fn - task.f_des[s]) ** 2
         )
         for key, val in zip(out, (q, qd, p, f_plate, tau)):
             out[key].append(np.array(val))
-        if P.integrator == Kn.SEMI_IMPLICIT_EULER:
-            qd = qd + P.dt * qdd
-            q = q + P.dt * qd
+        if run.integrator == Kn.SEMI_IMPLICIT_EULER:
+            qd = qd + run.dt * qdd
+            q = q + run.dt * qd
         else:
             kq, kv = [qd], [qdd]
-            for a in (0.5 * P.dt, 0.5 * P.dt, P.dt):
+            for a in (0.5 * run.dt, 0.5 * run.dt, run.dt):
                 q1, qd1 = q + a * kq[-1], qd + a * kv[-1]
                 p1, J1, v1 = sense(q1, qd1)
                 kq.append(qd1)
                 kv.append(accelerate(q1, qd1, tau, p1, J1, v1)[0])
-            q = q + P.dt / 6 * (kq[0] + 2 * kq[1] + 2 * kq[2] + kq[3])
-            qd = qd + P.dt / 6 * (kv[0] + 2 * kv[1] + 2 * kv[2] + kv[3])
-        integral = integral + P.dt * (P.x_d[s] - p)  # task-path error, see kernel
+            q = q + run.dt / 6 * (kq[0] + 2 * kq[1] + 2 * kq[2] + kq[3])
+            qd = qd + run.dt / 6 * (kv[0] + 2 * kv[1] + 2 * kv[2] + kv[3])
+        integral = integral + run.dt * (task.x_d[s] - p)  # task-path error, see kernel
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
             status = Kn.NON_FINITE
-        elif np.abs(qd).max() > P.max_speed:
+        elif np.abs(qd).max() > run.max_speed:
             status = Kn.TOO_FAST
         if status != Kn.OK:
-            objective = P.penalty * (2.0 - (s + 1) / P.x_d.shape[0])
+            objective = run.penalty * (2.0 - (s + 1) / task.x_d.shape[0])
             break
     series = {k: np.array(v) for k, v in out.items()}
     return {"objective": objective, "status": status, **series}

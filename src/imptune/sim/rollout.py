@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -45,9 +45,10 @@ def simulate(scenario: Scenario | str, gains: ArrayLike | None = None) -> Simula
 def _result(
     prepared: Prepared, g: FloatArray, rec: Kn.Recording, objective: float, status: int, steps: int
 ) -> SimulationResult:
-    P, path, sc = prepared.plan, prepared.path, prepared.scenario
+    path, sc = prepared.path, prepared.scenario
+    task, obj, surface = prepared.plan.task, prepared.plan.objective, prepared.plan.surface
     k = steps
-    normal = rec.f_contact[:k] @ P.normal
+    normal = rec.f_contact[:k] @ surface.normal
     segs = sc.task.segments
     seg = np.minimum(path.segment[:k], len(segs) - 1)
     moving = path.segment[:k] < len(segs)
@@ -57,19 +58,19 @@ def _result(
         rec.x[:k],
         path.x[:k],
         normal,
-        P.f_des[:k],
+        task.f_des[:k],
         prepared.contact_steps[:k],
         counted,
-        P.dt,
+        prepared.plan.run.dt,
     )
     metrics["objective_position"] = float(
-        np.sum(P.w_pos[:k] * np.sum((path.x[:k] - rec.x[:k]) ** 2, axis=1))
+        np.sum(obj.w_pos[:k] * np.sum((path.x[:k] - rec.x[:k]) ** 2, axis=1))
     )
-    metrics["objective_force"] = float(np.sum(P.w_force[:k] * (normal - P.f_des[:k]) ** 2))
+    metrics["objective_force"] = float(np.sum(obj.w_force[:k] * (normal - task.f_des[:k]) ** 2))
     diverged = status != Kn.OK
     text = Kn.STATUS_TEXT[status]
     if diverged:
-        text += f" at t = {k * P.dt:.3f} s (step {k} of {prepared.n_steps})"
+        text += f" at t = {k * prepared.plan.run.dt:.3f} s (step {k} of {prepared.n_steps})"
     return SimulationResult(
         scenario=sc,
         gains=g,
@@ -81,7 +82,7 @@ def _result(
         x_reference=rec.xr[:k],
         contact_force=rec.f_contact[:k],
         normal_force=normal,
-        force_desired=P.f_des[:k],
+        force_desired=task.f_des[:k],
         interaction_force=rec.f_int[:k],
         tau=rec.tau[:k],
         objective=objective,
@@ -135,18 +136,19 @@ def evaluate(
         raise ValueError(f"workers: must be >= 1, got {workers}")
     if N == 0:
         return (obj, status) if return_status else obj
-    w = min(w, numba.config.NUMBA_NUM_THREADS, N)
+    blocks = [(a, min(a + Kn.LANES, N)) for a in range(0, N, Kn.LANES)]
+
+    def run(block: tuple[int, int]) -> None:
+        a, b = block
+        obj[a:b], status[a:b], steps[a:b] = Kn.run_block(prepared.plan, g[a:b])
+
+    w = min(w, len(blocks))
     if w == 1:
-        # one thread: stay out of Numba's threading layer, so that callers may
-        # run evaluate from several Python threads at once (Dask, thread pools)
-        rec = Kn.empty_recording(prepared.robot.n_joints, 0)
-        for k in range(N):
-            obj[k], status[k], steps[k] = Kn.rollout(prepared.plan, g[k], False, rec)
+        for block in blocks:
+            run(block)
     else:
-        previous = numba.get_num_threads()
-        numba.set_num_threads(w)
-        try:
-            Kn.rollout_batch(prepared.plan, g, obj, status, steps)
-        finally:
-            numba.set_num_threads(previous)
+        # the kernel releases the GIL; lanes are independent, so the result does
+        # not depend on how blocks are shared between threads
+        with ThreadPoolExecutor(max_workers=w) as pool:
+            list(pool.map(run, blocks))
     return (obj, status) if return_status else obj

@@ -1,0 +1,90 @@
+"""Where compiled kernels are cached, and the options every kernel compiles with.
+
+Numba caches machine code next to the sources by default, which fails in a
+read-only install and, worse, does not notice edits of a module that a
+cached kernel inlined. So the cache lives in a folder named after a hash of
+all of imptune's kernel sources, under ``$IMPTUNE_CACHE_DIR``, else
+``$XDG_CACHE_HOME/imptune`` (``~/.cache/imptune``), else the system's
+temporary folder; when none is writable, kernels compile uncached (with a
+notice). A user's own ``NUMBA_CACHE_DIR`` is respected. This module must be
+imported before any module that defines a kernel.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numba
+
+_PACKAGE = Path(__file__).resolve().parent
+#: modules whose compiled code is cached (a change of any invalidates the cache)
+KERNEL_SOURCES = (
+    "numba_setup.py",
+    "robot/kernels.py",
+    "robot/closed_form_rrr.py",
+    "sim/laws.py",
+    "sim/kernel.py",
+    "sim/joint_path.py",
+    "robot/inverse_kinematics.py",
+)
+
+
+def _sources_hash() -> str:
+    h = hashlib.sha1(numba.__version__.encode())
+    for rel in KERNEL_SOURCES:
+        try:
+            h.update((_PACKAGE / rel).read_bytes())
+        except OSError:
+            h.update(rel.encode())
+    return h.hexdigest()[:16]
+
+
+def _writable(path: Path) -> bool:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        return True
+    except OSError:
+        return False
+
+
+def _cache_dir() -> Path | None:
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    roots = []
+    if os.environ.get("IMPTUNE_CACHE_DIR"):
+        roots.append(Path(os.environ["IMPTUNE_CACHE_DIR"]))
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    roots.append(Path(xdg) / "imptune" if xdg else Path.home() / ".cache" / "imptune")
+    roots.append(Path(tempfile.gettempdir()) / f"imptune-cache-{os.getuid()}")
+    key = _sources_hash()
+    for root in roots:
+        if _writable(root / key):
+            return root / key
+    return None
+
+
+CACHE_DIR = _cache_dir()
+if CACHE_DIR is not None:
+    numba.config.CACHE_DIR = str(CACHE_DIR)
+else:  # pragma: no cover - needs an unwritable home and temp
+    print(
+        "imptune: no writable cache folder (set IMPTUNE_CACHE_DIR); kernels compile "
+        "in every process",
+        file=sys.stderr,
+    )
+
+#: Options of every compiled kernel. No fastmath: divergence detection relies on
+#: NaN and inf propagating; only contraction to fused multiply-add is allowed.
+JIT = {
+    "cache": CACHE_DIR is not None,
+    "nogil": True,
+    "error_model": "numpy",
+    "fastmath": {"contract"},
+}
