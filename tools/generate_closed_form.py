@@ -35,9 +35,9 @@ Run from the repository root::
     python tools/generate_closed_form.py          # (re)write the module
     python tools/generate_closed_form.py --check  # exit 1 if it is stale
 
-sympy is needed only here, never at run time. When the module changes, the
-script also touches ``src/imptune/sim/kernel.py``: Numba's cache only sees
-the source file of a compiled function, not the modules it calls.
+sympy is needed only here, never at run time. The compiled kernels' cache
+folder is named after a hash of the kernel sources, this module among them
+(``imptune.numba_setup``), so a regenerated module is never run stale.
 """
 
 from __future__ import annotations
@@ -52,7 +52,6 @@ from pathlib import Path
 import sympy as sp
 
 OUT = Path(__file__).resolve().parents[1] / "src" / "imptune" / "robot" / "closed_form_rrr.py"
-KERNEL = OUT.parents[1] / "sim" / "kernel.py"
 WIDTH = 99
 
 # -- symbols -------------------------------------------------------------------------------
@@ -422,14 +421,13 @@ Joint angles enter as ``q + offset``. Harmonic names: ``c<b><c>``,
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
-# No fastmath: results must agree with the generic path to rounding, and the
-# kernel's divergence detection relies on NaN and inf propagating.
-_JIT = {{"cache": True, "nogil": True, "error_model": "numpy"}}
+# compile options (cache folder, fused multiply-add only, no fastmath: the
+# kernel's divergence detection relies on NaN and inf propagating)
+from imptune.numba_setup import JIT as _JIT
+from imptune.vecmath import sincos
 
 N_CONSTANTS = {n_constants}
 #: |sin(alpha)| below this counts as alpha = 0 (as in inverse_kinematics)
@@ -588,18 +586,16 @@ def render():
     L = []
     L.append("")
     L.append("")
-    L.append("@njit(**_JIT)")
+    L.append('@njit(**{**_JIT, "inline": "always"})')
     L.append("def terms(K, q0, q1, q2, qd0, qd1, qd2):")
     L += TERMS_DOC.rstrip("\n").split("\n")
     L.append("    t0 = q0 + K[0]")
     L.append("    t1 = q1 + K[1]")
     L.append("    t2 = q2 + K[2]")
-    L.append("    c0 = math.cos(t0)")
-    L.append("    s0 = math.sin(t0)")
-    L.append("    c10 = math.cos(t1)")
-    L.append("    s10 = math.sin(t1)")
-    L.append("    c01 = math.cos(t2)")
-    L.append("    s01 = math.sin(t2)")
+    L.append("    # vectorisable sine/cosine: the kernel runs this across rollouts in SIMD")
+    L.append("    s0, c0 = sincos(t0)")
+    L.append("    s10, c10 = sincos(t1)")
+    L.append("    s01, c01 = sincos(t2)")
     L += ["    " + x for x in emit_harmonics(steps)]
     qd_mults = sorted({m[2:] for m in mults if sum(m[2:]) == 2})
     for e in qd_mults:
@@ -635,15 +631,8 @@ def main(argv=None):
         same = OUT.exists() and OUT.read_text() == src
         print("up to date" if same else f"{OUT} is stale: run tools/generate_closed_form.py")
         return 0 if same else 1
-    changed = not OUT.exists() or OUT.read_text() != src
     OUT.write_text(src)
     print(f"wrote {OUT} ({len(src.splitlines())} lines)")
-    if changed:
-        # Numba's on-disk cache checks only the source file of a function, not
-        # what it calls: touch the kernel that inlines this module so its
-        # cached machine code is compiled again.
-        KERNEL.touch()
-        print(f"touched {KERNEL} (invalidates its Numba cache)")
     return 0
 
 

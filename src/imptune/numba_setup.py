@@ -27,6 +27,7 @@ KERNEL_SOURCES = (
     "robot/kernels.py",
     "robot/closed_form_rrr.py",
     "sim/laws.py",
+    "vecmath.py",
     "sim/kernel.py",
     "sim/joint_path.py",
     "robot/inverse_kinematics.py",

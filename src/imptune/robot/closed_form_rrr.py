@@ -32,14 +32,13 @@ Joint angles enter as ``q + offset``. Harmonic names: ``c<b><c>``,
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
-# No fastmath: results must agree with the generic path to rounding, and the
-# kernel's divergence detection relies on NaN and inf propagating.
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+# compile options (cache folder, fused multiply-add only, no fastmath: the
+# kernel's divergence detection relies on NaN and inf propagating)
+from imptune.numba_setup import JIT as _JIT
+from imptune.vecmath import sincos
 
 N_CONSTANTS = 115
 #: |sin(alpha)| below this counts as alpha = 0 (as in inverse_kinematics)
@@ -459,7 +458,7 @@ def constants(dh, base_R, base_p, mass, com, inertia, armature, gravity, tool, K
     K[114] = x104*x184
 
 
-@njit(**_JIT)
+@njit(**{**_JIT, "inline": "always"})
 def terms(K, q0, q1, q2, qd0, qd1, qd2):
     """Kinematics and dynamics at joint angles ``q`` and speeds ``qd`` (scalars).
 
@@ -471,12 +470,10 @@ def terms(K, q0, q1, q2, qd0, qd1, qd2):
     t0 = q0 + K[0]
     t1 = q1 + K[1]
     t2 = q2 + K[2]
-    c0 = math.cos(t0)
-    s0 = math.sin(t0)
-    c10 = math.cos(t1)
-    s10 = math.sin(t1)
-    c01 = math.cos(t2)
-    s01 = math.sin(t2)
+    # vectorisable sine/cosine: the kernel runs this across rollouts in SIMD
+    s0, c0 = sincos(t0)
+    s10, c10 = sincos(t1)
+    s01, c01 = sincos(t2)
     c11 = c10 * c01 - s10 * s01
     s11 = s10 * c01 + c10 * s01
     c20 = c10 * c10 - s10 * s10

@@ -29,9 +29,8 @@ Only the dynamics (``p, J, M, h, g`` at a state) differ between robots:
 
 - :func:`_dynamics_closed_form` for 3-joint arms whose joints 2 and 3 are
   parallel, the paper's among them: the closed form of
-  :mod:`imptune.robot.closed_form_rrr` as a sparse table of nonzero products
-  specialised to the robot when the plan is built
-  (:mod:`imptune.robot.closed_form_table`); vectorised across lanes;
+  :mod:`imptune.robot.closed_form_rrr` (the robot's numbers are read from
+  the plan at run time); straight-line code, vectorised across lanes;
 - :func:`_dynamics_generic` for any serial chain: world-frame kinematics and
   recursive Newton-Euler (:mod:`imptune.robot.kernels`), lane by lane.
 
@@ -48,8 +47,8 @@ import numpy as np
 from numba import njit
 
 from imptune.numba_setup import JIT
+from imptune.robot import closed_form_rrr as CF
 from imptune.robot import kernels as K
-from imptune.robot.closed_form_table import ClosedFormTable
 from imptune.sim import laws
 
 OK, NON_FINITE, TOO_FAST, SINGULAR = 0, 1, 2, 3
@@ -94,6 +93,7 @@ class TaskData(NamedTuple):
     f_ff: np.ndarray  # (S, 3) eq. 16 force feed-forward [N]
     f_des: np.ndarray  # (S,) desired normal force in the objective [N]
     vt_force: np.ndarray  # (S,) force the virtual trajectory is planned for [N]
+    vt_deflection: np.ndarray  # (S,) plate deflection at that force [m]
 
 
 class SurfaceData(NamedTuple):
@@ -137,8 +137,8 @@ class KernelPlan(NamedTuple):
     controller: ControllerData
     objective: ObjectiveData
     run: RunData
-    closed_form: ClosedFormTable  # empty when the robot has no closed form
-    # CLOSED_FORM when the table applies, else GENERIC; GENERIC may be forced
+    closed_form: np.ndarray  # (N_CONSTANTS,) RRR closed-form coefficients, empty if none
+    # CLOSED_FORM when the closed form applies, else GENERIC; GENERIC may be forced
     # (the results agree to rounding; see docs/performance.md)
     dynamics: int = CLOSED_FORM
 
@@ -164,10 +164,11 @@ def empty_recording(n: int, steps: int = 0) -> Recording:
 
 @njit(**{**JIT, "inline": "always"})
 def dynamics_rows(n):
-    """Row offsets of ``p, J, M, h, g`` in the dynamics block ``D`` and its row count.
+    """Row offsets of ``p, J, M, h, g`` in a dynamics block and its row count.
 
-    ``D`` (rows, LANES): ``p`` (3), ``J`` row-major (3 n), ``M`` row-major (n n),
-    ``h = c + g`` (n) and ``g`` (n); see :func:`closed_form_rows`.
+    The block holds the end point ``p`` (3), the Jacobian ``J`` row-major
+    (3 n), the mass matrix ``M`` row-major (n n), the bias ``h = c + g`` (n)
+    and the gravity torques ``g`` (n).
     """
     P0, J0 = 0, 3
     M0 = J0 + 3 * n
@@ -176,383 +177,390 @@ def dynamics_rows(n):
     return P0, J0, M0, H0, G0, G0 + n
 
 
-def closed_form_rows() -> dict[str, tuple[int, ...]]:
-    """Where each output of the RRR closed form lands in ``D`` (M symmetric, h = c + g)."""
-    _, J0, M0, H0, G0, _ = dynamics_rows(3)
-    rows: dict[str, tuple[int, ...]] = {f"p{r}": (r,) for r in range(3)}
-    rows.update({f"J{r}{c}": (J0 + 3 * r + c,) for r in range(3) for c in range(3)})
-    for r in range(3):
-        for c in range(r, 3):
-            rows[f"M{r}{c}"] = tuple(sorted({M0 + 3 * r + c, M0 + 3 * c + r}))
-        rows[f"c{r}_"] = (H0 + r,)
-        rows[f"g{r}"] = (H0 + r, G0 + r)
-    return rows
+@njit(**{**JIT, "inline": "always"})
+def layout(n):
+    """Rows of the lane workspace (each ``LANES`` wide) and where its per-step area starts.
+
+    Every per-rollout number of a block lives in one flat array, row ``r`` of
+    lane ``l`` at ``r * LANES + l``, at offsets fixed at compile time: the
+    compiler can then prove that the rows do not overlap and vectorise the
+    loop over lanes without run-time alias checks (which it gives up on).
+    Rows: state ``q, qd``; stage state ``y, yd``; dynamics (:func:`dynamics_rows`);
+    end-point velocity; reference error ``e``; interaction force ``Fi``; plate force ``fc`` (3 and
+    its normal part); torque; Cholesky factor; ``qdd``; integrator slopes
+    ``kq, kv`` (4 stages); task-path error ``dx``; its integral; objective;
+    flags ``ok`` and ``alive`` (1.0 or 0.0).
+    """
+    Q = 0
+    QD = Q + n
+    Y = QD + n
+    YD = Y + n
+    DYN = YD + n
+    VEL = DYN + dynamics_rows(n)[5]
+    E = VEL + 3
+    FI = E + 3
+    FC = FI + 3
+    TAU = FC + 4
+    CH = TAU + n
+    QDD = CH + n * n
+    KQ = QDD + n
+    KV = KQ + 4 * n
+    DX = KV + 4 * n
+    INTEG = DX + 3
+    OBJ = INTEG + 3
+    OK_ = OBJ + 1
+    ALIVE = OK_ + 1
+    SIZE = (ALIVE + 1) * LANES
+    return (Q, QD, Y, YD, DYN, VEL, E, FI, FC, TAU, CH, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
+            SIZE)  # fmt: skip
 
 
 _INLINE = {**JIT, "inline": "always"}
 
 
 @njit(**_INLINE)
-def _dynamics_closed_form(table, q, qd, F, D):
-    """Fill ``D`` for all lanes from the sparse closed form (vectorised)."""
-    W = q.shape[1]
-    off = table.offsets
-    for l in range(W):
-        s0, c0 = laws.sincos(q[0, l] + off[0])
-        s10, c10 = laws.sincos(q[1, l] + off[1])
-        s01, c01 = laws.sincos(q[2, l] + off[2])
-        c11 = c10 * c01 - s10 * s01
-        s11 = s10 * c01 + c10 * s01
-        c20 = c10 * c10 - s10 * s10
-        s20 = s10 * c10 + c10 * s10
-        c21 = c10 * c11 - s10 * s11
-        s21 = s10 * c11 + c10 * s11
-        c22 = c11 * c11 - s11 * s11
-        s22 = s11 * c11 + c11 * s11
-        F[0, l] = 1.0
-        F[1, l] = c0
-        F[2, l] = s0
-        F[3, l] = c01
-        F[4, l] = s01
-        F[5, l] = c10
-        F[6, l] = s10
-        F[7, l] = c11
-        F[8, l] = s11
-        F[9, l] = c20
-        F[10, l] = s20
-        F[11, l] = c21
-        F[12, l] = s21
-        F[13, l] = c22
-        F[14, l] = s22
-        F[15, l] = qd[0, l] * qd[0, l]
-        F[16, l] = qd[0, l] * qd[1, l]
-        F[17, l] = qd[0, l] * qd[2, l]
-        F[18, l] = qd[1, l] * qd[1, l]
-        F[19, l] = qd[1, l] * qd[2, l]
-        F[20, l] = qd[2, l] * qd[2, l]
-    D[:, :] = 0.0
-    coef, dest, fa, fb = table.coef, table.dest, table.fa, table.fb
-    for t in range(coef.shape[0]):
-        c = coef[t]
-        r, a, b = dest[t], fa[t], fb[t]
-        for l in range(W):
-            D[r, l] += c * (F[a, l] * F[b, l])
+def _dynamics_closed_form(Kc, w, DYN, Y, YD, l):
+    """``p, J, M, h, g`` of lane ``l`` from the RRR closed form (straight-line, SIMD-able)."""
+    t = CF.terms(Kc, w[Y * LANES + l], w[(Y + 1) * LANES + l], w[(Y + 2) * LANES + l],
+                 w[YD * LANES + l], w[(YD + 1) * LANES + l], w[(YD + 2) * LANES + l])  # fmt: skip
+    # constant tuple indices only: a tuple indexed in a loop goes through the
+    # stack, which keeps the lane loop from vectorising
+    (p0, p1, p2, J00, J01, J02, J10, J11, J12, J20, J21, J22,
+     M00, M01, M02, M11, M12, M22, c0, c1, c2, g0, g1, g2) = t  # fmt: skip
+    d = DYN * LANES + l
+    w[d] = p0
+    w[d + 1 * LANES] = p1
+    w[d + 2 * LANES] = p2
+    w[d + 3 * LANES] = J00
+    w[d + 4 * LANES] = J01
+    w[d + 5 * LANES] = J02
+    w[d + 6 * LANES] = J10
+    w[d + 7 * LANES] = J11
+    w[d + 8 * LANES] = J12
+    w[d + 9 * LANES] = J20
+    w[d + 10 * LANES] = J21
+    w[d + 11 * LANES] = J22
+    w[d + 12 * LANES] = M00
+    w[d + 13 * LANES] = M01
+    w[d + 14 * LANES] = M02
+    w[d + 15 * LANES] = M01
+    w[d + 16 * LANES] = M11
+    w[d + 17 * LANES] = M12
+    w[d + 18 * LANES] = M02
+    w[d + 19 * LANES] = M12
+    w[d + 20 * LANES] = M22
+    w[d + 21 * LANES] = c0 + g0
+    w[d + 22 * LANES] = c1 + g1
+    w[d + 23 * LANES] = c2 + g2
+    w[d + 24 * LANES] = g0
+    w[d + 25 * LANES] = g1
+    w[d + 26 * LANES] = g2
 
 
 @njit(**_INLINE)
-def _dynamics_generic(robot, need_gravity, q, qd, D, ws):
-    """Fill ``D`` lane by lane with RNEA and the link-Jacobian mass matrix."""
-    R, o, c, Iw, p, J, M, h, zero, work, ql, qdl = ws
-    n, W = q.shape
+def _dynamics_generic(robot, n, need_gravity, w, DYN, Y, YD, l, scratch):
+    """``p, J, M, h, g`` of lane ``l`` from RNEA and the link-Jacobian mass matrix."""
+    R, o, c, Iw, p, J, M, h, zero, work, ql, qdl = scratch
     _, J0, M0, H0, G0, _ = dynamics_rows(n)
-    for l in range(W):
-        for i in range(n):
-            ql[i] = q[i, l]
-            qdl[i] = qd[i, l]
-        K.kinematics_for_dynamics(robot.dh, robot.base_R, robot.base_p, robot.com,
-                                  robot.inertia, ql, R, o, c, Iw)  # fmt: skip
-        K.end_point(R, o, robot.tool, p)
-        K.point_jacobian(R, o, p, J)
-        K.rnea(R, o, c, Iw, robot.mass, robot.armature, robot.gravity, qdl, zero, 1.0, h, work)
-        K.mass_matrix(R, o, c, Iw, robot.mass, robot.armature, M)
-        for r in range(3):
-            D[r, l] = p[r]
-            for i in range(n):
-                D[J0 + r * n + i, l] = J[r, i]
-        for i in range(n):
-            D[H0 + i, l] = h[i]
-            for j in range(n):
-                D[M0 + i * n + j, l] = M[i, j]
-        if need_gravity:
-            K.rnea(R, o, c, Iw, robot.mass, robot.armature, robot.gravity, zero, zero, 1.0,
-                   h, work)  # fmt: skip
-            for i in range(n):
-                D[G0 + i, l] = h[i]
-
-
-@njit(**_INLINE)
-def _dynamics(kind, plan, q, qd, F, D, ws):
-    if kind == CLOSED_FORM:
-        _dynamics_closed_form(plan.closed_form, q, qd, F, D)
-    else:
-        _dynamics_generic(plan.robot, plan.controller.feedforward == FF_GRAVITY, q, qd, D, ws)
-
-
-@njit(**_INLINE)
-def _velocity(n, D, qd, v):
-    """End-point velocity ``v = J qd`` (3, W)."""
-    J0 = dynamics_rows(n)[1]
-    W = qd.shape[1]
+    for i in range(n):
+        ql[i] = w[(Y + i) * LANES + l]
+        qdl[i] = w[(YD + i) * LANES + l]
+    K.kinematics_for_dynamics(robot.dh, robot.base_R, robot.base_p, robot.com, robot.inertia,
+                              ql, R, o, c, Iw)  # fmt: skip
+    K.end_point(R, o, robot.tool, p)
+    K.point_jacobian(R, o, p, J)
+    K.rnea(R, o, c, Iw, robot.mass, robot.armature, robot.gravity, qdl, zero, 1.0, h, work)
+    K.mass_matrix(R, o, c, Iw, robot.mass, robot.armature, M)
     for r in range(3):
-        for l in range(W):
-            v[r, l] = 0.0
+        w[(DYN + r) * LANES + l] = p[r]
         for i in range(n):
-            for l in range(W):
-                v[r, l] += D[J0 + r * n + i, l] * qd[i, l]
+            w[(DYN + J0 + r * n + i) * LANES + l] = J[r, i]
+    for i in range(n):
+        w[(DYN + H0 + i) * LANES + l] = h[i]
+        for j in range(n):
+            w[(DYN + M0 + i * n + j) * LANES + l] = M[i, j]
+    if need_gravity:
+        K.rnea(R, o, c, Iw, robot.mass, robot.armature, robot.gravity, zero, zero, 1.0, h, work)
+        for i in range(n):
+            w[(DYN + G0 + i) * LANES + l] = h[i]
 
 
 @njit(**_INLINE)
-def _accelerate(surface, n, D, qd, tau, v, fn, ft, L, rhs, qdd, ok, tmp):
-    """Plate force and joint accelerations ``qdd`` for every lane; ``ok`` False if M singular.
+def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal, v0,
+             v1, v2):  # fmt: skip
+    """Eqs. 12, 15, 16 for lane ``l``: interaction force and clipped torque into ``w``.
 
-    Every loop over lanes is innermost and branch-free, so it compiles to SIMD.
+    ``xd, vd, ff`` are this step's desired point, velocity and force
+    feed-forward (3-tuples), ``defl`` and ``force`` the virtual trajectory's.
     """
-    _, J0, M0, H0, _, _ = dynamics_rows(n)
-    W = qd.shape[1]
-    nx, ny, nz = surface.normal[0], surface.normal[1], surface.normal[2]
-    model, k, c, expo = surface.model, surface.stiffness, surface.damping, surface.exponent
-    mu, v_eps, offset = surface.friction, surface.friction_speed, surface.offset
-    for l in range(W):
-        depth = offset - (nx * D[0, l] + ny * D[1, l] + nz * D[2, l])
-        vn = nx * v[0, l] + ny * v[1, l] + nz * v[2, l]
-        f = laws.normal_force(model, k, c, expo, depth, -vn)
-        fn[l] = f
-        t0 = v[0, l] - vn * nx
-        t1 = v[1, l] - vn * ny
-        t2 = v[2, l] - vn * nz
-        scale = laws.friction_scale(f, mu, v_eps, t0, t1, t2)
-        ft[0, l] = scale * t0
-        ft[1, l] = scale * t1
-        ft[2, l] = scale * t2
+    (_, _, _, _, DYN, _, E, FI, _, TAU, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
+    _, J0, M0, H0, G0, _ = dynamics_rows(n)
+    nx, ny, nz = normal
+    kn = gains[l] * nx * nx + gains[LANES + l] * ny * ny + gains[2 * LANES + l] * nz * nz
+    off = laws.virtual_offset(defl, force, kn)
+    e0 = (xd[0] - off * nx) - w[DYN * LANES + l]
+    e1 = (xd[1] - off * ny) - w[(DYN + 1) * LANES + l]
+    e2 = (xd[2] - off * nz) - w[(DYN + 2) * LANES + l]
+    w[E * LANES + l] = e0
+    w[(E + 1) * LANES + l] = e1
+    w[(E + 2) * LANES + l] = e2
+    f0 = (gains[l] * e0 + gains[3 * LANES + l] * (vd[0] - v0)
+          + gains[6 * LANES + l] * w[INTEG * LANES + l] + ff[0])  # fmt: skip
+    f1 = (gains[LANES + l] * e1 + gains[4 * LANES + l] * (vd[1] - v1)
+          + gains[7 * LANES + l] * w[(INTEG + 1) * LANES + l] + ff[1])  # fmt: skip
+    f2 = (gains[2 * LANES + l] * e2 + gains[5 * LANES + l] * (vd[2] - v2)
+          + gains[8 * LANES + l] * w[(INTEG + 2) * LANES + l] + ff[2])  # fmt: skip
+    w[FI * LANES + l] = f0
+    w[(FI + 1) * LANES + l] = f1
+    w[(FI + 2) * LANES + l] = f2
     for i in range(n):
-        for l in range(W):
-            fx = fn[l] * nx + ft[0, l]
-            fy = fn[l] * ny + ft[1, l]
-            fz = fn[l] * nz + ft[2, l]
-            rhs[i, l] = (tau[i, l] - D[H0 + i, l]) + (
-                D[J0 + i, l] * fx + D[J0 + n + i, l] * fy + D[J0 + 2 * n + i, l] * fz
-            )
-    # Cholesky M = L L^T per lane; a pivot below 1e-12 of its diagonal entry
-    # (lost to rounding) means M is singular here
-    for l in range(W):
-        ok[l] = True
-    for j in range(n):
-        for l in range(W):
-            tmp[l] = D[M0 + j * n + j, l]
-        for kk in range(j):
-            for l in range(W):
-                tmp[l] -= L[j, kk, l] * L[j, kk, l]
-        for l in range(W):
-            piv = tmp[l]
-            good = piv > 1e-12 * D[M0 + j * n + j, l]
-            ok[l] = ok[l] and good
-            L[j, j, l] = math.sqrt(piv if good else 1.0)
-        for i in range(j + 1, n):
-            for l in range(W):
-                tmp[l] = D[M0 + i * n + j, l]
-            for kk in range(j):
-                for l in range(W):
-                    tmp[l] -= L[i, kk, l] * L[j, kk, l]
-            for l in range(W):
-                L[i, j, l] = tmp[l] / L[j, j, l]
-    for i in range(n):
-        for l in range(W):
-            qdd[i, l] = rhs[i, l]
-        for kk in range(i):
-            for l in range(W):
-                qdd[i, l] -= L[i, kk, l] * qdd[kk, l]
-        for l in range(W):
-            qdd[i, l] = qdd[i, l] / L[i, i, l]
-    for i in range(n - 1, -1, -1):
-        for kk in range(i + 1, n):
-            for l in range(W):
-                qdd[i, l] -= L[kk, i, l] * qdd[kk, l]
-        for l in range(W):
-            qdd[i, l] = qdd[i, l] / L[i, i, l]
+        # every candidate computed and one selected: branches on the mode (which
+        # would need masked loads) keep the lane loop from vectorising
+        u_meas = w[(DYN + H0 + i) * LANES + l]
+        for j in range(n):
+            u_meas += w[(DYN + M0 + i * n + j) * LANES + l] * qdd_d[j]
+        u = tau_d[i] if mode == FF_DESIRED else 0.0
+        u = u_meas if mode == FF_MEASURED else u
+        u = w[(DYN + G0 + i) * LANES + l] if mode == FF_GRAVITY else u
+        t = u + (w[(DYN + J0 + i) * LANES + l] * f0 + w[(DYN + J0 + n + i) * LANES + l] * f1
+                 + w[(DYN + J0 + 2 * n + i) * LANES + l] * f2)  # fmt: skip
+        lim = limit[i]
+        # a clip written as selects: Numba's min/max keep the loop scalar
+        t = -lim if t < -lim else t
+        w[(TAU + i) * LANES + l] = lim if t > lim else t
 
 
 @njit(**_INLINE)
-def _control(plan, s, n, gains, D, integ, v, e, Fi, tau):
-    """Eqs. 12, 15, 16 for every lane: interaction force ``Fi`` and clipped torque ``tau``."""
-    task, surface, ctrl = plan.task, plan.surface, plan.controller
-    _, J0, M0, H0, G0, _ = dynamics_rows(n)
-    W = gains.shape[1]
-    normal = surface.normal
-    nx, ny, nz = normal[0], normal[1], normal[2]
-    force = task.vt_force[s]
-    model, k, expo = surface.model, surface.stiffness, surface.exponent
-    xd0, xd1, xd2 = task.x_d[s, 0], task.x_d[s, 1], task.x_d[s, 2]
-    for l in range(W):
-        kn = gains[0, l] * nx * nx + gains[1, l] * ny * ny + gains[2, l] * nz * nz
-        off = laws.virtual_offset(model, k, expo, force, kn)
-        e[0, l] = (xd0 - off * nx) - D[0, l]
-        e[1, l] = (xd1 - off * ny) - D[1, l]
-        e[2, l] = (xd2 - off * nz) - D[2, l]
-    for r in range(3):
-        vd, ff = task.xd_d[s, r], task.f_ff[s, r]
-        for l in range(W):
-            Fi[r, l] = (gains[r, l] * e[r, l] + gains[3 + r, l] * (vd - v[r, l])
-                        + gains[6 + r, l] * integ[r, l] + ff)  # fmt: skip
-    mode = ctrl.feedforward
+def _accelerate(n, model, surf, w, l, v0, v1, v2):
+    """Plate force on lane ``l`` and its joint accelerations ``qdd``; False if M is singular.
+
+    ``qdd = M^-1 (tau - h + J^T f)`` by a Cholesky solve; a pivot below 1e-12
+    of its diagonal entry (lost to rounding) means M is singular here.
+    """
+    (_, _, _, _, DYN, _, _, _, FC, TAU, CH, QDD, _, _, _, _, _, _, _, _) = layout(n)
+    _, J0, M0, H0, _, _ = dynamics_rows(n)
+    nx, ny, nz, offset, k, c, expo, mu, v_eps = surf
+    depth = offset - (nx * w[DYN * LANES + l] + ny * w[(DYN + 1) * LANES + l]
+                      + nz * w[(DYN + 2) * LANES + l])  # fmt: skip
+    vn = nx * v0 + ny * v1 + nz * v2
+    fn = laws.normal_force(model, k, c, expo, depth, -vn)
+    t0 = v0 - vn * nx
+    t1 = v1 - vn * ny
+    t2 = v2 - vn * nz
+    s = laws.friction_scale(fn, mu, v_eps, t0, t1, t2)
+    fx = fn * nx + s * t0
+    fy = fn * ny + s * t1
+    fz = fn * nz + s * t2
+    w[FC * LANES + l] = fx
+    w[(FC + 1) * LANES + l] = fy
+    w[(FC + 2) * LANES + l] = fz
+    w[(FC + 3) * LANES + l] = fn
+    ok = True
+    for j in range(n):
+        mjj = w[(DYN + M0 + j * n + j) * LANES + l]
+        acc = mjj
+        for kk in range(j):
+            x = w[(CH + j * n + kk) * LANES + l]
+            acc -= x * x
+        good = acc > 1e-12 * mjj
+        ok = ok & good
+        # abs() lets the compiler prove the root real and use the SIMD square root
+        w[(CH + j * n + j) * LANES + l] = math.sqrt(abs(acc) if good else 1.0)
+        for i in range(j + 1, n):
+            acc = w[(DYN + M0 + i * n + j) * LANES + l]
+            for kk in range(j):
+                acc -= w[(CH + i * n + kk) * LANES + l] * w[(CH + j * n + kk) * LANES + l]
+            w[(CH + i * n + j) * LANES + l] = acc / w[(CH + j * n + j) * LANES + l]
     for i in range(n):
-        if mode == FF_DESIRED:
-            u = task.tau_d[s, i]
-            for l in range(W):
-                tau[i, l] = u
-        elif mode == FF_MEASURED:
-            for l in range(W):
-                tau[i, l] = D[H0 + i, l]
-            for j in range(n):
-                a = task.qdd_d[s, j]
-                for l in range(W):
-                    tau[i, l] += D[M0 + i * n + j, l] * a
-        elif mode == FF_GRAVITY:
-            for l in range(W):
-                tau[i, l] = D[G0 + i, l]
+        acc = (w[(TAU + i) * LANES + l] - w[(DYN + H0 + i) * LANES + l]) + (
+            w[(DYN + J0 + i) * LANES + l] * fx + w[(DYN + J0 + n + i) * LANES + l] * fy
+            + w[(DYN + J0 + 2 * n + i) * LANES + l] * fz
+        )  # fmt: skip
+        for kk in range(i):
+            acc -= w[(CH + i * n + kk) * LANES + l] * w[(QDD + kk) * LANES + l]
+        w[(QDD + i) * LANES + l] = acc / w[(CH + i * n + i) * LANES + l]
+    for i in range(n - 1, -1, -1):
+        acc = w[(QDD + i) * LANES + l]
+        for kk in range(i + 1, n):
+            acc -= w[(CH + kk * n + i) * LANES + l] * w[(QDD + kk) * LANES + l]
+        w[(QDD + i) * LANES + l] = acc / w[(CH + i * n + i) * LANES + l]
+    return ok
+
+
+@njit(**_INLINE)
+def _stage(kind, model, n, control, plan, w, gains, Kc, step, scratch):
+    """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
+
+    With ``control`` (stage 0) the controller acts (eqs. 12, 15, 16) and
+    eq. 17's step ``step`` is added to live lanes; later RK4 stages only
+    refine the physics under the held torque. Writes ``qdd`` and ``ok``.
+    """
+    task, surface, obj = plan.task, plan.surface, plan.objective
+    (_, _, Y, YD, DYN, VEL, _, _, FC, _, _, _, _, _, DX, _, OBJ, OK_, ALIVE, _) = layout(n)
+    J0 = dynamics_rows(n)[1]
+    s = step
+    normal = (surface.normal[0], surface.normal[1], surface.normal[2])
+    surf = (
+        normal[0], normal[1], normal[2], surface.offset, surface.stiffness, surface.damping,
+        surface.exponent, surface.friction, surface.friction_speed,
+    )  # fmt: skip
+    xd = (task.x_d[s, 0], task.x_d[s, 1], task.x_d[s, 2])
+    vd = (task.xd_d[s, 0], task.xd_d[s, 1], task.xd_d[s, 2])
+    ff = (task.f_ff[s, 0], task.f_ff[s, 1], task.f_ff[s, 2])
+    defl, force = task.vt_deflection[s], task.vt_force[s]
+    wp, wf, fd = obj.w_pos[s], obj.w_force[s], task.f_des[s]
+    mode = plan.controller.feedforward
+    need_gravity = mode == FF_GRAVITY
+    tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
+    for l in range(LANES):
+        if kind == CLOSED_FORM:
+            _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
         else:
-            for l in range(W):
-                tau[i, l] = 0.0
-        lim = ctrl.torque_limit[i]
-        for l in range(W):
-            t = tau[i, l] + (D[J0 + i, l] * Fi[0, l] + D[J0 + n + i, l] * Fi[1, l]
-                             + D[J0 + 2 * n + i, l] * Fi[2, l])  # fmt: skip
-            tau[i, l] = min(max(t, -lim), lim)
+            _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
+        v0 = 0.0
+        v1 = 0.0
+        v2 = 0.0
+        for i in range(n):
+            z = w[(YD + i) * LANES + l]
+            v0 += w[(DYN + J0 + i) * LANES + l] * z
+            v1 += w[(DYN + J0 + n + i) * LANES + l] * z
+            v2 += w[(DYN + J0 + 2 * n + i) * LANES + l] * z
+        w[VEL * LANES + l] = v0
+        w[(VEL + 1) * LANES + l] = v1
+        w[(VEL + 2) * LANES + l] = v2
+        if control:
+            _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal,
+                     v0, v1, v2)  # fmt: skip
+    # a second loop over lanes: one loop holding the whole step is more than the
+    # compiler's vectoriser accepts
+    for l in range(LANES):
+        v0 = w[VEL * LANES + l]
+        v1 = w[(VEL + 1) * LANES + l]
+        v2 = w[(VEL + 2) * LANES + l]
+        good = _accelerate(n, model, surf, w, l, v0, v1, v2)
+        if control:
+            d0 = xd[0] - w[DYN * LANES + l]
+            d1 = xd[1] - w[(DYN + 1) * LANES + l]
+            d2 = xd[2] - w[(DYN + 2) * LANES + l]
+            w[DX * LANES + l] = d0
+            w[(DX + 1) * LANES + l] = d1
+            w[(DX + 2) * LANES + l] = d2
+            ferr = w[(FC + 3) * LANES + l] - fd
+            term = wp * (d0 * d0 + d1 * d1 + d2 * d2) + wf * (ferr * ferr)
+            live = (w[ALIVE * LANES + l] > 0.0) & good
+            w[OBJ * LANES + l] += term if live else 0.0
+            w[OK_ * LANES + l] = 1.0 if good else 0.0
+        else:
+            w[OK_ * LANES + l] = w[OK_ * LANES + l] if good else 0.0
 
 
-@njit(**JIT)
-def _lockstep(kind, plan, gains, active, record, rec, objective, status, steps):
-    """Advance every lane of ``gains`` (9, W) through the whole task; see :func:`run_block`."""
-    task, surface, obj, run = plan.task, plan.surface, plan.objective, plan.run
-    n = run.q0.shape[0]
-    W = gains.shape[1]
+@njit(**_INLINE)
+def _lockstep(kind, model, n, plan, gains, active, record, rec, objective, status, steps):
+    """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
+
+    ``kind`` (CLOSED_FORM or GENERIC), the contact ``model`` and ``n`` are
+    compile-time constants, so the loops over joints unroll and the loop over
+    lanes, which holds the whole step, compiles to SIMD code on the
+    closed-form path with a Kelvin-Voigt plate (Hunt-Crossley's power is a
+    libm call, which keeps its loop scalar). See :func:`run_block`.
+    """
+    task, run = plan.task, plan.run
     S = task.x_d.shape[0]
-    rows = dynamics_rows(n)[5]
     dt = run.dt
-    q = np.empty((n, W))
-    qd = np.empty((n, W))
+    Kc = plan.closed_form
+    (Q, QD, Y, YD, DYN, _, E, FI, FC, TAU, _, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
+     SIZE) = layout(n)  # fmt: skip
+    w = np.zeros(SIZE)
     for i in range(n):
-        for l in range(W):
-            q[i, l] = run.q0[i]
-            qd[i, l] = run.qd0[i]
-    D = np.zeros((rows, W))
-    F = np.zeros((21, W))
-    v = np.zeros((3, W))
-    e = np.zeros((3, W))
-    Fi = np.zeros((3, W))
-    integ = np.zeros((3, W))
-    dx = np.zeros((3, W))
-    tau = np.zeros((n, W))
-    fn = np.zeros(W)
-    tmp = np.zeros(W)
-    ft = np.zeros((3, W))
-    L = np.zeros((n, n, W))
-    rhs = np.zeros((n, W))
-    qdd = np.zeros((n, W))
-    ok = np.ones(W, dtype=np.bool_)
-    bad = np.zeros(W, dtype=np.int64)
-    ok_all = np.ones(W, dtype=np.bool_)
-    alive = np.empty(W, dtype=np.bool_)
-    q1 = np.zeros((n, W))
-    qd1 = np.zeros((n, W))
-    kq = np.zeros((4, n, W))
-    kv = np.zeros((4, n, W))
-    ws = (
+        for l in range(LANES):
+            w[(Q + i) * LANES + l] = run.q0[i]
+            w[(QD + i) * LANES + l] = run.qd0[i]
+    scratch = (
         np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3)),
         np.zeros(3), np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n),
         np.zeros((n, 12)), np.zeros(n), np.zeros(n),
     )  # fmt: skip
+    n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
     n_alive = 0
-    for l in range(W):
-        alive[l] = active[l]
-        objective[l] = 0.0
+    for l in range(LANES):
+        w[ALIVE * LANES + l] = 1.0 if active[l] else 0.0
         status[l] = OK
         steps[l] = 0
         n_alive += 1 if active[l] else 0
     for s in range(S):
         if n_alive == 0:
             break
-        _dynamics(kind, plan, q, qd, F, D, ws)
-        _velocity(n, D, qd, v)
-        _control(plan, s, n, gains, D, integ, v, e, Fi, tau)
-        _accelerate(surface, n, D, qd, tau, v, fn, ft, L, rhs, qdd, ok, tmp)
-        wp, wf, fd = obj.w_pos[s], obj.w_force[s], task.f_des[s]
-        for l in range(W):
-            dx0 = task.x_d[s, 0] - D[0, l]
-            dx1 = task.x_d[s, 1] - D[1, l]
-            dx2 = task.x_d[s, 2] - D[2, l]
-            dx[0, l] = dx0
-            dx[1, l] = dx1
-            dx[2, l] = dx2
-            ferr = fn[l] - fd
-            term = wp * (dx0 * dx0 + dx1 * dx1 + dx2 * dx2) + wf * (ferr * ferr)
-            objective[l] += term if (alive[l] and ok[l]) else 0.0
-        if record and alive[0] and ok[0]:
+        # one stage for semi-implicit Euler, four for RK4; stage 0 is the sampled
+        # controller's step (its torque is held over the whole step)
+        for stage in range(n_stages):
+            a = 0.0 if stage == 0 else (0.5 * dt if stage < 3 else dt)
+            prev = stage - 1 if stage > 0 else 0
             for i in range(n):
-                rec.q[s, i] = q[i, 0]
-                rec.qd[s, i] = qd[i, 0]
-                rec.tau[s, i] = tau[i, 0]
-            for r in range(3):
-                rec.x[s, r] = D[r, 0]
-                rec.xr[s, r] = e[r, 0] + D[r, 0]
-                rec.f_contact[s, r] = fn[0] * surface.normal[r] + ft[r, 0]
-                rec.f_int[s, r] = Fi[r, 0]
-        if run.integrator == SEMI_IMPLICIT_EULER:
+                for l in range(LANES):
+                    w[(Y + i) * LANES + l] = (
+                        w[(Q + i) * LANES + l] + a * w[(KQ + prev * n + i) * LANES + l]
+                    )
+                    w[(YD + i) * LANES + l] = (
+                        w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
+                    )
+            _stage(kind, model, n, stage == 0, plan, w, gains, Kc, s, scratch)
             for i in range(n):
-                for l in range(W):
-                    qd[i, l] += dt * qdd[i, l]
-                    q[i, l] += dt * qd[i, l]
-        else:
-            for i in range(n):
-                for l in range(W):
-                    kq[0, i, l] = qd[i, l]
-                    kv[0, i, l] = qdd[i, l]
-            for l in range(W):
-                ok_all[l] = ok[l]
-            for stage in range(1, 4):
-                a = 0.5 * dt if stage < 3 else dt
+                for l in range(LANES):
+                    w[(KQ + stage * n + i) * LANES + l] = w[(YD + i) * LANES + l]
+                    w[(KV + stage * n + i) * LANES + l] = w[(QDD + i) * LANES + l]
+            if stage == 0 and record and w[ALIVE * LANES] > 0.0 and w[OK_ * LANES] > 0.0:
                 for i in range(n):
-                    for l in range(W):
-                        q1[i, l] = q[i, l] + a * kq[stage - 1, i, l]
-                        qd1[i, l] = qd[i, l] + a * kv[stage - 1, i, l]
-                _dynamics(kind, plan, q1, qd1, F, D, ws)
-                _velocity(n, D, qd1, v)
-                _accelerate(surface, n, D, qd1, tau, v, fn, ft, L, rhs, qdd, ok, tmp)
-                for i in range(n):
-                    for l in range(W):
-                        kq[stage, i, l] = qd1[i, l]
-                        kv[stage, i, l] = qdd[i, l]
-                for l in range(W):
-                    ok_all[l] = ok_all[l] and ok[l]
-            for i in range(n):
-                for l in range(W):
-                    q[i, l] += dt / 6.0 * (kq[0, i, l] + 2.0 * kq[1, i, l] + 2.0 * kq[2, i, l]
-                                           + kq[3, i, l])  # fmt: skip
-                    qd[i, l] += dt / 6.0 * (kv[0, i, l] + 2.0 * kv[1, i, l]
-                                            + 2.0 * kv[2, i, l] + kv[3, i, l])  # fmt: skip
-            for l in range(W):
-                ok[l] = ok_all[l]
-        # the integral acts on the task-path error (== e without a virtual trajectory)
-        for r in range(3):
-            for l in range(W):
-                integ[r, l] += dt * dx[r, l]
-        # lanes that ended this step: singular (step not completed), non-finite, too fast
-        for l in range(W):
-            bad[l] = NON_FINITE if not ok[l] else OK
-        for i in range(n):
-            for l in range(W):
-                x, xd = q[i, l], qd[i, l]
-                finite = (x - x == 0.0) and (xd - xd == 0.0)
-                code = OK if finite else NON_FINITE
-                code = TOO_FAST if (finite and abs(xd) > run.max_speed) else code
-                bad[l] = max(bad[l], code)
+                    rec.q[s, i] = w[(Q + i) * LANES]
+                    rec.qd[s, i] = w[(QD + i) * LANES]
+                    rec.tau[s, i] = w[(TAU + i) * LANES]
+                for r in range(3):
+                    rec.x[s, r] = w[(DYN + r) * LANES]
+                    rec.xr[s, r] = w[(E + r) * LANES] + w[(DYN + r) * LANES]
+                    rec.f_contact[s, r] = w[(FC + r) * LANES]
+                    rec.f_int[s, r] = w[(FI + r) * LANES]
         ended = False
-        for l in range(W):
-            ended = ended or (alive[l] and (bad[l] != OK or not ok[l]))
+        for l in range(LANES):
+            code = OK
+            for i in range(n):
+                qi, vi = Q + i, QD + i
+                if n_stages == 1:
+                    w[vi * LANES + l] += dt * w[(KV + i) * LANES + l]
+                    w[qi * LANES + l] += dt * w[vi * LANES + l]
+                else:
+                    w[qi * LANES + l] += dt / 6.0 * (
+                        w[(KQ + i) * LANES + l] + 2.0 * w[(KQ + n + i) * LANES + l]
+                        + 2.0 * w[(KQ + 2 * n + i) * LANES + l] + w[(KQ + 3 * n + i) * LANES + l]
+                    )  # fmt: skip
+                    w[vi * LANES + l] += dt / 6.0 * (
+                        w[(KV + i) * LANES + l] + 2.0 * w[(KV + n + i) * LANES + l]
+                        + 2.0 * w[(KV + 2 * n + i) * LANES + l] + w[(KV + 3 * n + i) * LANES + l]
+                    )  # fmt: skip
+                x, xv = w[qi * LANES + l], w[vi * LANES + l]
+                finite = (x - x == 0.0) and (xv - xv == 0.0)
+                c = OK if finite else NON_FINITE
+                c = TOO_FAST if (finite and abs(xv) > run.max_speed) else c
+                code = max(code, c)
+            # the integral acts on the task-path error (== e without a virtual trajectory)
+            for r in range(3):
+                w[(INTEG + r) * LANES + l] += dt * w[(DX + r) * LANES + l]
+            code = code if w[OK_ * LANES + l] > 0.0 else SINGULAR
+            status[l] = code if w[ALIVE * LANES + l] > 0.0 else status[l]
+            ended = ended or (w[ALIVE * LANES + l] > 0.0 and code != OK)
+        # lanes that ended this step: singular (step not completed), non-finite, too fast
         if ended:
-            for l in range(W):
-                if not alive[l] or (bad[l] == OK and ok[l]):
+            for l in range(LANES):
+                if w[ALIVE * LANES + l] == 0.0 or status[l] == OK:
                     continue
-                status[l] = SINGULAR if not ok[l] else bad[l]
-                steps[l] = s if not ok[l] else s + 1
-                alive[l] = False
+                steps[l] = s if status[l] == SINGULAR else s + 1
+                w[ALIVE * LANES + l] = 0.0
                 n_alive -= 1
                 for i in range(n):  # park the lane on a harmless state
-                    q[i, l] = run.q0[i]
-                    qd[i, l] = run.qd0[i]
-    for l in range(W):
-        if alive[l]:
+                    w[(Q + i) * LANES + l] = run.q0[i]
+                    w[(QD + i) * LANES + l] = run.qd0[i]
+    for l in range(LANES):
+        objective[l] = w[OBJ * LANES + l]
+        if w[ALIVE * LANES + l] > 0.0:
             steps[l] = S
-    for l in range(W):
         if status[l] != OK or not math.isfinite(objective[l]):
             if status[l] == OK:
                 status[l] = NON_FINITE
@@ -560,14 +568,37 @@ def _lockstep(kind, plan, gains, active, record, rec, objective, status, steps):
             objective[l] = run.penalty * (2.0 - steps[l] / S)
 
 
+# entry points, one per (dynamics, contact model): only those a run uses compile
 @njit(**JIT)
-def _block_closed_form(plan, gains, active, record, rec, objective, status, steps):
-    _lockstep(CLOSED_FORM, plan, gains, active, record, rec, objective, status, steps)
+def _block_closed_form_kv(plan, gains, active, record, rec, objective, status, steps):
+    _lockstep(CLOSED_FORM, KELVIN_VOIGT, 3, plan, gains, active, record, rec, objective, status,
+              steps)  # fmt: skip
 
 
 @njit(**JIT)
-def _block_generic(plan, gains, active, record, rec, objective, status, steps):
-    _lockstep(GENERIC, plan, gains, active, record, rec, objective, status, steps)
+def _block_closed_form_hc(plan, gains, active, record, rec, objective, status, steps):
+    _lockstep(CLOSED_FORM, HUNT_CROSSLEY, 3, plan, gains, active, record, rec, objective, status,
+              steps)  # fmt: skip
+
+
+@njit(**JIT)
+def _block_generic_kv(plan, gains, active, record, rec, objective, status, steps):
+    _lockstep(GENERIC, KELVIN_VOIGT, plan.run.q0.shape[0], plan, gains, active, record, rec,
+              objective, status, steps)  # fmt: skip
+
+
+@njit(**JIT)
+def _block_generic_hc(plan, gains, active, record, rec, objective, status, steps):
+    _lockstep(GENERIC, HUNT_CROSSLEY, plan.run.q0.shape[0], plan, gains, active, record, rec,
+              objective, status, steps)  # fmt: skip
+
+
+_BLOCKS = {
+    (CLOSED_FORM, KELVIN_VOIGT): _block_closed_form_kv,
+    (CLOSED_FORM, HUNT_CROSSLEY): _block_closed_form_hc,
+    (GENERIC, KELVIN_VOIGT): _block_generic_kv,
+    (GENERIC, HUNT_CROSSLEY): _block_generic_hc,
+}
 
 
 def run_block(
@@ -593,13 +624,14 @@ def run_block(
     block = np.empty((N_GAINS, LANES))
     block[:, :N] = gains.T
     block[:, N:] = gains[-1][:, None]  # idle lanes repeat a real row, masked out
+    block = block.ravel()  # lanes are the contiguous axis: gain g of lane l at g * LANES + l
     active = np.zeros(LANES, dtype=np.bool_)
     active[:N] = True
     objective = np.zeros(LANES)
     status = np.zeros(LANES, dtype=np.int64)
     steps = np.zeros(LANES, dtype=np.int64)
     rec = record if record is not None else empty_recording(plan.run.q0.shape[0])
-    kernel = _block_closed_form if plan.dynamics == CLOSED_FORM else _block_generic
+    kernel = _BLOCKS[(plan.dynamics, plan.surface.model)]
     kernel(plan, block, active, record is not None, rec, objective, status, steps)
     return objective[:N], status[:N], steps[:N]
 

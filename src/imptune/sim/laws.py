@@ -1,7 +1,6 @@
 """The step laws of the closed loop, each written once, on scalars.
 
-Contact, friction, the virtual-trajectory offset, the control law's pieces
-and a vectorisable sine/cosine. They are compiled inline into the lockstep
+Contact, friction and the virtual-trajectory offset. They are compiled inline into the lockstep
 kernel (:mod:`imptune.sim.kernel`), where they run inside loops over the
 rollouts of a batch; written branch-light on scalars, the compiler turns
 those loops into SIMD code. :mod:`imptune.sim.reference` is their readable
@@ -17,6 +16,11 @@ from numba import njit
 from imptune.numba_setup import JIT
 
 KELVIN_VOIGT, HUNT_CROSSLEY = 0, 1
+#: Penetration [m] below which the plate does not push. A task that starts on
+#: the surface has a depth of +-1e-16 m from rounding alone, and Kelvin-Voigt
+#: damping turns that sign into a force step of ``c * rate``; 1 pm is far
+#: above rounding and far below any physical deflection (k = 1e6 N/m: 1 uN).
+CONTACT_DEPTH_TOL = 1e-12
 
 _INLINE = {**JIT, "inline": "always"}
 
@@ -26,13 +30,13 @@ def normal_force(model, k, c, expo, depth, rate):
     """Plate force along the normal [N] at penetration ``depth`` [m] and its rate [m/s].
 
     Kelvin-Voigt ``k d + c dd`` or Hunt-Crossley ``k d^p (1 + c dd)``, zero out
-    of contact and never pulling.
+    of contact (``d <= CONTACT_DEPTH_TOL``) and never pulling.
     """
     if model == KELVIN_VOIGT:
         f = k * depth + c * rate
     else:
         f = k * max(depth, 0.0) ** expo * (1.0 + c * rate)
-    return f if (depth > 0.0 and f > 0.0) else 0.0
+    return f if ((depth > CONTACT_DEPTH_TOL) & (f > 0.0)) else 0.0
 
 
 @njit(**_INLINE)
@@ -46,64 +50,24 @@ def friction_scale(fn, mu, v_eps, t0, t1, t2):
 
 
 @njit(**_INLINE)
-def virtual_offset(model, k, expo, force, kn):
-    """How far below the surface to aim so the steady push equals ``force`` [m].
+def plate_deflection(model, k, expo, force):
+    """Penetration [m] at which the plate pushes back with a steady ``force`` [N].
 
-    The plate's own deflection at ``force`` (``F / k`` or ``(F / k)^(1/p)``)
-    plus the controller's spring along the normal, ``F / k_n``.
+    ``F / k`` (Kelvin-Voigt) or ``(F / k)^(1/p)`` (Hunt-Crossley); zero for no force.
     """
     if force <= 0.0:
         return 0.0
     if model == KELVIN_VOIGT:
-        depth = force / k
-    else:
-        depth = (force / k) ** (1.0 / expo)
-    return depth + (force / kn if kn > 0.0 else 0.0)
-
-
-# sine and cosine without libm calls (which do not vectorise): Cody-Waite
-# reduction by pi/2 in three parts, then fdlibm's minimax polynomials on
-# [-pi/4, pi/4]; within 2 ulp of libm for |x| < SINCOS_LIMIT, NaN beyond it
-SINCOS_LIMIT = 1.0e6
-_TWO_OVER_PI = 0.63661977236758134308
-_PIO2_1 = 1.57079632673412561417e00
-_PIO2_2 = 6.07710050630396597660e-11
-_PIO2_3 = 2.02226624871116645580e-21
-_S1, _S2, _S3 = (
-    -1.66666666666666324348e-01,
-    8.33333333332248946124e-03,
-    -1.98412698298579493134e-04,
-)
-_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
-_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
-_C4, _C5, _C6 = (
-    -2.75573143513906633035e-07,
-    2.08757232129817482790e-09,
-    -1.13596475577881948265e-11,
-)
+        return force / k
+    return (force / k) ** (1.0 / expo)
 
 
 @njit(**_INLINE)
-def sincos(x):
-    """``(sin x, cos x)``, vectorisable; NaN for ``|x| >= SINCOS_LIMIT`` (a diverged angle)."""
-    n = math.floor(x * _TWO_OVER_PI + 0.5)
-    r = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3
-    z = r * r
-    s = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
-    hz = 0.5 * z
-    w = 1.0 - hz
-    c = w + (
-        ((1.0 - w) - hz) + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
-    )
-    quadrant = n - 4.0 * math.floor(0.25 * n)  # 0, 1, 2 or 3
-    swap = quadrant == 1.0 or quadrant == 3.0
-    sin_x = c if swap else s
-    cos_x = s if swap else c
-    if quadrant >= 2.0:
-        sin_x = -sin_x
-    if quadrant == 1.0 or quadrant == 2.0:
-        cos_x = -cos_x
-    if not abs(x) < SINCOS_LIMIT:
-        sin_x = math.nan
-        cos_x = math.nan
-    return sin_x, cos_x
+def virtual_offset(deflection, force, kn):
+    """How far below the surface to aim so the steady push equals ``force`` [m].
+
+    The plate's own ``deflection`` at that force (:func:`plate_deflection`)
+    plus the controller's spring along the normal, ``F / k_n``; zero for no
+    force (written without an early return, so the lane loop stays SIMD).
+    """
+    return deflection + (force / kn if kn > 0.0 else 0.0)

@@ -9,12 +9,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imptune.robot import closed_form_rrr as CF
-from imptune.robot import closed_form_table as CT
 from imptune.robot.model import RobotModel
 from imptune.scenario.build import build_robot, reachable_waypoints
 from imptune.scenario.loader import ScenarioError
 from imptune.scenario.schema import Scenario
 from imptune.sim import kernel as Kn
+from imptune.sim import laws
 from imptune.sim.joint_path import joint_path, path_torques
 from imptune.sim.trajectory import SampledPath, sample_path
 
@@ -101,8 +101,15 @@ def contact_stiffness_notes(scenario: Scenario, robot: RobotModel, q0: FloatArra
     ]
 
 
-def closed_form_table(robot: Kn.RobotData) -> CT.ClosedFormTable | None:
-    """The robot's closed form as nonzero products, or None if it has none."""
+def plate_deflections(plate: object, force: FloatArray) -> FloatArray:
+    """The plate's deflection at each step's virtual-trajectory force [m] (kernel law)."""
+    model, k, p = _CONTACT[plate.model], float(plate.stiffness), float(plate.exponent)
+    values = {f: laws.plate_deflection.py_func(model, k, p, f) for f in np.unique(force)}
+    return np.array([values[f] for f in force], dtype=float)
+
+
+def closed_form_constants(robot: Kn.RobotData) -> FloatArray | None:
+    """The robot's RRR closed-form coefficients, or None if it has no closed form."""
     if not CF.applies.py_func(robot.dh):
         return None
     K = np.zeros(CF.N_CONSTANTS)
@@ -111,7 +118,7 @@ def closed_form_table(robot: Kn.RobotData) -> CT.ClosedFormTable | None:
     CF.constants.py_func(
         r.dh, r.base_R, r.base_p, r.mass, r.com, r.inertia, r.armature, r.gravity, r.tool, K
     )
-    return CT.table(K, Kn.closed_form_rows())
+    return K
 
 
 def _prepare(scenario: Scenario) -> Prepared:
@@ -162,13 +169,14 @@ def _prepare(scenario: Scenario) -> Prepared:
         mass=f64(robot.mass), com=f64(robot.com), inertia=f64(robot.inertia),
         armature=f64(robot.armature), gravity=f64(robot.gravity_vector), tool=f64(robot.tool),
     )  # fmt: skip
-    table = closed_form_table(robot_data)
+    table = closed_form_constants(robot_data)
     plan = Kn.KernelPlan(
         robot=robot_data,
         task=Kn.TaskData(
             x_d=f64(path.x), xd_d=f64(path.xd), qdd_d=f64(qdd_d), tau_d=f64(tau_d),
             f_ff=f64(f_ff), f_des=f64(force.astype(float)),
             vt_force=f64(vt_force.astype(float)),
+            vt_deflection=f64(plate_deflections(plate, vt_force)),
         ),
         surface=Kn.SurfaceData(
             normal=f64(normal), offset=float(normal @ np.array(plate.point)),
@@ -185,7 +193,7 @@ def _prepare(scenario: Scenario) -> Prepared:
             max_speed=float(sim.max_joint_speed), penalty=float(sim.divergence_penalty),
             q0=f64(q_d[0]), qd0=np.zeros(n),
         ),
-        closed_form=table if table is not None else CT.empty_table(),
+        closed_form=table if table is not None else np.zeros(0),
         dynamics=Kn.CLOSED_FORM if table is not None else Kn.GENERIC,
     )  # fmt: skip
     notes = notes + contact_stiffness_notes(scenario, robot, q_d[0])

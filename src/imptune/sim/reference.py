@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 from imptune.robot import lagrange_euler as le
 from imptune.sim import kernel as Kn
+from imptune.sim import laws
 from imptune.sim.plan import Prepared
 
 FloatArray = NDArray[np.float64]
@@ -21,7 +22,7 @@ FloatArray = NDArray[np.float64]
 def plate_force(surface: Kn.SurfaceData, p: FloatArray, v: FloatArray) -> float:
     """Normal force of the plate on the end point [N]; zero out of contact, never pulling."""
     depth = surface.offset - surface.normal @ p
-    if depth <= 0.0:
+    if depth <= laws.CONTACT_DEPTH_TOL:  # see there: rounding must not decide contact
         return 0.0
     rate = -surface.normal @ v
     if surface.model == Kn.KELVIN_VOIGT:
