@@ -15,9 +15,9 @@ import pytest
 
 import imptune
 from imptune.cli import main
-from imptune.optim import Checkpoint
 from imptune.scenario import save_scenario, with_values
 from imptune.tuning import TuningSettings, tune
+from imptune.tuning.folder import load_checkpoint, load_history
 
 
 @pytest.fixture(scope="module")
@@ -53,17 +53,19 @@ def test_resume_after_kill_equals_uninterrupted(quick, tmp_path):
         "--no-progress",
         "--workers",
         "1",
+        "--checkpoint-every",
+        "0",
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ckpt = out / "checkpoint.pkl"
     deadline = time.time() + 120
     while time.time() < deadline:
-        if ckpt.exists() and len(Checkpoint.load(ckpt).batch_sizes) >= 3:
+        if ckpt.exists() and load_checkpoint(ckpt).checkpoint.nit >= 3:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    done = len(Checkpoint.load(ckpt).batch_sizes)
+    done = load_checkpoint(ckpt).checkpoint.nit
     assert 3 <= done < 12, "the run should have been killed mid-way"
     assert not (out / "results.json").exists()
     resumed = tune(
@@ -126,7 +128,8 @@ def test_optimize_cli_writes_results(quick, tmp_path, capsys):
     res = json.loads((out / "results.json").read_text())
     assert res["nfev"] == 10 + 2 * 32  # Table 3: n first, then 32 per iteration
     assert res["optimizer"]["options"]["nep"] == 5
-    assert len(res["history"]["best_per_iteration"]) == 3
+    assert res["history"] == {"file": "history.npz", "nfev": 74, "nit": 3}
+    assert len(load_history(out).best_per_iteration) == 3
     assert res["scenario"]["plate"]["stiffness"] == quick.plate.stiffness
     assert "numpy" in res["versions"]
     for name in ("convergence.png", "force.png", "path.png", "best_timeseries.csv"):
@@ -225,5 +228,6 @@ def test_resume_from_the_folder_alone_extends_the_run(quick, tmp_path, capsys):
     assert main(["optimize", "-s", str(scen), "--iterations", "4", "--out", str(b), *base]) == 0
     ra = json.loads((a / "results.json").read_text())
     rb = json.loads((b / "results.json").read_text())
-    assert ra["nit"] == 4 and ra["history"]["f"] == rb["history"]["f"]
+    assert ra["nit"] == 4
+    np.testing.assert_array_equal(load_history(a).f, load_history(b).f)
     assert ra["best_gains"] == rb["best_gains"]

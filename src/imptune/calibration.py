@@ -41,7 +41,6 @@ from __future__ import annotations
 import itertools
 import math
 import re
-import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -51,10 +50,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from imptune import jsonio
 from imptune.optim import available_optimizers, minimize
+from imptune.runfolder import locked, staged
 from imptune.scenario.loader import (
     ScenarioError,
     format_validation_error,
     get_value,
+    read_toml,
     save_scenario,
     with_values,
 )
@@ -64,7 +65,9 @@ from imptune.sim.rollout import simulate
 
 
 class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN and infinite numbers are refused everywhere: a NaN target would make
+    # every loss NaN, and the fit would silently pick an arbitrary point
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class ParameterSpec(_Spec):
@@ -128,13 +131,9 @@ class CalibrationSpec(_Spec):
 
 def load_calibration(path: str | Path) -> CalibrationSpec:
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"{path}: no such target file")
+    data = read_toml(path, "target")
     try:
-        data = tomllib.loads(path.read_text())
         return CalibrationSpec.model_validate(data)
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
     except ValidationError as err:
         raise ScenarioError(f"{path}:\n" + format_validation_error(err)) from None
 
@@ -254,9 +253,17 @@ def calibrate(
     Writes ``calibrated.toml`` (the best variant's fitted scenario),
     ``calibration.json`` and ``calibration.md`` (target against achieved).
     """
+    if out_dir is None:
+        return _calibrate(scenario, spec, None, progress)
+    with locked(out_dir):
+        return _calibrate(scenario, spec, Path(out_dir), progress)
+
+
+def _calibrate(scenario, spec, out: Path | None, progress: bool) -> dict[str, Any]:
     keys = list(spec.variants)
     combos = list(itertools.product(*(spec.variants[k] for k in keys))) or [()]
     results = []
+    best_loss = [math.inf]  # over every variant so far, for the progress bar
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -269,8 +276,9 @@ def calibrate(
 
         def cb(state, bar=bar):
             if bar is not None:
+                best_loss[0] = min(best_loss[0], state.fun)
                 bar.update(len(state.f))
-                bar.set_postfix(loss=f"{state.fun:.3g}", refresh=False)
+                bar.set_postfix(best_loss=f"{best_loss[0]:.3g}", refresh=False)
 
         try:
             res = minimize(
@@ -298,17 +306,16 @@ def calibrate(
     if bar is not None:
         bar.close()
     results.sort(key=lambda r: r["loss"])
-    if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+    if out is not None:
         best = results[0]["scenario"]
-        save_scenario(
-            best.model_copy(update={"name": f"{scenario.name}-calibrated"}),
-            out / "calibrated.toml",
-        )
         plain = [{k: v for k, v in r.items() if k != "scenario"} for r in results]
-        (out / "calibration.json").write_text(jsonio.dumps(plain))
-        (out / "calibration.md").write_text(calibration_markdown(results) + "\n")
+        with staged(out) as stage:
+            save_scenario(
+                best.model_copy(update={"name": f"{scenario.name}-calibrated"}),
+                stage / "calibrated.toml",
+            )
+            (stage / "calibration.json").write_text(jsonio.dumps(plain))
+            (stage / "calibration.md").write_text(calibration_markdown(results) + "\n")
     return {"results": results}
 
 

@@ -10,11 +10,36 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from imptune.errors import InputError, RunInterrupted
 from imptune.scenario import Scenario, ScenarioError, as_scenario
+
+#: library argument -> the flag a user types (a command may override, see ``flag_names``)
+FLAG_NAMES = {
+    "scenario": "--scenario",
+    "gains": "--gains",
+    "out_dir": "--out",
+    "resume_dir": "--resume",
+    "resume": "--resume",
+    "optimizer": "--optimizer",
+    "optimizers": "--optimizers",
+    "options": "--options",
+    "iterations": "--iterations",
+    "max_iter": "--iterations",
+    "evals": "--evals",
+    "max_evals": "--evals",
+    "seed": "--seed",
+    "seeds": "--seeds",
+    "workers": "--workers",
+    "dask": "--dask",
+    "n_map": "--grid",
+    "targets": "--targets",
+    "checkpoint_every": "--checkpoint-every",
+}
 
 COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Callable, str]] = {}
 
@@ -44,15 +69,24 @@ def read_scenario(spec: str) -> Scenario:
     return as_scenario(spec)
 
 
-def parse_gains(text: str) -> np.ndarray:
+def parse_gains(text: str, flag: str = "--gains") -> np.ndarray:
+    """``k,b,i`` or 9 per-axis values; an empty or missing value is an error, never a default."""
+    example = "like 238.84,49.62,10.66 (k,b,i) or 9 per-axis values"
+    parts = [v.strip() for v in text.split(",")]
+    if not text.strip():
+        raise ValueError(f"{flag}: empty; expected numbers {example}")
+    if any(v == "" for v in parts):
+        raise ValueError(f"{flag}: an empty value in {text!r}; expected numbers {example}")
     try:
-        vals = np.array([float(v) for v in text.replace(" ", "").split(",") if v != ""])
+        vals = np.array([float(v) for v in parts])
     except ValueError:
-        raise ValueError(
-            f"--gains: expected numbers like 238.84,49.62,10.66, got {text!r}"
-        ) from None
+        raise ValueError(f"{flag}: expected numbers {example}, got {text!r}") from None
+    if not np.all(np.isfinite(vals)):
+        raise ValueError(f"{flag}: must be finite numbers, got {text!r}")
     if vals.size not in (3, 9):
-        raise ValueError(f"--gains: expected 3 values (k,b,i) or 9 per-axis, got {vals.size}")
+        raise ValueError(f"{flag}: expected 3 values (k,b,i) or 9 per-axis, got {vals.size}")
+    if np.any(vals < 0):
+        raise ValueError(f"{flag}: must be >= 0 (k, b and i are physical gains), got {text!r}")
     return vals
 
 
@@ -72,7 +106,10 @@ def run_simulate(args: argparse.Namespace) -> int:
     for note in result.notes:
         print(f"note: {note}")
     print(result.summary())
-    written = result.save(args.out, figures=not args.no_figures)
+    from imptune.runfolder import locked, staged
+
+    with locked(args.out), staged(args.out) as stage:
+        written = result.save(stage, figures=not args.no_figures)
     print(f"wrote {len(written)} files to {args.out}/: " + ", ".join(p.name for p in written))
     return 1 if result.diverged else 0
 
@@ -90,13 +127,26 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(
         prog="imptune",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Simulate impedance-controlled robots pushing on surfaces and tune the gains.",
     )
     parser.add_argument("--version", action="version", version=f"imptune {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (configure, _run, help_text) in COMMANDS.items():
-        configure(sub.add_parser(name, help=help_text, description=help_text))
+        configure(
+            sub.add_parser(
+                name,
+                help=help_text,
+                description=help_text,
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+            )
+        )
     return parser
+
+
+def flag_for(args: argparse.Namespace, argument: str) -> str:
+    """The flag that set a library argument in this command."""
+    return getattr(args, "flag_names", {}).get(argument) or FLAG_NAMES.get(argument, argument)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -104,15 +154,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _configure, run, _help = COMMANDS[args.command]
-    try:
-        return int(run(args) or 0)
-    except (ScenarioError, ValueError, OSError) as err:
-        msg = str(err).strip()
-        print(f"error: {msg}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    # warnings (NumPy's among them) are held back: none is printed before a
+    # clean error; after a successful command each is shown once, as a note
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            status = int(run(args) or 0)
+        except InputError as err:
+            print(f"error: {flag_for(args, err.argument)}: {err.message}", file=sys.stderr)
+            return 2
+        except (ScenarioError, ValueError, OSError) as err:
+            print(f"error: {str(err).strip()}", file=sys.stderr)
+            return 2
+        except RunInterrupted as err:
+            print(f"interrupted: {err}; `imptune {args.command} --resume ...` continues it",
+                  file=sys.stderr)  # fmt: skip
+            return 130
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            return 130
+    for text in dict.fromkeys(str(w.message) for w in caught):
+        print(f"note: {text}", file=sys.stderr)
+    return status
 
 
 def _load_commands() -> None:

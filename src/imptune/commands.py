@@ -23,11 +23,19 @@ def _options(text: str | None) -> dict | None:
     return value
 
 
+def _optimizer_names() -> str:
+    from imptune.optim import available_optimizers
+
+    return ", ".join(available_optimizers())
+
+
 def _scale_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--dask",
-        metavar="ADDRESS",
-        help="evaluate on a Dask cluster (scheduler address, or 'local')",
+        metavar="HOST:PORT",
+        help="evaluate on a Dask cluster: its scheduler address HOST:PORT (or "
+        "tcp://HOST:PORT), or 'local' for a cluster on this machine; an address that "
+        "does not answer fails after 10 s",
     )
     p.add_argument(
         "--workers", type=int, help="local threads / local Dask workers (default: all cores)"
@@ -41,20 +49,39 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
         "-s",
         help="scenario TOML file or bundled name (default: paper; with --resume: the saved one)",
     )
-    p.add_argument("--optimizer", help="optimizer name (default: the scenario's tuning.optimizer)")
+    p.add_argument(
+        "--optimizer",
+        help=f"one of: {_optimizer_names()} (default: the scenario's tuning.optimizer)",
+    )
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--iterations", type=int, help="iterations (default: tuning.iterations)")
     budget.add_argument("--evals", type=int, help="evaluation budget instead of iterations")
     p.add_argument("--seed", type=int, help="random seed (default: tuning.seed)")
     p.add_argument("--options", help="optimizer options as JSON, e.g. '{\"ngh\": 0.05}'")
-    p.add_argument("--out", "-o", default="out/optimize", help="output folder")
+    p.add_argument("--out", "-o", help="output folder (default: out/optimize)")
     p.add_argument(
         "--resume",
         metavar="DIR",
         help="continue the run saved in DIR (its scenario and settings unless given)",
     )
+    _run_folder_args(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _scale_args(p)
+
+
+def _run_folder_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a run already in the output folder (refused otherwise)",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        type=float,
+        default=30.0,
+        metavar="SECONDS",
+        help="seconds between checkpoints (default: 30; also at the end and on Ctrl-C/SIGTERM)",
+    )
 
 
 def run_optimize(args: argparse.Namespace) -> int:
@@ -65,13 +92,18 @@ def run_optimize(args: argparse.Namespace) -> int:
             "--resume continues the saved optimizer, seed and options; drop --optimizer, "
             "--seed and --options (a new --iterations or --evals extends the run)"
         )
+    if args.resume and args.out and Path(args.out).resolve() != Path(args.resume).resolve():
+        raise ValueError("--resume DIR writes into DIR; drop --out (or give the same folder)")
+    if args.resume and args.overwrite:
+        raise ValueError("--overwrite starts a new run; it does not go with --resume")
+    args.flag_names = {"out_dir": "--resume" if args.resume else "--out"}
     if args.resume and args.scenario is None:
         # resume what is saved there; a new budget may extend it
         from imptune.tuning.run import saved_run
 
         scenario, settings = saved_run(args.resume)
         if args.iterations is not None or args.evals is not None:
-            settings.iterations, settings.evals = args.iterations, args.evals
+            settings = settings.with_budget(args.iterations, args.evals)
     else:
         scenario = read_scenario(args.scenario or "paper")
         settings = TuningSettings.from_scenario(
@@ -82,16 +114,24 @@ def run_optimize(args: argparse.Namespace) -> int:
             args.evals,
             _options(args.options),
         )
-    out = args.resume or args.out
+    out = args.resume or args.out or "out/optimize"
     r = tune(
         scenario,
         settings,
         out_dir=out,
         resume=bool(args.resume),
+        overwrite=args.overwrite,
         dask=args.dask,
         workers=args.workers,
         progress=not args.no_progress,
+        checkpoint_every=args.checkpoint_every,
     )
+    if r.already_complete:
+        print(
+            f"the run in {out} is already complete ({r.optimize.nit} iterations, "
+            f"{r.optimize.nfev} evaluations); nothing was run or written. A larger "
+            "--iterations or --evals extends it."
+        )
     g = ", ".join(f"{v:.4g}" for v in r.x)
     print(f"optimizer  {settings.optimizer} (seed {settings.seed}), {r.evaluator}")
     print(f"best gains {g}")
@@ -102,7 +142,8 @@ def run_optimize(args: argparse.Namespace) -> int:
     print(f"message    {r.optimize.message}")
     m = r.best_run.metrics
     print(f"force peaks {m['force_peak_max_n']:.2f} N / {m['force_peak_min_n']:.2f} N")
-    print(f"wrote {out}/results.json, convergence.png and the best run's figures")
+    if not r.already_complete:
+        print(f"wrote {out}/results.json, history.npz, convergence.png and the best run's figures")
     return 0
 
 
@@ -118,6 +159,7 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--resume", action="store_true", help="continue the Bees Algorithm run saved in --out"
     )
+    _run_folder_args(p)
     p.add_argument("--no-progress", action="store_true")
     _scale_args(p)
 
@@ -134,7 +176,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
         dask=args.dask,
         workers=args.workers,
         resume=args.resume,
+        overwrite=args.overwrite,
         progress=not args.no_progress,
+        checkpoint_every=args.checkpoint_every,
     )
     print(report.table())
     print(f"\nwrote {Path(args.out) / 'report.md'} with figures")
@@ -155,7 +199,7 @@ def _compare_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--optimizers",
         default="bees,pso,de,cmaes,nelder-mead,random",
-        help="comma-separated optimizer names",
+        help=f"comma-separated names from: {_optimizer_names()}",
     )
     p.add_argument("--seeds", type=int, default=10, help="runs per optimizer (seeds 0..N-1)")
     p.add_argument("--evals", type=int, default=640, help="evaluation budget per run")
@@ -168,7 +212,10 @@ def run_compare(args: argparse.Namespace) -> int:
     from imptune.compare import compare
 
     scenario = read_scenario(args.scenario)
-    names = [n.strip() for n in args.optimizers.split(",") if n.strip()]
+    names = [n.strip() for n in args.optimizers.split(",")]
+    if any(not n for n in names) and any(names):
+        raise ValueError(f"--optimizers: an empty name in {args.optimizers!r}")
+    names = [n for n in names if n]
     table = compare(
         scenario,
         names,
@@ -233,27 +280,27 @@ def _sensitivity_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--gains", "-g", default="79.17,32.41,6.65", help="k,b,i (default: paper optimum)"
     )
-    p.add_argument("--grid", type=int, default=41, help="points per axis of the (k, b) map")
+    p.add_argument(
+        "--grid",
+        type=int,
+        default=41,
+        help="points per axis of the (k, b) map (at most 1000: a million runs)",
+    )
     p.add_argument("--out", "-o", default="out/sensitivity", help="output folder")
 
 
 def run_sensitivity(args: argparse.Namespace) -> int:
     from imptune.cli import parse_gains
-    from imptune.sensitivity import UNKNOWNS, sensitivity_study
+    from imptune.sensitivity import check_grid, sensitivity_study, sensitivity_table
 
-    scenario = read_scenario(args.scenario)
     gains = parse_gains(args.gains)
     if gains.size != 3:
         raise ValueError("--gains: sensitivity takes three values k,b,i")
-    if args.grid < 2:
-        raise ValueError(f"--grid: must be >= 2, got {args.grid}")
+    check_grid(args.grid)
+    scenario = read_scenario(args.scenario)
     data = sensitivity_study(scenario, gains, args.out, n_map=args.grid)
     print(f"objective at {gains.tolist()}: {data['objective']:.6g}")
-    print("factor      " + " ".join(f"{f:>9g}" for f in data["factors"]))
-    for path, vals in data["unknowns"].items():
-        print(f"{UNKNOWNS.get(path, path)[:11]:11s} " + " ".join(f"{v:9.4g}" for v in vals))
-    for name, vals in data["gains_sweep"].items():
-        print(f"{name:11s} " + " ".join(f"{v:9.4g}" for v in vals))
+    print(sensitivity_table(data))
     print(f"wrote {args.out}/sensitivity.json, sensitivity_sweeps.png, sensitivity_kb_map.png")
     return 0
 

@@ -9,10 +9,18 @@ from pathlib import Path
 import numpy as np
 
 from imptune import jsonio
+from imptune.errors import InputError
 from imptune.optim import available_optimizers, get_optimizer_class, minimize
 from imptune.plotting import plot_convergence_bands
+from imptune.runfolder import locked, staged
 from imptune.scenario.schema import Scenario
-from imptune.tuning.evaluators import make_evaluator
+from imptune.tuning.evaluators import check_dask_address, check_workers, make_evaluator
+
+#: most runs (optimizers x seeds) and evaluations per run a comparison takes
+MAX_RUNS = 100_000
+MAX_EVALS = 10_000_000
+#: memory the convergence curves (one float per evaluation) may take
+MAX_CURVE_BYTES = 1_000_000_000
 
 
 @dataclass
@@ -81,24 +89,54 @@ def compare(
     Optimizers with a start point (Nelder-Mead, Hooke-Jeeves) start from a
     uniform random point drawn from the seed.
     """
+    known = ", ".join(available_optimizers())
     if not optimizers:
-        raise ValueError(f"--optimizers: none given; known: {', '.join(available_optimizers())}")
+        raise InputError("optimizers", f"none given; known: {known}")
     unknown = [n for n in optimizers if n not in available_optimizers()]
     if unknown:
-        raise ValueError(
-            f"--optimizers: unknown {unknown}; known: {', '.join(available_optimizers())}"
+        raise InputError("optimizers", f"unknown {unknown}; known: {known}")
+    if len(set(optimizers)) != len(optimizers):
+        raise InputError("optimizers", f"a name is given twice in {optimizers}")
+    for arg, value, limit in (("seeds", seeds, MAX_RUNS), ("evals", evals, MAX_EVALS)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise InputError(arg, f"must be an integer >= 1, got {value!r}")
+        if value > limit:
+            raise InputError(arg, f"{value} is more than the limit of {limit}")
+    if len(optimizers) * seeds > MAX_RUNS:
+        raise InputError(
+            "seeds",
+            f"{len(optimizers)} optimizers x {seeds} seeds = {len(optimizers) * seeds} runs; "
+            f"the limit is {MAX_RUNS}",
         )
-    if seeds < 1 or evals < 1:
-        raise ValueError("--seeds and --evals: must be >= 1")
+    check_workers(workers)
+    if dask is not None:
+        check_dask_address(dask)
+    total = len(optimizers) * seeds * evals
+    if total * 8 > MAX_CURVE_BYTES:
+        raise InputError(
+            "evals",
+            f"{len(optimizers)} optimizers x {seeds} seeds x {evals} evaluations = {total:.3g} "
+            f"evaluations, whose convergence curves need {total * 8 / 1e9:.3g} GB; the limit "
+            f"is {MAX_CURVE_BYTES / 1e9:g} GB",
+        )
+    evaluator = make_evaluator(scenario, dask=dask, workers=workers)
+    try:
+        with locked(out_dir):
+            return _compare(scenario, optimizers, seeds, evals, out_dir, evaluator, progress)
+    finally:
+        evaluator.close()
+
+
+def _compare(scenario, optimizers, seeds, evals, out_dir, evaluator, progress) -> CompareTable:
     t = scenario.tuning
     bounds = list(zip(t.p_min, t.p_max, strict=True))
     table = CompareTable(evals, seeds)
-    evaluator = make_evaluator(scenario, dask=dask, workers=workers)
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(optimizers) * seeds, unit="run", desc="compare")
+    best_so_far = np.inf
     try:
         for name in optimizers:
             options = dict(t.options) if name == t.optimizer else {}
@@ -127,17 +165,16 @@ def compare(
                 c = np.asarray(r.history.best_per_eval, dtype=float)
                 # a method that stopped early keeps its best value to the budget
                 curves.append(np.concatenate([c, np.full(evals - len(c), c[-1])]))
+                best_so_far = min(best_so_far, float(r.fun))
                 if bar is not None:
-                    bar.set_postfix(optimizer=name, best=f"{r.fun:.4g}", refresh=False)
+                    # the best of every run so far, not the last run's
+                    bar.set_postfix(optimizer=name, best=f"{best_so_far:.4g}", refresh=False)
                     bar.update(1)
             table.curves[name] = np.array(curves)
     finally:
         if bar is not None:
             bar.close()
-        evaluator.close()
     if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
         payload = {
             "evals": evals,
             "seeds": seeds,
@@ -146,7 +183,8 @@ def compare(
             "gains": table.gains,
             "seconds": table.seconds,
         }
-        (out / "compare.json").write_text(jsonio.dumps(payload))
-        (out / "compare.md").write_text(table.markdown() + "\n")
-        plot_convergence_bands(table.curves, out / "convergence.png", "evaluations")
+        with staged(out_dir) as stage:
+            (stage / "compare.json").write_text(jsonio.dumps(payload))
+            (stage / "compare.md").write_text(table.markdown() + "\n")
+            plot_convergence_bands(table.curves, stage / "convergence.png", "evaluations")
     return table

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from imptune import jsonio
+from imptune.runfolder import locked, staged
 from imptune.scenario.loader import with_values
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
@@ -192,25 +193,28 @@ def reproduce(
     workers: int | None = None,
     progress: bool = True,
     resume: bool = False,
+    overwrite: bool = False,
+    checkpoint_every: float = 30.0,
 ) -> Reproduction:
-    """Score the paper's gains, run the Bees Algorithm (Table 3), write the report."""
+    """Score the paper's gains, run the Bees Algorithm (Table 3), write the report.
+
+    The folder is written as in :func:`imptune.tuning.tune` (checked first,
+    locked, every file whole); the report files follow the run.
+    """
     if len(scenario.tuning.p_min) != 3:
         raise ValueError(
             "tuning.p_min/p_max: reproduce tunes the paper's scalar k, b, i (3 values); use "
             "imptune optimize for per-axis gains"
         )
-    if iterations is not None and iterations < 1:
-        raise ValueError(f"--iterations: must be >= 1, got {iterations}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    initial = simulate(scenario, PAPER["initial_gains"])
-    paper_opt = simulate(scenario, PAPER["optimum_gains"])
     settings = TuningSettings.from_scenario(
         scenario,
         optimizer="bees",
         seed=seed,
         iterations=scenario.tuning.iterations if iterations is None else iterations,
     )
+    out = Path(out_dir)
+    initial = simulate(scenario, PAPER["initial_gains"])
+    paper_opt = simulate(scenario, PAPER["optimum_gains"])
     tuned = tune(
         scenario,
         settings,
@@ -219,17 +223,11 @@ def reproduce(
         workers=workers,
         progress=progress,
         resume=resume,
+        overwrite=overwrite,
+        checkpoint_every=checkpoint_every,
     )
     from imptune.plotting import plot_convergence
 
-    plot_convergence(
-        tuned.optimize.history.best_per_iteration,
-        out / "convergence.png",
-        reference={"paper's optimum under this model": paper_opt.objective},
-        title=f"Convergence of the objective (Bees Algorithm, {scenario.name})",
-    )
-    paper_opt.save(out / "paper_optimum")
-    initial.save(out / "paper_initial", figures=False)
     rep = Reproduction(
         scenario,
         initial,
@@ -237,7 +235,6 @@ def reproduce(
         tuned,
         compare_force_methods(scenario, PAPER["optimum_gains"]),
     )
-    (out / "report.md").write_text(rep.markdown() + "\n")
     summary = {
         "paper": PAPER,
         "ours": {
@@ -252,11 +249,22 @@ def reproduce(
             "force_methods": rep.force_methods,
         },
     }
-    (out / "reproduction.json").write_text(jsonio.dumps(summary, indent=2))
-    np.savetxt(
-        out / "convergence.csv",
-        tuned.optimize.history.best_per_iteration,
-        header="best objective after each iteration",
-        fmt="%.9g",
-    )
+    with locked(out), staged(out) as stage:
+        plot_convergence(
+            tuned.optimize.history.best_per_iteration,
+            stage / "convergence.png",
+            reference={"paper's optimum under this model": paper_opt.objective},
+            title=f"Convergence of the objective (Bees Algorithm, {scenario.name})",
+        )
+        paper_opt.save(stage / "paper_optimum")
+        initial.save(stage / "paper_initial", figures=False)
+        np.savetxt(
+            stage / "convergence.csv",
+            tuned.optimize.history.best_per_iteration,
+            header="best objective after each iteration",
+            fmt="%.9g",
+        )
+        (stage / "reproduction.json").write_text(jsonio.dumps(summary, indent=2))
+        # the report last: it is what a reader opens first
+        (stage / "report.md").write_text(rep.markdown() + "\n")
     return rep

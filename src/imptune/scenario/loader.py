@@ -72,13 +72,28 @@ def load_scenario(path: str | Path) -> Scenario:
         naming each invalid field, e.g. ``task.segments[3].duration: must be > 0``.
     """
     path = Path(path)
+    return scenario_from_dict(read_toml(path, "scenario"), str(path))
+
+
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """A TOML file's table; a missing file, a folder, non-UTF-8 or bad TOML named clearly."""
+    if path.is_dir():
+        raise ScenarioError(f"{path}: is a folder; expected a {what} TOML file")
     if not path.is_file():
-        raise ScenarioError(f"{path}: no such scenario file")
+        raise ScenarioError(f"{path}: no such {what} file")
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte {err.object[err.start]:#04x} at offset {err.start}); "
+            f"a {what} file is TOML, which is UTF-8"
+        ) from None
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read the {what} file ({err.strerror})") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: not valid TOML: {err}") from None
-    return scenario_from_dict(data, str(path))
 
 
 def bundled_scenario(name: str) -> Scenario:

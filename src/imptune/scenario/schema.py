@@ -167,6 +167,9 @@ class SimulationSpec(_Spec):
     integrator: Literal["semi-implicit-euler", "rk4"] = "semi-implicit-euler"
     max_joint_speed: PositiveFloat = 50.0  # [rad/s]; beyond it the run is diverged
     divergence_penalty: PositiveFloat = 1.0e9
+    #: most time steps a run may take: a tiny dt or a huge duration is refused
+    #: up front (with its size) instead of exhausting memory; raise it to run anyway
+    max_steps: Annotated[int, Field(ge=1)] = 5_000_000
 
 
 class ObjectiveSpec(_Spec):
@@ -251,6 +254,16 @@ class Scenario(_Spec):
                 f"objective.sample_period: must be <= the run's duration ({total:g} s)"
             )
         dt = self.simulation.dt
+        steps = total / dt
+        if steps > self.simulation.max_steps:
+            n = len(self.robot.links) if self.robot.links is not None else 6
+            gb = steps * (4 * n + 20) * 8 / 1e9  # recorded series and sampled path
+            raise ValueError(
+                f"simulation.max_steps: a run of {total:g} s (task.segments and final_hold) at "
+                f"simulation.dt = {dt:g} s takes {steps:.3g} steps "
+                f"(about {gb:.3g} GB of time series); the limit is simulation.max_steps = "
+                f"{self.simulation.max_steps} (raise it to run anyway)"
+            )
         for k, seg in enumerate(self.task.segments):
             if seg.duration < dt:
                 raise ValueError(

@@ -48,8 +48,12 @@ class Prepared:
 
 def gains_to_axes(gains: object, field_name: str = "gains") -> FloatArray:
     """(N, 3) scalar ``k, b, i`` or (N, 9) per-axis gains -> (N, 9), validated."""
-    try:
-        g = np.atleast_2d(np.asarray(gains, dtype=float))
+    from imptune.errors import InputError, real_array
+
+    try:  # complex, text and object arrays are refused, not cast
+        g = np.atleast_2d(real_array(gains, field_name))
+    except InputError:
+        raise
     except (TypeError, ValueError):
         raise ValueError(f"{field_name}: expected numbers (k, b, i), got {gains!r}") from None
     if g.ndim != 2 or g.shape[1] not in (3, 9):

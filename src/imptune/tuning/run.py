@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import json
-import os
 import platform
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -16,23 +16,35 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imptune import jsonio
+from imptune.errors import InputError, RunInterrupted
 from imptune.optim import (
-    Checkpoint,
     OptimizeResult,
     available_optimizers,
     make_optimizer,
     minimize,
 )
+from imptune.runfolder import FolderLock, staged, write_bytes, write_text
 from imptune.scenario.loader import scenario_to_dict
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import simulate
-from imptune.tuning.evaluators import make_evaluator
+from imptune.tuning import folder as F
+from imptune.tuning.evaluators import check_workers, make_evaluator
 
 FloatArray = NDArray[np.float64]
-CHECKPOINT = "checkpoint.pkl"
-SETTINGS = "run.json"
-RESULTS = "results.json"
+CHECKPOINT, SETTINGS, RESULTS, HISTORY = F.CHECKPOINT, F.SETTINGS, F.RESULTS, F.HISTORY
+#: seconds between checkpoints of a running optimisation (also written at the
+#: end and when the run is stopped by SIGINT/SIGTERM)
+CHECKPOINT_EVERY_S = 30.0
+
+
+def _check_count(argument: str, value: Any, minimum: int) -> None:
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InputError(argument, f"must be an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise InputError(argument, f"must be >= {minimum}, got {value}")
 
 
 def package_versions() -> dict[str, str]:
@@ -68,9 +80,13 @@ class TuningSettings:
         t = scenario.tuning
         name = optimizer or t.optimizer
         if name not in available_optimizers():
-            raise ValueError(
-                f"optimizer: unknown {name!r}; known: {', '.join(available_optimizers())}"
+            raise InputError(
+                "optimizer", f"unknown {name!r}; known: {', '.join(available_optimizers())}"
             )
+        for arg, value in (("iterations", iterations), ("evals", evals), ("seed", seed)):
+            _check_count(arg, value, minimum=0 if arg == "seed" else 1)
+        if iterations is not None and evals is not None:
+            raise InputError("evals", "give iterations or evals, not both")
         if options is None:
             # the scenario's options belong to its optimizer (Table 3 is for bees)
             options = dict(t.options) if name == t.optimizer else {}
@@ -86,8 +102,28 @@ class TuningSettings:
             list(t.p_max),
         )
         # build it once now: bad options or bounds fail before any run starts
-        make_optimizer(name, settings.bounds, seed=0, options=options).close()
+        try:
+            make_optimizer(name, settings.bounds, seed=0, options=options).close()
+        except (TypeError, ValueError) as err:
+            raise InputError("options", str(err)) from None
         return settings
+
+    def with_budget(self, iterations: int | None, evals: int | None) -> TuningSettings:
+        """The same run with another budget (to extend a saved run)."""
+        for arg, value in (("iterations", iterations), ("evals", evals)):
+            _check_count(arg, value, minimum=1)
+        if iterations is not None and evals is not None:
+            raise InputError("evals", "give iterations or evals, not both")
+        return TuningSettings(
+            self.optimizer, self.seed, iterations, evals, dict(self.options),
+            list(self.p_min), list(self.p_max),
+        )  # fmt: skip
+
+    @property
+    def budget_text(self) -> str:
+        if self.iterations is not None:
+            return f"{self.iterations} iterations"
+        return f"{self.evals} evaluations"
 
     @property
     def bounds(self) -> list[tuple[float, float]]:
@@ -110,6 +146,8 @@ class TuningResult:
     evaluator: str
     out_dir: Path | None = None
     files: list[Path] = field(default_factory=list)
+    #: the run in ``out_dir`` had already reached its budget: nothing was run or written
+    already_complete: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         h = self.optimize.history
@@ -124,116 +162,157 @@ class TuningResult:
             "elapsed_s": self.elapsed_s,
             "evaluator": self.evaluator,
             "optimizer": self.settings.to_dict(),
-            "history": {
-                "best_per_iteration": np.asarray(h.best_per_iteration).tolist(),
-                "best_per_eval": np.asarray(h.best_per_eval).tolist(),
-                "X": np.asarray(h.X).tolist(),
-                "f": np.asarray(h.f).tolist(),
-            },
+            # the full history (every X and f) is in history.npz beside this file
+            "history": {"file": HISTORY, "nfev": h.nfev, "nit": h.nit},
             "scenario": scenario_to_dict(self.best_run.scenario),
             "versions": package_versions(),
         }
 
 
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    os.replace(tmp, path)
-
-
 def saved_run(out: str | Path) -> tuple[Scenario, TuningSettings]:
-    """The scenario and settings of the run saved in ``out`` (for ``--resume``)."""
-    path = Path(out) / SETTINGS
-    if not path.is_file():
-        raise ValueError(f"--resume {out}: no run to resume there ({SETTINGS} missing)")
-    saved = _read_settings(path)
-    from imptune.scenario.loader import scenario_from_dict
-
-    try:
-        settings = TuningSettings(**saved["settings"])
-    except TypeError as err:
-        raise ValueError(f"--resume: {path}: not a saved run's settings ({err})") from None
-    return scenario_from_dict(saved["scenario"], str(path)), settings
+    """The scenario and settings of the run saved in ``out`` (argument ``resume_dir``)."""
+    return F.saved_run(out, "resume_dir")
 
 
-def _check_resume(out: Path, scenario: Scenario, settings: TuningSettings) -> Checkpoint:
-    saved_path = out / SETTINGS
-    if not saved_path.is_file() or not (out / CHECKPOINT).is_file():
-        raise ValueError(
-            f"--resume {out}: no run to resume there ({SETTINGS}/{CHECKPOINT} missing)"
+class _StopOnSignal:
+    """The first SIGINT/SIGTERM asks the run to stop after the current iteration.
+
+    The loop then saves an exact checkpoint and stops; a second signal stops at
+    once (the last periodic checkpoint stays valid). Only the main thread may
+    install handlers; elsewhere this does nothing.
+    """
+
+    def __init__(self) -> None:
+        self.requested: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested is not None:
+            raise KeyboardInterrupt
+        self.requested = signum
+        print(
+            "\nstopping after this iteration (checkpoint follows); signal again to stop now",
+            file=sys.stderr,
         )
-    saved = _read_settings(saved_path)
-    if saved["scenario"] != scenario_to_dict(scenario):
-        raise ValueError(
-            f"--resume {out}: the run there was made with another scenario; pass the same "
-            "--scenario (or a fresh --out)"
-        )
-    theirs, ours = saved["settings"], settings.to_dict()
-    for key in ("optimizer", "seed", "options", "p_min", "p_max"):
-        if theirs.get(key) != ours[key]:
-            raise ValueError(
-                f"--resume {out}: {key} differs from the saved run ({theirs.get(key)!r} there, "
-                f"{ours[key]!r} now)"
-            )
-    try:
-        return Checkpoint.load(out / CHECKPOINT)
-    except Exception as err:  # a truncated or foreign pickle
-        raise ValueError(
-            f"--resume {out}: {CHECKPOINT} is not a readable checkpoint ({err})"
-        ) from None
+
+    def __enter__(self) -> _StopOnSignal:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
 
 
-def _read_settings(path: Path) -> dict[str, Any]:
-    try:
-        saved = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"--resume: {path} is not valid JSON ({err})") from None
-    if not isinstance(saved, dict) or not {"scenario", "settings"} <= saved.keys():
-        raise ValueError(f"--resume: {path} is not a saved run (needs 'scenario' and 'settings')")
-    return saved
+def _no_evaluations(X):  # a complete run is reported, never evaluated again
+    raise RuntimeError("a complete run evaluated a batch")
 
 
 def tune(
-    scenario: Scenario,
+    scenario: Scenario | str,
     settings: TuningSettings | None = None,
     *,
     out_dir: str | Path | None = None,
     resume: bool = False,
+    overwrite: bool = False,
     dask: str | None = None,
     workers: int | None = None,
     progress: bool = True,
     figures: bool = True,
+    checkpoint_every: float = CHECKPOINT_EVERY_S,
     stop_after: int | None = None,
+    evaluator: Any = None,
 ) -> TuningResult:
     """Minimise eq. 17 over the gains with the chosen optimizer.
 
-    With ``out_dir`` the run writes ``run.json`` (settings and scenario) first,
-    then ``checkpoint.pkl`` atomically after every iteration, and at the end
-    ``results.json``, ``convergence.png`` and the best run's CSV and figures.
-    ``resume=True`` continues the run saved in ``out_dir`` and ends exactly
-    where an uninterrupted run with the same seed ends. ``stop_after`` stops
-    after that many iterations (for tests of resuming).
+    With ``out_dir`` the run folder is a transaction (``docs/run-folders.md``):
+    every input is checked first (scenario, settings, workers, Dask address,
+    and for ``resume`` the saved run and checkpoint), then the folder's lock
+    is taken and ``run.json`` written; ``checkpoint.pkl`` follows every
+    ``checkpoint_every`` seconds, at the end, and when SIGINT/SIGTERM stops
+    the run; at the end ``history.npz``, the best run's CSV and figures and,
+    last, ``results.json``. Every file is replaced whole.
+
+    Parameters
+    ----------
+    resume : continue the run saved in ``out_dir``; it ends exactly where an
+        uninterrupted run with the same settings ends. A run that already
+        reached its budget is returned as it is (``already_complete``).
+    overwrite : start a new run in an ``out_dir`` holding another one
+        (refused otherwise).
+    checkpoint_every : seconds between checkpoints (0: after every iteration).
+    stop_after : stop after that many iterations (for tests of resuming).
+    evaluator : a batch evaluator ``f = evaluator(X)`` with ``close()`` and
+        ``description``, instead of the local or Dask one.
+
+    Raises
+    ------
+    InputError
+        naming the argument (``out_dir``, ``iterations``, ``workers``, ``dask`` ...).
+    RunInterrupted
+        when a signal stopped the run after it saved its checkpoint.
     """
     from imptune.scenario.loader import as_scenario
 
     scenario = as_scenario(scenario)
     settings = settings or TuningSettings.from_scenario(scenario)
+    if checkpoint_every < 0:
+        raise InputError("checkpoint_every", f"must be >= 0 s, got {checkpoint_every}")
+    check_workers(workers)
     out = Path(out_dir) if out_dir is not None else None
-    checkpoint = None
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        if resume:
-            checkpoint = _check_resume(out, scenario, settings)
-        # written on resume too: a resumed run may carry a new budget
-        payload = {"settings": settings.to_dict(), "scenario": scenario_to_dict(scenario)}
-        _atomic_write(out / SETTINGS, lambda p: p.write_text(json.dumps(payload, indent=2)))
-    elif resume:
-        raise ValueError("resume: needs the run's output folder")
+    if out is None and resume:
+        raise InputError("resume", "needs the run's out_dir")
+    if out is not None and out.exists() and not out.is_dir():
+        raise InputError("out_dir", f"{out} is a file, not a folder")
 
-    evaluator = make_evaluator(scenario, dask=dask, workers=workers)
+    # 1. read-only checks of the folder, before any connection or write
+    point = F.check_resume(out, scenario, settings, "out_dir") if resume else None
+    if out is not None and not resume:
+        F.check_fresh(out, overwrite, "out_dir")
+    checkpoint = point.checkpoint if point is not None else None
+    complete = point is not None and point.complete
+
+    # 2. the evaluator: a bad Dask address fails here, before the folder is touched
+    if complete:
+        evaluator = _no_evaluations
+        description = "none (the run was complete)"
+    else:
+        evaluator = evaluator or make_evaluator(scenario, dask=dask, workers=workers)
+        description = getattr(evaluator, "description", type(evaluator).__name__)
+    lock = None
+    try:
+        if out is not None and not complete:
+            # 3. one writer: check the folder again under its lock, then write
+            lock = FolderLock(out, "out_dir").acquire()
+            if resume:
+                point = F.check_resume(out, scenario, settings, "out_dir")
+                checkpoint = point.checkpoint
+            elif F.check_fresh(out, overwrite, "out_dir"):
+                F.remove_run(out)
+            write_text(out / SETTINGS, F.settings_payload(settings, scenario))
+        return _run(
+            scenario, settings, out, checkpoint, point, evaluator, description,
+            progress=progress, figures=figures, checkpoint_every=checkpoint_every,
+            stop_after=stop_after, complete=complete,
+        )  # fmt: skip
+    finally:
+        close = getattr(evaluator, "close", None)
+        if close is not None:
+            close()
+        if lock is not None:
+            lock.release()
+
+
+def _run(
+    scenario, settings, out, checkpoint, point, evaluator, description, *,
+    progress, figures, checkpoint_every, stop_after, complete,
+) -> TuningResult:  # fmt: skip
+    bound = F.binding(settings, scenario)
     total = settings.iterations if settings.iterations is not None else settings.evals
     bar = None
-    if progress:
+    if progress and not complete:
         from tqdm.auto import tqdm
 
         unit = "it" if settings.iterations is not None else "eval"
@@ -241,52 +320,74 @@ def tune(
             total=total, unit=unit, desc=settings.optimizer, file=sys.stderr, dynamic_ncols=True
         )
         if checkpoint is not None:
-            done = len(checkpoint.batch_sizes) if unit == "it" else len(checkpoint.f)
-            bar.update(done)
+            bar.update(checkpoint.nit if unit == "it" else checkpoint.nfev)
     t0 = time.perf_counter()
-    evals_at_start = 0 if checkpoint is None else len(checkpoint.f)
+    evals_at_start = 0 if checkpoint is None else checkpoint.nfev
+    last_saved = time.monotonic()
+    stop = _StopOnSignal()
 
     def callback(state) -> bool:
-        if out is not None:
-            ckpt = state.checkpoint()
-            _atomic_write(out / CHECKPOINT, ckpt.save)
+        nonlocal last_saved
         if bar is not None:
             step = 1 if settings.iterations is not None else len(state.f)
             rate = (state.nfev - evals_at_start) / max(time.perf_counter() - t0, 1e-9)
             bar.set_postfix(best=f"{state.fun:.6g}", evals_per_s=f"{rate:.0f}", refresh=False)
             bar.update(step)
+        if stop.requested is not None:
+            return True  # the final checkpoint below is exact
+        if out is not None and time.monotonic() - last_saved >= checkpoint_every:
+            F.save_checkpoint(out, state.checkpoint(), bound)
+            last_saved = time.monotonic()
         return stop_after is not None and state.iteration >= stop_after
 
     try:
-        res = minimize(
-            None,
-            settings.bounds,
-            settings.optimizer,
-            seed=None if checkpoint else settings.seed,
-            max_iter=settings.iterations,
-            max_evals=settings.evals,
-            options=settings.options,
-            callback=callback,
-            evaluator=evaluator,
-            resume_from=checkpoint,
-        )
+        with stop:
+            res = minimize(
+                None,
+                settings.bounds,
+                settings.optimizer,
+                seed=None if checkpoint is not None else settings.seed,
+                max_iter=settings.iterations,
+                max_evals=settings.evals,
+                options=settings.options,
+                callback=callback,
+                evaluator=evaluator,
+                resume_from=checkpoint,
+            )
     finally:
         if bar is not None:
             bar.close()
-        evaluator.close()
     elapsed = time.perf_counter() - t0
+    if stop.requested is not None:
+        if out is not None:
+            F.save_checkpoint(out, res.checkpoint, bound)
+        raise RunInterrupted(out, res.nit, res.nfev)
+    if point is not None and point.message is not None and point.finished_budget:
+        res.message = point.message  # the stop message of the run that reached its budget
     best = simulate(scenario, res.x)
     result = TuningResult(
-        np.asarray(res.x), float(res.fun), res, best, settings, elapsed, evaluator.description, out
-    )
-    if out is not None:
-        _atomic_write(out / CHECKPOINT, res.checkpoint.save)
-        _atomic_write(out / RESULTS, lambda p: p.write_text(jsonio.dumps(result.to_dict())))
-        result.files.append(out / RESULTS)
-        best.to_csv(out / "best_timeseries.csv")
+        np.asarray(res.x), float(res.fun), res, best, settings, elapsed, description, out,
+        already_complete=complete,
+    )  # fmt: skip
+    if out is not None and not complete:
+        _write_outputs(result, out, bound, figures)
+    elif out is not None:
+        result.files = [out / RESULTS, out / HISTORY]
+    return result
+
+
+def _write_outputs(result: TuningResult, out: Path, bound: dict, figures: bool) -> None:
+    """The final files, each whole; ``results.json`` last, as the commit mark."""
+    res, best = result.optimize, result.best_run
+    F.save_checkpoint(out, res.checkpoint, bound, res.message)
+    write_bytes(out / HISTORY, F.history_bytes(res.history))
+    with staged(out) as stage:
+        best.to_csv(stage / "best_timeseries.csv")
+        names = ["best_timeseries.csv"]
         if figures:
             from imptune.plotting import plot_convergence
 
-            plot_convergence(res.history.best_per_iteration, out / "convergence.png")
-            result.files += [out / "convergence.png", *best.plot(out_dir=out)]
-    return result
+            plot_convergence(res.history.best_per_iteration, stage / "convergence.png")
+            names += ["convergence.png"] + [p.name for p in best.plot(out_dir=stage)]
+    write_text(out / RESULTS, jsonio.dumps(result.to_dict()))
+    result.files = [out / RESULTS, out / HISTORY, *(out / n for n in names)]

@@ -1,0 +1,301 @@
+"""The files of a tuning run folder, and the checks before anything is written there.
+
+A run folder holds::
+
+    run.json        settings and scenario of the run (written once the run starts)
+    checkpoint.pkl  the optimizer's state, bound to the run (see :func:`binding`)
+    history.npz     every evaluation (X, f, batch sizes, best so far)
+    results.json    summary of the finished run, written last: the commit mark
+    *.png, best_timeseries.csv   the best run's figures and time series
+
+See ``docs/run-folders.md`` for the contract. Errors name the function
+arguments (``out_dir``, ``iterations``, ``evals``); the CLI names its flags.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imptune.errors import InputError
+from imptune.optim import Checkpoint, History
+from imptune.runfolder import write_bytes
+from imptune.scenario.loader import scenario_from_dict, scenario_to_dict
+from imptune.scenario.schema import Scenario
+
+SETTINGS = "run.json"
+CHECKPOINT = "checkpoint.pkl"
+RESULTS = "results.json"
+HISTORY = "history.npz"
+CHECKPOINT_FORMAT = "imptune-run-checkpoint/2"
+#: files of a run, removed (results first) when a new run replaces an old one
+RUN_FILES = (
+    RESULTS,
+    SETTINGS,
+    CHECKPOINT,
+    HISTORY,
+    "best_timeseries.csv",
+    "convergence.png",
+    "force.png",
+    "path.png",
+    "position_error.png",
+    "torques.png",
+)
+BOUND = ("optimizer", "options", "seed", "p_min", "p_max", "scenario_sha256")
+
+
+def _canonical(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+def scenario_sha256(scenario: Scenario) -> str:
+    """Hash of the scenario's content (every field, defaults included)."""
+    return hashlib.sha256(_canonical(scenario_to_dict(scenario)).encode()).hexdigest()
+
+
+def binding(settings: Any, scenario: Scenario) -> dict[str, Any]:
+    """What ties a checkpoint to its run: optimizer, options, seed, bounds, scenario."""
+    s = settings.to_dict()
+    out = {k: json.loads(_canonical(s[k])) for k in BOUND[:-1]}
+    out["scenario_sha256"] = scenario_sha256(scenario)
+    return out
+
+
+def _differences(theirs: dict[str, Any], ours: dict[str, Any]) -> list[str]:
+    diffs = []
+    for key in BOUND:
+        a, b = theirs.get(key), ours.get(key)
+        if _canonical(a) != _canonical(b):
+            if key == "scenario_sha256":
+                diffs.append("scenario content (another scenario, or a changed field)")
+            else:
+                diffs.append(f"{key} ({a!r} there, {b!r} in this run)")
+    return diffs
+
+
+# ------------------------------------------------------------------- run.json
+def read_settings(out: Path, argument: str) -> dict[str, Any]:
+    path = out / SETTINGS
+    if not path.is_file():
+        raise InputError(argument, f"{out}: no run to resume there ({SETTINGS} missing)")
+    try:
+        saved = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise InputError(argument, f"{path} is not valid JSON ({err})") from None
+    if not isinstance(saved, dict) or not {"scenario", "settings"} <= saved.keys():
+        raise InputError(argument, f"{path} is not a saved run (needs 'scenario' and 'settings')")
+    return saved
+
+
+def settings_payload(settings: Any, scenario: Scenario) -> str:
+    payload = {
+        "settings": settings.to_dict(),
+        "scenario": scenario_to_dict(scenario),
+        "binding": binding(settings, scenario),
+    }
+    return json.dumps(payload, indent=1)
+
+
+def saved_run(out: str | Path, argument: str = "resume_dir") -> tuple[Scenario, Any]:
+    """The scenario and settings of the run saved in ``out``."""
+    from imptune.tuning.run import TuningSettings
+
+    out = Path(out)
+    saved = read_settings(out, argument)
+    try:
+        settings = TuningSettings(**saved["settings"])
+    except TypeError as err:
+        raise InputError(
+            argument, f"{out / SETTINGS}: not a saved run's settings ({err})"
+        ) from None
+    return scenario_from_dict(saved["scenario"], str(out / SETTINGS)), settings
+
+
+# ------------------------------------------------------------------- checkpoint
+@dataclass
+class SavedCheckpoint:
+    checkpoint: Checkpoint
+    binding: dict[str, Any] | None  # None: written by an older imptune
+    message: str | None  # the stop message, once the run has finished
+
+
+def checkpoint_bytes(checkpoint: Checkpoint, bound: dict[str, Any], message: str | None) -> bytes:
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "binding": bound,
+        "message": message,
+        "checkpoint": checkpoint,
+    }
+    return pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def save_checkpoint(out: Path, checkpoint: Checkpoint, bound: dict[str, Any], message=None):
+    write_bytes(out / CHECKPOINT, checkpoint_bytes(checkpoint, bound, message))
+
+
+def load_checkpoint(path: str | Path, argument: str = "resume_dir") -> SavedCheckpoint:
+    """Read a run checkpoint (only load files you trust: it is a pickle)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as stream:
+            data = pickle.load(stream)
+    except FileNotFoundError:
+        raise InputError(
+            argument, f"{path.parent}: no run to resume there ({path.name} missing)"
+        ) from None
+    except Exception as err:  # a truncated or foreign pickle
+        raise InputError(argument, f"{path} is not a readable checkpoint ({err})") from None
+    if isinstance(data, Checkpoint):  # format 1: the bare optimizer checkpoint
+        return SavedCheckpoint(data, None, None)
+    if (
+        not isinstance(data, dict)
+        or data.get("format") != CHECKPOINT_FORMAT
+        or not isinstance(data.get("checkpoint"), Checkpoint)
+    ):
+        raise InputError(argument, f"{path} is not a readable checkpoint (not an imptune run)")
+    return SavedCheckpoint(data["checkpoint"], data.get("binding"), data.get("message"))
+
+
+def _check_checkpoint(saved: SavedCheckpoint, settings: Any, bound: dict, where: Path, argument):
+    """Refuse a checkpoint of another run, naming each setting that differs."""
+    c = saved.checkpoint
+    if saved.binding is not None:
+        diffs = _differences(saved.binding, bound)
+    else:  # an older checkpoint: check what it records itself
+        inner = {
+            "optimizer": c.method,
+            "options": c.options,
+            "seed": c.seed_spec,
+            "p_min": np.asarray(c.bounds)[:, 0].tolist(),
+            "p_max": np.asarray(c.bounds)[:, 1].tolist(),
+            "scenario_sha256": bound["scenario_sha256"],
+        }
+        diffs = _differences(json.loads(_canonical(inner)), bound)
+    if diffs:
+        raise InputError(
+            argument,
+            f"{where / CHECKPOINT} belongs to another run; it differs in " + "; ".join(diffs),
+        )
+
+
+@dataclass
+class ResumePoint:
+    """What a resume continues from, checked against the run."""
+
+    checkpoint: Checkpoint
+    message: str | None
+    complete: bool  # the budget is reached and results.json records it
+    finished_budget: bool  # the budget is reached (results may still be missing)
+
+
+def budget_reached(checkpoint: Checkpoint, settings: Any, message: str | None) -> bool:
+    if message is not None and message.startswith("optimizer converged"):
+        return True
+    if settings.iterations is not None and checkpoint.nit >= settings.iterations:
+        return True
+    return settings.evals is not None and checkpoint.nfev >= settings.evals
+
+
+def check_resume(out: Path, scenario: Scenario, settings: Any, argument: str) -> ResumePoint:
+    """Everything a resume needs, checked before it writes anything."""
+    saved = read_settings(out, argument)
+    bound = binding(settings, scenario)
+    if _canonical(saved["scenario"]) != _canonical(scenario_to_dict(scenario)):
+        raise InputError(
+            argument,
+            f"{out}: the run there was made with another scenario; pass the same scenario "
+            "(or start a fresh run in another folder)",
+        )
+    theirs, ours = saved["settings"], settings.to_dict()
+    for key in ("optimizer", "seed", "options", "p_min", "p_max"):
+        if _canonical(theirs.get(key)) != _canonical(ours[key]):
+            raise InputError(
+                argument,
+                f"{out}: {key} differs from the saved run ({theirs.get(key)!r} there, "
+                f"{ours[key]!r} now)",
+            )
+    if not (out / CHECKPOINT).is_file():
+        # killed before the first checkpoint: nothing done yet, start from scratch
+        return ResumePoint(None, None, False, False)  # type: ignore[arg-type]
+    sc = load_checkpoint(out / CHECKPOINT, argument)
+    _check_checkpoint(sc, settings, bound, out, argument)
+    c = sc.checkpoint
+    if settings.iterations is not None and settings.iterations < c.nit:
+        raise InputError(
+            "iterations",
+            f"{settings.iterations} is below the {c.nit} iterations already done in {out}; "
+            f"give at least {c.nit} ({c.nit} reports the run as it is)",
+        )
+    if settings.evals is not None and settings.evals < c.nfev:
+        raise InputError(
+            "evals",
+            f"{settings.evals} is below the {c.nfev} evaluations already done in {out}; "
+            f"give at least {c.nfev} ({c.nfev} reports the run as it is)",
+        )
+    reached = budget_reached(c, settings, sc.message)
+    complete = False
+    if reached and (out / RESULTS).is_file():
+        try:
+            results = json.loads((out / RESULTS).read_text(encoding="utf-8"))
+            complete = results.get("nfev") == c.nfev and results.get("nit") == c.nit
+        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+            complete = False
+    return ResumePoint(c, sc.message, complete, reached)
+
+
+def check_fresh(out: Path, overwrite: bool, argument: str) -> bool:
+    """Whether ``out`` holds a run; refuse to start over it unless ``overwrite``."""
+    held = [name for name in (RESULTS, SETTINGS, CHECKPOINT) if (out / name).exists()]
+    if not held:
+        return False
+    if not overwrite:
+        what = "a finished run" if RESULTS in held else "an unfinished run"
+        raise InputError(
+            argument,
+            f"{out} already holds {what} ({', '.join(held)}); resume it, write to another "
+            "folder, or allow overwriting it",
+        )
+    return True
+
+
+def remove_run(out: Path) -> None:
+    """Remove an old run's files, its results (the commit mark) first."""
+    for name in RUN_FILES:
+        (out / name).unlink(missing_ok=True)
+
+
+# ------------------------------------------------------------------- history
+def history_bytes(history: History) -> bytes:
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        X=np.asarray(history.X),
+        f=np.asarray(history.f),
+        batch_sizes=np.asarray(history.batch_sizes),
+        best_per_eval=np.asarray(history.best_per_eval),
+        best_per_iteration=np.asarray(history.best_per_iteration),
+    )
+    return buf.getvalue()
+
+
+def load_history(out: str | Path) -> History:
+    """The history of the finished run in ``out``, as far as ``results.json`` records it.
+
+    ``history.npz`` only ever grows within a run (an extended run rewrites it
+    before its new ``results.json``), so the first ``nfev`` evaluations are
+    the finished run's.
+    """
+    out = Path(out)
+    results = json.loads((out / RESULTS).read_text(encoding="utf-8"))
+    with np.load(out / HISTORY) as data:
+        nfev, nit = int(results["nfev"]), int(results["nit"])
+        return History(
+            X=data["X"][:nfev], f=data["f"][:nfev], batch_sizes=data["batch_sizes"][:nit]
+        )
