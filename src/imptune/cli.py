@@ -9,6 +9,7 @@ field, and exit status 2.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -39,6 +40,7 @@ FLAG_NAMES = {
     "n_map": "--grid",
     "targets": "--targets",
     "checkpoint_every": "--checkpoint-every",
+    "overwrite": "--overwrite",
 }
 
 COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Callable, str]] = {}
@@ -101,7 +103,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     from imptune.sim import simulate
 
     scenario = read_scenario(args.scenario)
-    gains = parse_gains(args.gains) if args.gains else None
+    gains = parse_gains(args.gains) if args.gains is not None else None
     result = simulate(scenario, gains)
     for note in result.notes:
         print(f"note: {note}")
@@ -161,13 +163,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             status = int(run(args) or 0)
         except InputError as err:
-            print(f"error: {flag_for(args, err.argument)}: {err.message}", file=sys.stderr)
+            # other arguments a message mentions are written `name`: flags here too
+            text = re.sub(
+                r"`([a-z_]+)`",
+                lambda m: flag_for(args, m.group(1)) if m.group(1) in FLAG_NAMES else m.group(0),
+                err.message,
+            )
+            print(f"error: {flag_for(args, err.argument)}: {text}", file=sys.stderr)
             return 2
         except (ScenarioError, ValueError, OSError) as err:
             print(f"error: {str(err).strip()}", file=sys.stderr)
             return 2
         except RunInterrupted as err:
-            print(f"interrupted: {err}; `imptune {args.command} --resume ...` continues it",
+            again = f"--resume {err.out_dir}" if args.command == "optimize" else "--resume"
+            print(f"{err}; the same command with {again} continues it",
                   file=sys.stderr)  # fmt: skip
             return 130
         except KeyboardInterrupt:

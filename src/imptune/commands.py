@@ -66,6 +66,7 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
     )
     _run_folder_args(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figures", action="store_true", help="no PNG figures (saves ~2 s)")
     _scale_args(p)
 
 
@@ -124,6 +125,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         dask=args.dask,
         workers=args.workers,
         progress=not args.no_progress,
+        figures=not args.no_figures,
         checkpoint_every=args.checkpoint_every,
     )
     if r.already_complete:

@@ -180,6 +180,26 @@ class FolderLock:
         self._sweep()
         return self
 
+    def check_free(self) -> None:
+        """Refuse now, naming the holder, if another process holds the lock (no writes)."""
+        if fcntl is None or not self.path.is_file():
+            return
+        if os.path.realpath(self.folder) in _HELD:
+            return
+        fd = os.open(self.path, os.O_RDONLY)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise InputError(
+                    self.argument,
+                    f"{self.folder} is in use by {_holder_text(self._read(fd))}; wait for "
+                    "it to finish, or write to another folder",
+                ) from None
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+
     @staticmethod
     def _read(fd: int) -> dict[str, Any]:
         try:

@@ -173,6 +173,19 @@ def _study(scenario: Scenario, gains, out: Path, n_map: int) -> dict:
         fig.tight_layout()
         fig.savefig(stage / "sensitivity_sweeps.png", dpi=150)
         plt.close(fig)
+        fig = plot_kb_map(k, b, J, diverged, gains)
+        fig.savefig(stage / "sensitivity_kb_map.png", dpi=150)
+        plt.close(fig)
+    return data
+
+
+def plot_kb_map(k, b, J, diverged, gains):
+    """The (k, b) map: log objective where the run finished, diverged runs marked."""
+    import matplotlib.pyplot as plt
+
+    from imptune.plotting import STYLE
+
+    with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(5.4, 4.2))
         ok = ~diverged & np.isfinite(J) & (J > 0)
         if ok.any():
@@ -182,7 +195,7 @@ def _study(scenario: Scenario, gains, out: Path, n_map: int) -> dict:
             # diverged runs carry the penalty, not an error: marked, not left blank
             K, B = np.meshgrid(k, b)
             ax.scatter(
-                K[diverged], B[diverged], marker="x", s=9, color="0.35", lw=0.7,
+                K[diverged], B[diverged], marker="x", s=40, color="k", lw=1.3,
                 label=f"diverged ({int(diverged.sum())} of {diverged.size} runs)",
             )  # fmt: skip
         ax.plot(gains[0], gains[1], "r*", ms=10, label=f"gains ({gains[0]:g}, {gains[1]:g})")
@@ -193,6 +206,4 @@ def _study(scenario: Scenario, gains, out: Path, n_map: int) -> dict:
         ax.set_title(f"objective over (k, b) at i = {gains[2]:g}")
         ax.legend(loc="upper right", frameon=True, fontsize=7)
         fig.tight_layout()
-        fig.savefig(stage / "sensitivity_kb_map.png", dpi=150)
-        plt.close(fig)
-    return data
+    return fig

@@ -53,7 +53,7 @@ def check_dask_address(address: Any) -> str:
     return address if m.group(1) else f"tcp://{address}"
 
 
-def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> dict[str, Any]:
+def probe_scheduler(address: str, timeout: float | None = None) -> dict[str, Any]:
     """Connect to a Dask scheduler and ask its identity, all within ``timeout`` seconds.
 
     ``dask.distributed.Client(address, timeout=...)`` bounds only the TCP
@@ -61,6 +61,8 @@ def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> dict[st
     handshake keeps it waiting forever. This probe bounds the whole exchange.
     """
     from distributed.comm import connect
+
+    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
 
     async def ask() -> dict[str, Any]:
         comm = await connect(address, timeout=timeout)
@@ -128,10 +130,12 @@ class DaskEvaluator:
         scenario: Scenario,
         address: str,
         n_workers: int | None = None,
-        connect_timeout: float = CONNECT_TIMEOUT_S,
-        batch_timeout: float = BATCH_TIMEOUT_S,
+        connect_timeout: float | None = None,
+        batch_timeout: float | None = None,
     ) -> None:
         address = check_dask_address(address)
+        connect_timeout = CONNECT_TIMEOUT_S if connect_timeout is None else connect_timeout
+        batch_timeout = BATCH_TIMEOUT_S if batch_timeout is None else batch_timeout
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError as err:  # pragma: no cover - dask is a dependency

@@ -259,8 +259,8 @@ def check_fresh(out: Path, overwrite: bool, argument: str) -> bool:
         what = "a finished run" if RESULTS in held else "an unfinished run"
         raise InputError(
             argument,
-            f"{out} already holds {what} ({', '.join(held)}); resume it, write to another "
-            "folder, or allow overwriting it",
+            f"{out} already holds {what} ({', '.join(held)}); continue it with `resume`, "
+            "write to another folder, or replace it with `overwrite`",
         )
     return True
 

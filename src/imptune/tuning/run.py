@@ -268,6 +268,8 @@ def tune(
         raise InputError("out_dir", f"{out} is a file, not a folder")
 
     # 1. read-only checks of the folder, before any connection or write
+    if out is not None:
+        FolderLock(out, "out_dir").check_free()
     point = F.check_resume(out, scenario, settings, "out_dir") if resume else None
     if out is not None and not resume:
         F.check_fresh(out, overwrite, "out_dir")
@@ -286,6 +288,12 @@ def tune(
         if out is not None and not complete:
             # 3. one writer: check the folder again under its lock, then write
             lock = FolderLock(out, "out_dir").acquire()
+            if lock.took_over:
+                print(
+                    f"note: {out}: took over the lock of process {lock.previous.get('pid')}, "
+                    "which ended without finishing",
+                    file=sys.stderr,
+                )
             if resume:
                 point = F.check_resume(out, scenario, settings, "out_dir")
                 checkpoint = point.checkpoint
