@@ -290,6 +290,10 @@ def _calibrate(scenario, spec, out: Path | None, progress: bool) -> dict[str, An
                 options=spec.options,
                 callback=cb,
             )
+            if bar is not None:  # a last batch cut short by the budget has no callback
+                best_loss[0] = min(best_loss[0], float(res.fun))
+                bar.set_postfix(best_loss=f"{best_loss[0]:.3g}", refresh=False)
+                bar.update(spec.evals * (len(results) + 1) - bar.n)
             fitted = cal.scenario_at(res.x)
             got = cal.achieved(fitted)
         finally:

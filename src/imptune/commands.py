@@ -44,6 +44,7 @@ def _scale_args(p: argparse.ArgumentParser) -> None:
 
 # -- optimize ------------------------------------------------------------------------
 def _optimize_args(p: argparse.ArgumentParser) -> None:
+    p.epilog = f"optimizers (--optimizer): {_optimizer_names()}"
     p.add_argument(
         "--scenario",
         "-s",

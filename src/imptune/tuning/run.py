@@ -29,7 +29,7 @@ from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import simulate
 from imptune.tuning import folder as F
-from imptune.tuning.evaluators import check_workers, make_evaluator
+from imptune.tuning.evaluators import check_dask_address, check_workers, make_evaluator
 
 FloatArray = NDArray[np.float64]
 CHECKPOINT, SETTINGS, RESULTS, HISTORY = F.CHECKPOINT, F.SETTINGS, F.RESULTS, F.HISTORY
@@ -261,6 +261,8 @@ def tune(
     if checkpoint_every < 0:
         raise InputError("checkpoint_every", f"must be >= 0 s, got {checkpoint_every}")
     check_workers(workers)
+    if dask is not None:
+        check_dask_address(dask)
     out = Path(out_dir) if out_dir is not None else None
     if out is None and resume:
         raise InputError("resume", "needs the run's out_dir")
