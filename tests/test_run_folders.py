@@ -124,6 +124,30 @@ def test_a_failing_command_leaves_a_finished_run_untouched(
     assert snapshot(run) == before
 
 
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["simulate", "--no-figures"], "holds a tuning run (imptune optimize / reproduce)"),
+        (["compare", "--seeds", "1", "--evals", "3"], "holds a tuning run"),
+        (["sensitivity", "--grid", "2"], "holds a tuning run"),
+    ],
+)
+def test_another_command_does_not_write_into_a_run_folder(
+    finished, tmp_path, capsys, argv, message
+):
+    """`simulate --out RUN` would replace the run's force.png, `compare` its convergence.png."""
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    before = snapshot(run)
+    rc, err = cli([*argv, "--out", str(run)], capsys)
+    assert rc == 2 and f"--out: {run} {message}" in err, err
+    assert snapshot(run) == before
+    other = tmp_path / "sim"
+    assert main(["simulate", "--no-figures", "--out", str(other)]) == 0
+    rc, err = cli(["optimize", "--out", str(other), "--iterations", "1"], capsys)
+    assert rc == 2 and "holds the output of imptune simulate" in err
+
+
 def test_a_failed_command_does_not_create_its_folder(tmp_path, capsys):
     out = tmp_path / "new"
     rc, err = cli(["optimize", "--out", str(out), "--dask", "x:99999"], capsys)
@@ -181,7 +205,6 @@ def test_one_writer_per_folder_and_a_stale_lock_is_taken_over(quick_file, tmp_pa
         for argv in (
             ["optimize", "--resume", str(run), "--no-progress"],
             ["optimize", "-s", str(quick_file), "--out", str(run), "--overwrite"],
-            ["compare", "-s", str(quick_file), "--out", str(run), "--evals", "5", "--seeds", "1"],
         ):
             rc, err = cli(argv, capsys)
             assert rc == 2, err
@@ -466,6 +489,8 @@ def test_a_huge_run_may_be_asked_for_explicitly():
         (["compare", "--evals", "10000000", "--seeds", "1000"], r"--evals: .* GB; the limit is"),
         (["compare", "--seeds", "1000000"], r"--seeds: 1000000 is more than the limit"),
         (["optimize", "--evals", "1.5"], r"argument --evals: invalid int value"),
+        (["optimize", "--evals", "60000000"], r"--evals: .* 1.92 GB of history; the limit is"),
+        (["optimize", "--iterations", "10000000000"], r"--iterations: .* GB of history"),
     ],
 )
 def test_huge_work_is_refused_up_front(argv, message, capsys):

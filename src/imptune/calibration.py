@@ -110,7 +110,7 @@ class TargetSpec(_Spec):
 
 class CalibrationSpec(_Spec):
     optimizer: str = "cmaes"
-    evals: Annotated[int, Field(ge=1)] = 300
+    evals: Annotated[int, Field(ge=1, le=1_000_000)] = 300  # each one simulates every target
     seed: Annotated[int, Field(ge=0)] = 0
     options: dict[str, Any] = {}
     parameters: Annotated[list[ParameterSpec], Field(min_length=1)]
@@ -255,7 +255,7 @@ def calibrate(
     """
     if out_dir is None:
         return _calibrate(scenario, spec, None, progress)
-    with locked(out_dir):
+    with locked(out_dir, "calibrate"):
         return _calibrate(scenario, spec, Path(out_dir), progress)
 
 

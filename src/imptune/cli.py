@@ -110,7 +110,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     print(result.summary())
     from imptune.runfolder import locked, staged
 
-    with locked(args.out), staged(args.out) as stage:
+    with locked(args.out, "simulate"), staged(args.out) as stage:
         written = result.save(stage, figures=not args.no_figures)
     print(f"wrote {len(written)} files to {args.out}/: " + ", ".join(p.name for p in written))
     return 1 if result.diverged else 0

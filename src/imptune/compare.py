@@ -121,7 +121,7 @@ def compare(
         )
     evaluator = make_evaluator(scenario, dask=dask, workers=workers)
     try:
-        with locked(out_dir):
+        with locked(out_dir, "compare"):
             return _compare(scenario, optimizers, seeds, evals, out_dir, evaluator, progress)
     finally:
         evaluator.close()

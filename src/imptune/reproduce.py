@@ -13,7 +13,8 @@ from imptune.scenario.loader import with_values
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import simulate
-from imptune.tuning.run import TuningResult, TuningSettings, tune
+from imptune.tuning.evaluators import make_evaluator
+from imptune.tuning.run import TuningResult, TuningSettings, check_run_folder, tune
 
 #: What the paper reports (Table 4, section 3, conclusions).
 PAPER = {
@@ -215,17 +216,27 @@ def reproduce(
     out = Path(out_dir)
     initial = simulate(scenario, PAPER["initial_gains"])
     paper_opt = simulate(scenario, PAPER["optimum_gains"])
-    tuned = tune(
-        scenario,
-        settings,
-        out_dir=out,
-        dask=dask,
-        workers=workers,
-        progress=progress,
-        resume=resume,
-        overwrite=overwrite,
-        checkpoint_every=checkpoint_every,
-    )
+    # every check before the folder is touched, then one lock for the run and the report
+    check_run_folder(out, scenario, settings, resume=resume, overwrite=overwrite)
+    evaluator = make_evaluator(scenario, dask=dask, workers=workers)
+    try:
+        with locked(out, "tuning"):
+            tuned = tune(
+                scenario,
+                settings,
+                out_dir=out,
+                progress=progress,
+                resume=resume,
+                overwrite=overwrite,
+                checkpoint_every=checkpoint_every,
+                evaluator=evaluator,
+            )
+            return _report(scenario, out, initial, paper_opt, tuned)
+    finally:
+        evaluator.close()
+
+
+def _report(scenario, out: Path, initial, paper_opt, tuned) -> Reproduction:
     from imptune.plotting import plot_convergence
 
     rep = Reproduction(
@@ -249,7 +260,7 @@ def reproduce(
             "force_methods": rep.force_methods,
         },
     }
-    with locked(out), staged(out) as stage:
+    with staged(out) as stage:
         plot_convergence(
             tuned.optimize.history.best_per_iteration,
             stage / "convergence.png",

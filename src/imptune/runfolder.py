@@ -24,6 +24,15 @@ from typing import Any
 from imptune.errors import InputError
 
 LOCK = ".imptune.lock"
+#: which command's output a folder holds: another command does not write there
+OWNER = ".imptune-output"
+_KIND_NAMES = {
+    "tuning": "a tuning run (imptune optimize / reproduce)",
+    "simulate": "the output of imptune simulate",
+    "compare": "the output of imptune compare",
+    "calibrate": "the output of imptune calibrate",
+    "sensitivity": "the output of imptune sensitivity",
+}
 TMP_SUFFIX = ".imptune-tmp"
 STAGING_PREFIX = ".imptune-staging-"
 
@@ -131,14 +140,41 @@ class FolderLock:
     never deleted (deleting it would let two writers lock two different files).
     """
 
-    def __init__(self, folder: str | Path, argument: str = "out_dir") -> None:
+    def __init__(
+        self, folder: str | Path, argument: str = "out_dir", kind: str | None = None
+    ) -> None:
         self.folder = Path(folder)
         self.argument = argument
+        self.kind = kind
         self.path = self.folder / LOCK
         self._fd: int | None = None
         self.previous: dict[str, Any] = {}
 
+    def owner(self) -> str | None:
+        """The kind of output the folder holds (``None``: nothing of ours)."""
+        try:
+            kind = json.loads((self.folder / OWNER).read_text()).get("kind")
+        except (OSError, ValueError, AttributeError):
+            kind = None
+        if kind is None and (self.folder / "run.json").is_file():
+            kind = "tuning"  # a run written before the marker existed
+        return kind
+
+    def check_owner(self) -> None:
+        """Refuse a folder holding another command's output (read-only)."""
+        if self.kind is None or not self.folder.is_dir():
+            return
+        kind = self.owner()
+        if kind is not None and kind != self.kind:
+            raise InputError(
+                self.argument,
+                f"{self.folder} holds {_KIND_NAMES.get(kind, kind)}; write to another folder",
+            )
+
     def acquire(self, command: str | None = None) -> FolderLock:
+        if self.folder.exists() and not self.folder.is_dir():
+            raise InputError(self.argument, f"{self.folder} is a file, not a folder")
+        self.check_owner()
         self.folder.mkdir(parents=True, exist_ok=True)
         key = os.path.realpath(self.folder)
         if key in _HELD:
@@ -178,6 +214,13 @@ class FolderLock:
         self._fd = fd
         _HELD[key] = [fd, 1]
         self._sweep()
+        try:
+            self.check_owner()  # again, now that no one else writes
+            if self.kind is not None and not (self.folder / OWNER).is_file():
+                write_text(self.folder / OWNER, json.dumps({"kind": self.kind}) + "\n")
+        except BaseException:
+            self.release()
+            raise
         return self
 
     def check_free(self) -> None:
@@ -252,12 +295,17 @@ class FolderLock:
 
 
 @contextlib.contextmanager
-def locked(folder: str | Path | None, argument: str = "out_dir") -> Iterator[FolderLock | None]:
-    """Hold ``folder``'s lock for the block (nothing for ``None``)."""
+def locked(
+    folder: str | Path | None, kind: str | None = None, argument: str = "out_dir"
+) -> Iterator[FolderLock | None]:
+    """Hold ``folder``'s lock for the block (nothing for ``None``).
+
+    ``kind`` names the command's output; a folder holding another kind is refused.
+    """
     if folder is None:
         yield None
         return
-    lock = FolderLock(folder, argument).acquire()
+    lock = FolderLock(folder, argument, kind).acquire()
     try:
         yield lock
     finally:

@@ -126,7 +126,7 @@ def gain_map(
 def sensitivity_study(scenario: Scenario, gains, out_dir: str | Path, n_map: int = 41) -> dict:
     """Run the sweeps and the map; write ``sensitivity.json`` and PNG plots."""
     n_map = check_grid(n_map)
-    with locked(out_dir):
+    with locked(out_dir, "sensitivity"):
         return _study(scenario, gains, Path(out_dir), n_map)
 
 

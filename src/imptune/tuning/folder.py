@@ -18,6 +18,7 @@ import hashlib
 import io
 import json
 import pickle
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,12 @@ RUN_FILES = (
     "path.png",
     "position_error.png",
     "torques.png",
+    # imptune reproduce's report of the run
+    "report.md",
+    "reproduction.json",
+    "convergence.csv",
+    "paper_optimum",
+    "paper_initial",
 )
 BOUND = ("optimizer", "options", "seed", "p_min", "p_max", "scenario_sha256")
 
@@ -268,7 +275,11 @@ def check_fresh(out: Path, overwrite: bool, argument: str) -> bool:
 def remove_run(out: Path) -> None:
     """Remove an old run's files, its results (the commit mark) first."""
     for name in RUN_FILES:
-        (out / name).unlink(missing_ok=True)
+        path = out / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)
 
 
 # ------------------------------------------------------------------- history

@@ -36,6 +36,8 @@ CHECKPOINT, SETTINGS, RESULTS, HISTORY = F.CHECKPOINT, F.SETTINGS, F.RESULTS, F.
 #: seconds between checkpoints of a running optimisation (also written at the
 #: end and when the run is stopped by SIGINT/SIGTERM)
 CHECKPOINT_EVERY_S = 30.0
+#: most evaluations a run may record (its history takes (d + 1) * 8 bytes each)
+MAX_EVALS = 50_000_000
 
 
 def _check_count(argument: str, value: Any, minimum: int) -> None:
@@ -45,6 +47,20 @@ def _check_count(argument: str, value: Any, minimum: int) -> None:
         raise InputError(argument, f"must be an integer >= {minimum}, got {value!r}")
     if value < minimum:
         raise InputError(argument, f"must be >= {minimum}, got {value}")
+
+
+def _check_size(iterations: int | None, evals: int | None, dim: int) -> None:
+    """Refuse a budget whose history could not be kept in memory, saying its size."""
+    for arg, n, unit in (
+        ("iterations", iterations, "iterations (at least one evaluation each)"),
+        ("evals", evals, "evaluations"),
+    ):
+        if n is not None and n > MAX_EVALS:
+            raise InputError(
+                arg,
+                f"{n} {unit} would record at least {n * (dim + 1) * 8 / 1e9:.3g} GB of "
+                f"history; the limit is {MAX_EVALS} evaluations",
+            )
 
 
 def package_versions() -> dict[str, str]:
@@ -87,6 +103,8 @@ class TuningSettings:
             _check_count(arg, value, minimum=0 if arg == "seed" else 1)
         if iterations is not None and evals is not None:
             raise InputError("evals", "give iterations or evals, not both")
+        _check_size(iterations, evals, len(t.p_min))
+        from_scenario = options is None
         if options is None:
             # the scenario's options belong to its optimizer (Table 3 is for bees)
             options = dict(t.options) if name == t.optimizer else {}
@@ -105,7 +123,8 @@ class TuningSettings:
         try:
             make_optimizer(name, settings.bounds, seed=0, options=options).close()
         except (TypeError, ValueError) as err:
-            raise InputError("options", str(err)) from None
+            # the options came from the scenario file, or from the caller
+            raise InputError("tuning.options" if from_scenario else "options", str(err)) from None
         return settings
 
     def with_budget(self, iterations: int | None, evals: int | None) -> TuningSettings:
@@ -114,6 +133,7 @@ class TuningSettings:
             _check_count(arg, value, minimum=1)
         if iterations is not None and evals is not None:
             raise InputError("evals", "give iterations or evals, not both")
+        _check_size(iterations, evals, len(self.p_min))
         return TuningSettings(
             self.optimizer, self.seed, iterations, evals, dict(self.options),
             list(self.p_min), list(self.p_max),
@@ -266,30 +286,26 @@ def tune(
     out = Path(out_dir) if out_dir is not None else None
     if out is None and resume:
         raise InputError("resume", "needs the run's out_dir")
-    if out is not None and out.exists() and not out.is_dir():
-        raise InputError("out_dir", f"{out} is a file, not a folder")
 
     # 1. read-only checks of the folder, before any connection or write
-    if out is not None:
-        FolderLock(out, "out_dir").check_free()
-    point = F.check_resume(out, scenario, settings, "out_dir") if resume else None
-    if out is not None and not resume:
-        F.check_fresh(out, overwrite, "out_dir")
+    point = check_run_folder(out, scenario, settings, resume=resume, overwrite=overwrite)
     checkpoint = point.checkpoint if point is not None else None
     complete = point is not None and point.complete
 
     # 2. the evaluator: a bad Dask address fails here, before the folder is touched
+    made = None  # the evaluator this call makes (and closes); a given one is the caller's
     if complete:
-        evaluator = _no_evaluations
-        description = "none (the run was complete)"
+        run_evaluator, description = _no_evaluations, "none (the run was complete)"
     else:
-        evaluator = evaluator or make_evaluator(scenario, dask=dask, workers=workers)
+        if evaluator is None:
+            evaluator = made = make_evaluator(scenario, dask=dask, workers=workers)
+        run_evaluator = evaluator
         description = getattr(evaluator, "description", type(evaluator).__name__)
     lock = None
     try:
         if out is not None and not complete:
             # 3. one writer: check the folder again under its lock, then write
-            lock = FolderLock(out, "out_dir").acquire()
+            lock = FolderLock(out, "out_dir", "tuning").acquire()
             if lock.took_over:
                 print(
                     f"note: {out}: took over the lock of process {lock.previous.get('pid')}, "
@@ -303,16 +319,38 @@ def tune(
                 F.remove_run(out)
             write_text(out / SETTINGS, F.settings_payload(settings, scenario))
         return _run(
-            scenario, settings, out, checkpoint, point, evaluator, description,
+            scenario, settings, out, checkpoint, point, run_evaluator, description,
             progress=progress, figures=figures, checkpoint_every=checkpoint_every,
             stop_after=stop_after, complete=complete,
         )  # fmt: skip
     finally:
-        close = getattr(evaluator, "close", None)
-        if close is not None:
-            close()
+        if made is not None:
+            made.close()
         if lock is not None:
             lock.release()
+
+
+def check_run_folder(
+    out: Path | None,
+    scenario: Scenario,
+    settings: TuningSettings,
+    *,
+    resume: bool,
+    overwrite: bool,
+) -> F.ResumePoint | None:
+    """Read-only checks of a run folder before a run: in use, another command's,
+    a run there (fresh run), or the saved run and its checkpoint (resume)."""
+    if out is None:
+        return None
+    lock = FolderLock(out, "out_dir", "tuning")
+    if out.exists() and not out.is_dir():
+        raise InputError("out_dir", f"{out} is a file, not a folder")
+    lock.check_free()
+    lock.check_owner()
+    if resume:
+        return F.check_resume(out, scenario, settings, "out_dir")
+    F.check_fresh(out, overwrite, "out_dir")
+    return None
 
 
 def _run(
