@@ -509,6 +509,21 @@ class _nothing:
         return False
 
 
+def test_a_dask_batch_that_does_not_come_back_in_time_is_an_error(quick):
+    from imptune.errors import EvaluationError
+    from imptune.tuning.evaluators import DaskEvaluator
+
+    ev = DaskEvaluator(quick, "local", n_workers=1, batch_timeout=0.05)
+    try:
+        X = np.tile([79.17, 32.41, 6.65], (400, 1))  # seconds of work on one worker
+        t0 = time.monotonic()
+        with pytest.raises(EvaluationError, match="did not come back within 0.05 s"):
+            ev(X)
+        assert time.monotonic() - t0 < 5.0
+    finally:
+        ev.close()
+
+
 def test_every_network_wait_is_bounded():
     """Each wait on Dask in the evaluator carries a timeout."""
     text = (SRC / "tuning" / "evaluators.py").read_text()

@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from imptune.errors import InputError, RunInterrupted
+from imptune.errors import EvaluationError, InputError, RunInterrupted
 from imptune.scenario import Scenario, ScenarioError, as_scenario
 
 #: library argument -> the flag a user types (a command may override, see ``flag_names``)
@@ -174,6 +174,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         except (ScenarioError, ValueError, OSError) as err:
             print(f"error: {str(err).strip()}", file=sys.stderr)
             return 2
+        except EvaluationError as err:
+            print(f"error: {err}; a run resumes from its last checkpoint", file=sys.stderr)
+            return 1
         except RunInterrupted as err:
             again = f"--resume {err.out_dir}" if args.command == "optimize" else "--resume"
             print(f"{err}; the same command with {again} continues it",

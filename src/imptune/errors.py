@@ -26,6 +26,10 @@ class InputError(ValueError):
         super().__init__(f"{argument}: {message}")
 
 
+class EvaluationError(RuntimeError):
+    """A batch of evaluations failed or did not come back (a cluster problem)."""
+
+
 class RunInterrupted(RuntimeError):
     """A run stopped by a signal after saving a checkpoint it can resume from."""
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from imptune.errors import InputError
+from imptune.errors import EvaluationError, InputError
 from imptune.scenario.schema import Scenario
 from imptune.sim.rollout import default_workers, evaluate
 
@@ -175,13 +175,17 @@ class DaskEvaluator:
 
         try:
             wait(futures, timeout=self.batch_timeout)
+            return np.concatenate(self.client.gather(futures))
         except TimeoutError:
             self.client.cancel(futures)
-            raise RuntimeError(
+            raise EvaluationError(
                 f"dask: a batch of {len(X)} evaluations did not come back within "
                 f"{self.batch_timeout:g} s (are the workers alive?)"
             ) from None
-        return np.concatenate(self.client.gather(futures))
+        except Exception as err:  # a killed worker, a lost scheduler
+            raise EvaluationError(
+                f"dask: a batch of {len(X)} evaluations failed: {type(err).__name__}: {err}"
+            ) from err
 
     def close(self) -> None:
         self.client.close()
