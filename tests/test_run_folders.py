@@ -321,6 +321,39 @@ def test_sigkill_at_any_moment_leaves_the_old_run_or_a_resumable_one(
         assert not list(run.rglob(f"*{TMP_SUFFIX}")), name
 
 
+def test_sigkill_of_a_fresh_run_leaves_nothing_or_a_resumable_run(
+    quick, quick_file, reference, tmp_path
+):
+    rng = random.Random(80)
+    for k in range(4):
+        run = tmp_path / f"fresh{k}"
+        cmd = imptune_cmd(
+            "optimize", "-s", str(quick_file), "--iterations", "8", "--seed", "1",
+            "--out", str(run), "--no-progress", "--workers", "1", "--checkpoint-every", "0",
+        )  # fmt: skip
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _wait_for(
+            lambda run=run, proc=proc: (run / "run.json").exists() or proc.poll() is not None
+        )
+        time.sleep(rng.uniform(0.0, 1.0))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        if (run / "results.json").exists():  # it finished first: the whole run is there
+            res = json.loads((run / "results.json").read_text())
+            assert res["nfev"] == reference.optimize.nfev
+            continue
+        resumed = tune(
+            quick,
+            TuningSettings.from_scenario(quick, iterations=8, seed=1),
+            out_dir=run,
+            resume=True,
+            progress=False,
+            figures=False,
+            workers=1,
+        )
+        np.testing.assert_array_equal(resumed.optimize.history.f, reference.optimize.history.f)
+
+
 def test_sigterm_saves_an_exact_checkpoint(quick, quick_file, tmp_path):
     run = tmp_path / "run"
     cmd = imptune_cmd(
@@ -517,7 +550,7 @@ def test_a_dask_batch_that_does_not_come_back_in_time_is_an_error(quick):
     try:
         X = np.tile([79.17, 32.41, 6.65], (400, 1))  # seconds of work on one worker
         t0 = time.monotonic()
-        with pytest.raises(EvaluationError, match="did not come back within 0.05 s"):
+        with pytest.raises(EvaluationError, match=r"did not come back within 0\.05 s"):
             ev(X)
         assert time.monotonic() - t0 < 5.0
     finally:
@@ -599,6 +632,20 @@ def test_nan_and_infinite_calibration_numbers_are_refused(line, field, tmp_path,
     rc, err = cli(["calibrate", "--targets", str(spec), "--out", str(tmp_path / "o")], capsys)
     assert rc == 2 and field in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_text_is_not_read_as_a_number(tmp_path, capsys):
+    text = (Path(imptune.__file__).parent / "data" / "scenarios" / "paper.toml").read_text()
+    scen = tmp_path / "quoted.toml"
+    scen.write_text(re.sub(r"(?m)^stiffness = .*$", 'stiffness = "1e5"', text, count=1))
+    rc, err = cli(["simulate", "-s", str(scen), "--no-figures", "--out", str(tmp_path / "o")],
+                  capsys)  # fmt: skip
+    assert rc == 2 and "plate.stiffness: Input should be a valid number" in err, err
+    spec = tmp_path / "t.toml"
+    spec.write_text('[[parameters]]\npath = "plate.damping"\nmin = 1\nmax = 9\n'
+                    '[[targets]]\ngains = [1, 1, 1]\nvalue = "300"\n')  # fmt: skip
+    rc, err = cli(["calibrate", "--targets", str(spec)], capsys)
+    assert rc == 2 and "targets[0].value: Input should be a valid number" in err, err
 
 
 def test_messages_name_the_file_and_the_form(tmp_path, capsys):

@@ -133,7 +133,7 @@ def load_calibration(path: str | Path) -> CalibrationSpec:
     path = Path(path)
     data = read_toml(path, "target")
     try:
-        return CalibrationSpec.model_validate(data)
+        return CalibrationSpec.model_validate(data, strict=True)  # no text read as a number
     except ValidationError as err:
         raise ScenarioError(f"{path}:\n" + format_validation_error(err)) from None
 

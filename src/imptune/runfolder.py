@@ -260,7 +260,9 @@ class FolderLock:
 
     def _sweep(self) -> None:
         """Remove temporary files of writers that died (only lock holders write here)."""
-        for p in self.folder.rglob(f"*{TMP_SUFFIX}"):
+        # our writers use the folder and its direct sub-folders (reproduce's paper_optimum/)
+        leftovers = [*self.folder.glob(f"*{TMP_SUFFIX}"), *self.folder.glob(f"*/*{TMP_SUFFIX}")]
+        for p in leftovers:
             with contextlib.suppress(OSError):
                 p.unlink()
         for p in self.folder.glob(f"{STAGING_PREFIX}*"):

@@ -56,9 +56,12 @@ def format_validation_error(err: ValidationError, prefix: str = "") -> str:
     return "\n".join(lines)
 
 
-def scenario_from_dict(data: dict[str, Any], source: str = "scenario") -> Scenario:
+def scenario_from_dict(
+    data: dict[str, Any], source: str = "scenario", strict: bool = False
+) -> Scenario:
+    """Validate a scenario table; ``strict`` (files): no text read as a number."""
     try:
-        return Scenario.model_validate(data)
+        return Scenario.model_validate(data, strict=strict)
     except ValidationError as err:
         raise ScenarioError(f"{source}:\n" + format_validation_error(err)) from None
 
@@ -72,7 +75,7 @@ def load_scenario(path: str | Path) -> Scenario:
         naming each invalid field, e.g. ``task.segments[3].duration: must be > 0``.
     """
     path = Path(path)
-    return scenario_from_dict(read_toml(path, "scenario"), str(path))
+    return scenario_from_dict(read_toml(path, "scenario"), str(path), strict=True)
 
 
 def read_toml(path: Path, what: str) -> dict[str, Any]:
@@ -101,7 +104,7 @@ def bundled_scenario(name: str) -> Scenario:
     res = resources.files("imptune") / "data" / "scenarios" / f"{name}.toml"
     if not res.is_file():
         raise ScenarioError(f"no bundled scenario {name!r}; known: {bundled_scenarios()}")
-    return scenario_from_dict(tomllib.loads(res.read_text()), f"bundled:{name}")
+    return scenario_from_dict(tomllib.loads(res.read_text()), f"bundled:{name}", strict=True)
 
 
 def bundled_scenarios() -> list[str]:
