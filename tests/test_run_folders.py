@@ -579,6 +579,7 @@ def test_every_network_wait_is_bounded():
         ("inf,1,1", "--gains: must be finite"),
         ("1,2", "--gains: expected 3 values"),
         ("-1,2,3", "--gains: must be >= 0"),
+        ("1_0,1,1", "--gains: expected numbers"),
     ],
 )
 def test_malformed_gains_are_refused(value, message, capsys, tmp_path):
@@ -631,6 +632,42 @@ def test_nan_and_infinite_calibration_numbers_are_refused(line, field, tmp_path,
     )
     rc, err = cli(["calibrate", "--targets", str(spec), "--out", str(tmp_path / "o")], capsys)
     assert rc == 2 and field in err, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["optimize", "--out="],
+        ["optimize", "--resume="],
+        ["optimize", "--optimizer="],
+        ["optimize", "--dask="],
+        ["simulate", "--scenario="],
+        ["simulate", "--out", " "],
+        ["calibrate", "--targets="],
+        ["compare", "--optimizers=bees", "--out="],
+    ],
+)
+def test_an_empty_option_is_an_error_not_a_default(argv, capsys, tmp_path, monkeypatch):
+    """`--out=` would write into the working folder, `--resume=` start a fresh run."""
+    monkeypatch.chdir(tmp_path)
+    rc, err = cli(argv, capsys)
+    flag = next(a for a in argv[1:] if a.startswith("--") and not a.startswith("--optimizers="))
+    assert rc == 2 and err.startswith(f"error: {flag.rstrip('=')}: empty"), err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["optimize", "--checkpoint-every", "nan", "--iterations", "1"], "--checkpoint-every"),
+        (["optimize", "--dask", "local", "--workers", "100000", "--iterations", "1"],
+         "--workers: 100000 local Dask worker processes"),
+    ],
+)  # fmt: skip
+def test_odd_numbers_are_refused(argv, message, capsys, tmp_path):
+    rc, err = cli([*argv, "--out", str(tmp_path / "o")], capsys)
+    assert rc == 2 and message in err, err
     assert not (tmp_path / "o").exists()
 
 

@@ -75,6 +75,8 @@ def parse_gains(text: str, flag: str = "--gains") -> np.ndarray:
     """``k,b,i`` or 9 per-axis values; an empty or missing value is an error, never a default."""
     example = "like 238.84,49.62,10.66 (k,b,i) or 9 per-axis values"
     parts = [v.strip() for v in text.split(",")]
+    if "_" in text:  # float() reads 1_0 as 10: not a number anyone writes by intent
+        raise ValueError(f"{flag}: expected numbers {example}, got {text!r}")
     if not text.strip():
         raise ValueError(f"{flag}: empty; expected numbers {example}")
     if any(v == "" for v in parts):
@@ -146,6 +148,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _empty_option(args: argparse.Namespace) -> str | None:
+    """The first option given as an empty text (``--out=``): never read as a default."""
+    own_message = {"gains", "optimizers", "options", "command"}  # they explain themselves
+    for key, value in vars(args).items():
+        if isinstance(value, str) and not value.strip() and key not in own_message:
+            return "--" + key.replace("_", "-")
+    return None
+
+
 def flag_for(args: argparse.Namespace, argument: str) -> str:
     """The flag that set a library argument in this command."""
     return getattr(args, "flag_names", {}).get(argument) or FLAG_NAMES.get(argument, argument)
@@ -156,6 +167,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _configure, run, _help = COMMANDS[args.command]
+    empty = _empty_option(args)
+    if empty is not None:
+        print(f"error: {empty}: empty; give a value (see imptune {args.command} --help)",
+              file=sys.stderr)  # fmt: skip
+        return 2
     # warnings (NumPy's among them) are held back: none is printed before a
     # clean error; after a successful command each is shown once, as a note
     with warnings.catch_warnings(record=True) as caught:

@@ -116,7 +116,7 @@ def run_optimize(args: argparse.Namespace) -> int:
             args.evals,
             _options(args.options),
         )
-    out = args.resume or args.out or "out/optimize"
+    out = args.resume if args.resume is not None else (args.out or "out/optimize")
     r = tune(
         scenario,
         settings,

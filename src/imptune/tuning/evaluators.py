@@ -196,6 +196,14 @@ class DaskEvaluator:
 def make_evaluator(scenario: Scenario, dask: str | None = None, workers: int | None = None):
     """A local evaluator, or a Dask one when ``dask`` is an address or ``"local"``."""
     check_workers(workers)
+    if dask is not None and check_dask_address(dask) == "local" and workers is not None:
+        limit = 4 * default_workers()
+        if workers > limit:
+            raise InputError(
+                "workers",
+                f"{workers} local Dask worker processes on {default_workers()} cores; the "
+                f"limit is {limit}",
+            )
     if dask is not None:
         return DaskEvaluator(scenario, dask, n_workers=workers)
     return LocalEvaluator(scenario, workers)

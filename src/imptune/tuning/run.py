@@ -278,7 +278,7 @@ def tune(
 
     scenario = as_scenario(scenario)
     settings = settings or TuningSettings.from_scenario(scenario)
-    if checkpoint_every < 0:
+    if not checkpoint_every >= 0:  # NaN too; inf: only at the end and on a signal
         raise InputError("checkpoint_every", f"must be >= 0 s, got {checkpoint_every}")
     check_workers(workers)
     if dask is not None:
