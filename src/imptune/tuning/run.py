@@ -103,13 +103,13 @@ class TuningSettings:
             _check_count(arg, value, minimum=0 if arg == "seed" else 1)
         if iterations is not None and evals is not None:
             raise InputError("evals", "give iterations or evals, not both")
-        _check_size(iterations, evals, len(t.p_min))
         from_scenario = options is None
         if options is None:
             # the scenario's options belong to its optimizer (Table 3 is for bees)
             options = dict(t.options) if name == t.optimizer else {}
         if iterations is None and evals is None:
             iterations = t.iterations
+        _check_size(iterations, evals, len(t.p_min))
         settings = cls(
             name,
             t.seed if seed is None else seed,
