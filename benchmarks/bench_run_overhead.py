@@ -82,15 +82,22 @@ def main() -> None:
         t0 = time.perf_counter()
         r = tune(scenario, settings, out_dir=out, progress=True, figures=not args.no_figures)
         total = time.perf_counter() - t0
-        sizes = {p.name: p.stat().st_size for p in sorted(out.iterdir()) if p.is_file()}
+        sizes = {
+            p.name: p.stat().st_size
+            for p in sorted(out.iterdir())
+            if p.is_file() and not p.name.startswith(".")
+        }
     loop = r.elapsed_s
-    print(f"\n{args.iterations} iterations, {r.optimize.nfev} evaluations, scenario {scenario.name}")
+    print(
+        f"\n{args.iterations} iterations, {r.optimize.nfev} evaluations, scenario {scenario.name}"
+    )
     print(f"evaluator (bowl) time            {bowl.seconds:8.3f} s")
     print(f"loop without evaluator           {loop - bowl.seconds:8.3f} s")
     print(f"simulate best run (kernel)       {timings['simulate best run']:8.3f} s")
     final = total - loop - timings["simulate best run"]
     print(f"final writes (results, figures)  {final:8.3f} s")
-    print(f"non-kernel total                 {total - bowl.seconds - timings['simulate best run']:8.3f} s")
+    outside = total - bowl.seconds - timings["simulate best run"]
+    print(f"non-kernel total                 {outside:8.3f} s")
     print("files: " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sizes.items()))
 
 
