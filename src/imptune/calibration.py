@@ -253,6 +253,11 @@ def calibrate(
     Writes ``calibrated.toml`` (the best variant's fitted scenario),
     ``calibration.json`` and ``calibration.md`` (target against achieved).
     """
+    # every variant's parameter set must make a valid scenario: checked before the
+    # output folder is touched
+    keys = list(spec.variants)
+    for combo in itertools.product(*(spec.variants[k] for k in keys)):
+        Calibrator(with_values(scenario, dict(zip(keys, combo, strict=True))), spec).close()
     if out_dir is None:
         return _calibrate(scenario, spec, None, progress)
     with locked(out_dir, "calibrate"):
