@@ -9,12 +9,39 @@ field, and exit status 2.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from imptune.errors import EvaluationError, InputError, RunInterrupted
 from imptune.scenario import Scenario, ScenarioError, as_scenario
+
+#: library argument -> the flag a user types (a command may override, see ``flag_names``)
+FLAG_NAMES = {
+    "scenario": "--scenario",
+    "gains": "--gains",
+    "out_dir": "--out",
+    "resume_dir": "--resume",
+    "resume": "--resume",
+    "optimizer": "--optimizer",
+    "optimizers": "--optimizers",
+    "options": "--options",
+    "iterations": "--iterations",
+    "max_iter": "--iterations",
+    "evals": "--evals",
+    "max_evals": "--evals",
+    "seed": "--seed",
+    "seeds": "--seeds",
+    "workers": "--workers",
+    "dask": "--dask",
+    "n_map": "--grid",
+    "targets": "--targets",
+    "checkpoint_every": "--checkpoint-every",
+    "overwrite": "--overwrite",
+}
 
 COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Callable, str]] = {}
 
@@ -44,15 +71,26 @@ def read_scenario(spec: str) -> Scenario:
     return as_scenario(spec)
 
 
-def parse_gains(text: str) -> np.ndarray:
+def parse_gains(text: str, flag: str = "--gains") -> np.ndarray:
+    """``k,b,i`` or 9 per-axis values; an empty or missing value is an error, never a default."""
+    example = "like 238.84,49.62,10.66 (k,b,i) or 9 per-axis values"
+    parts = [v.strip() for v in text.split(",")]
+    if "_" in text:  # float() reads 1_0 as 10: not a number anyone writes by intent
+        raise ValueError(f"{flag}: expected numbers {example}, got {text!r}")
+    if not text.strip():
+        raise ValueError(f"{flag}: empty; expected numbers {example}")
+    if any(v == "" for v in parts):
+        raise ValueError(f"{flag}: an empty value in {text!r}; expected numbers {example}")
     try:
-        vals = np.array([float(v) for v in text.replace(" ", "").split(",") if v != ""])
+        vals = np.array([float(v) for v in parts])
     except ValueError:
-        raise ValueError(
-            f"--gains: expected numbers like 238.84,49.62,10.66, got {text!r}"
-        ) from None
+        raise ValueError(f"{flag}: expected numbers {example}, got {text!r}") from None
+    if not np.all(np.isfinite(vals)):
+        raise ValueError(f"{flag}: must be finite numbers, got {text!r}")
     if vals.size not in (3, 9):
-        raise ValueError(f"--gains: expected 3 values (k,b,i) or 9 per-axis, got {vals.size}")
+        raise ValueError(f"{flag}: expected 3 values (k,b,i) or 9 per-axis, got {vals.size}")
+    if np.any(vals < 0):
+        raise ValueError(f"{flag}: must be >= 0 (k, b and i are physical gains), got {text!r}")
     return vals
 
 
@@ -67,12 +105,15 @@ def run_simulate(args: argparse.Namespace) -> int:
     from imptune.sim import simulate
 
     scenario = read_scenario(args.scenario)
-    gains = parse_gains(args.gains) if args.gains else None
+    gains = parse_gains(args.gains) if args.gains is not None else None
     result = simulate(scenario, gains)
     for note in result.notes:
         print(f"note: {note}")
     print(result.summary())
-    written = result.save(args.out, figures=not args.no_figures)
+    from imptune.runfolder import locked, staged
+
+    with locked(args.out, "simulate"), staged(args.out) as stage:
+        written = result.save(stage, figures=not args.no_figures)
     print(f"wrote {len(written)} files to {args.out}/: " + ", ".join(p.name for p in written))
     return 1 if result.diverged else 0
 
@@ -90,13 +131,35 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(
         prog="imptune",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Simulate impedance-controlled robots pushing on surfaces and tune the gains.",
     )
     parser.add_argument("--version", action="version", version=f"imptune {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (configure, _run, help_text) in COMMANDS.items():
-        configure(sub.add_parser(name, help=help_text, description=help_text))
+        configure(
+            sub.add_parser(
+                name,
+                help=help_text,
+                description=help_text,
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+            )
+        )
     return parser
+
+
+def _empty_option(args: argparse.Namespace) -> str | None:
+    """The first option given as an empty text (``--out=``): never read as a default."""
+    own_message = {"gains", "optimizers", "options", "command"}  # they explain themselves
+    for key, value in vars(args).items():
+        if isinstance(value, str) and not value.strip() and key not in own_message:
+            return "--" + key.replace("_", "-")
+    return None
+
+
+def flag_for(args: argparse.Namespace, argument: str) -> str:
+    """The flag that set a library argument in this command."""
+    return getattr(args, "flag_names", {}).get(argument) or FLAG_NAMES.get(argument, argument)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -104,15 +167,43 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _configure, run, _help = COMMANDS[args.command]
-    try:
-        return int(run(args) or 0)
-    except (ScenarioError, ValueError, OSError) as err:
-        msg = str(err).strip()
-        print(f"error: {msg}", file=sys.stderr)
+    empty = _empty_option(args)
+    if empty is not None:
+        print(f"error: {empty}: empty; give a value (see imptune {args.command} --help)",
+              file=sys.stderr)  # fmt: skip
         return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    # warnings (NumPy's among them) are held back: none is printed before a
+    # clean error; after a successful command each is shown once, as a note
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            status = int(run(args) or 0)
+        except InputError as err:
+            # other arguments a message mentions are written `name`: flags here too
+            text = re.sub(
+                r"`([a-z_]+)`",
+                lambda m: flag_for(args, m.group(1)) if m.group(1) in FLAG_NAMES else m.group(0),
+                err.message,
+            )
+            print(f"error: {flag_for(args, err.argument)}: {text}", file=sys.stderr)
+            return 2
+        except (ScenarioError, ValueError, OSError) as err:
+            print(f"error: {str(err).strip()}", file=sys.stderr)
+            return 2
+        except EvaluationError as err:
+            print(f"error: {err}; a run resumes from its last checkpoint", file=sys.stderr)
+            return 1
+        except RunInterrupted as err:
+            again = f"--resume {err.out_dir}" if args.command == "optimize" else "--resume"
+            print(f"{err}; the same command with {again} continues it",
+                  file=sys.stderr)  # fmt: skip
+            return 130
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            return 130
+    for text in dict.fromkeys(str(w.message) for w in caught):
+        print(f"note: {text}", file=sys.stderr)
+    return status
 
 
 def _load_commands() -> None:

@@ -56,9 +56,12 @@ def format_validation_error(err: ValidationError, prefix: str = "") -> str:
     return "\n".join(lines)
 
 
-def scenario_from_dict(data: dict[str, Any], source: str = "scenario") -> Scenario:
+def scenario_from_dict(
+    data: dict[str, Any], source: str = "scenario", strict: bool = False
+) -> Scenario:
+    """Validate a scenario table; ``strict`` (files): no text read as a number."""
     try:
-        return Scenario.model_validate(data)
+        return Scenario.model_validate(data, strict=strict)
     except ValidationError as err:
         raise ScenarioError(f"{source}:\n" + format_validation_error(err)) from None
 
@@ -72,13 +75,28 @@ def load_scenario(path: str | Path) -> Scenario:
         naming each invalid field, e.g. ``task.segments[3].duration: must be > 0``.
     """
     path = Path(path)
+    return scenario_from_dict(read_toml(path, "scenario"), str(path), strict=True)
+
+
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """A TOML file's table; a missing file, a folder, non-UTF-8 or bad TOML named clearly."""
+    if path.is_dir():
+        raise ScenarioError(f"{path}: is a folder; expected a {what} TOML file")
     if not path.is_file():
-        raise ScenarioError(f"{path}: no such scenario file")
+        raise ScenarioError(f"{path}: no such {what} file")
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte {err.object[err.start]:#04x} at offset {err.start}); "
+            f"a {what} file is TOML, which is UTF-8"
+        ) from None
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read the {what} file ({err.strerror})") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: not valid TOML: {err}") from None
-    return scenario_from_dict(data, str(path))
 
 
 def bundled_scenario(name: str) -> Scenario:
@@ -86,7 +104,7 @@ def bundled_scenario(name: str) -> Scenario:
     res = resources.files("imptune") / "data" / "scenarios" / f"{name}.toml"
     if not res.is_file():
         raise ScenarioError(f"no bundled scenario {name!r}; known: {bundled_scenarios()}")
-    return scenario_from_dict(tomllib.loads(res.read_text()), f"bundled:{name}")
+    return scenario_from_dict(tomllib.loads(res.read_text()), f"bundled:{name}", strict=True)
 
 
 def bundled_scenarios() -> list[str]:
