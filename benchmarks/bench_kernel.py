@@ -119,15 +119,16 @@ def pinocchio_loop(prepared, gains: np.ndarray, steps: int) -> np.ndarray:
     oracle = load_oracle()
     model, fid = oracle.to_pinocchio(prepared.robot)
     data = model.createData()
-    P = prepared.plan
-    assert P.ff_mode == Kn.FF_DESIRED and P.contact_model == Kn.KELVIN_VOIGT
-    assert P.integrator == Kn.SEMI_IMPLICIT_EULER
-    assert not np.any(P.vt_force) and np.all(np.isinf(P.torque_limit))
+    plan = prepared.plan
+    task, surface, run = plan.task, plan.surface, plan.run
+    assert plan.controller.feedforward == Kn.FF_DESIRED and surface.model == Kn.KELVIN_VOIGT
+    assert run.integrator == Kn.SEMI_IMPLICIT_EULER
+    assert not np.any(task.vt_force) and np.all(np.isinf(plan.controller.torque_limit))
     Kp, Bd, Ki = gains[0:3], gains[3:6], gains[6:9]
-    normal = np.asarray(P.normal)
-    dt = P.dt
-    q = P.q0.copy()
-    qd = P.qd0.copy()
+    normal = np.asarray(surface.normal)
+    dt = run.dt
+    q = run.q0.copy()
+    qd = run.qd0.copy()
     integral = np.zeros(3)
     world = pin.LOCAL_WORLD_ALIGNED
     for s in range(steps):
@@ -135,13 +136,13 @@ def pinocchio_loop(prepared, gains: np.ndarray, steps: int) -> np.ndarray:
         J = pin.computeFrameJacobian(model, data, q, fid, world)[:3]
         p = data.oMf[fid].translation
         v = J @ qd
-        e = P.x_d[s] - p
-        F = Kp * e + Bd * (P.xd_d[s] - v) + Ki * integral + P.f_ff[s]
-        tau = P.tau_d[s] + J.T @ F  # inverse-dynamics feed-forward + eq. 15
-        depth = P.plane_offset - normal @ p
+        e = task.x_d[s] - p
+        F = Kp * e + Bd * (task.xd_d[s] - v) + Ki * integral + task.f_ff[s]
+        tau = task.tau_d[s] + J.T @ F  # inverse-dynamics feed-forward + eq. 15
+        depth = surface.offset - normal @ p
         fn = 0.0
         if depth > 0.0:
-            fn = max(P.contact_k * depth - P.contact_c * (normal @ v), 0.0)
+            fn = max(surface.stiffness * depth - surface.damping * (normal @ v), 0.0)
         qdd = pin.aba(model, data, q, qd, tau + J.T @ (fn * normal))
         qd = qd + dt * qdd
         q = q + dt * qd
@@ -169,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{platform.python_version()}, numba {__import__('numba').__version__}")  # fmt: skip
     print("load average before the run (other processes on these cores): "
           + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
-    print(f"scenario: paper, {S} steps, dt = {P.dt} s, integrator semi-implicit Euler, "
+    print(f"scenario: paper, {S} steps, dt = {P.run.dt} s, integrator semi-implicit Euler, "
           f"feed-forward 'desired', gains {PAPER_INITIAL}")  # fmt: skip
 
     # -- 2. compiled kernel, one core -----------------------------------------------------------

@@ -30,7 +30,6 @@ KERNEL_SOURCES = (
     "vecmath.py",
     "sim/kernel.py",
     "sim/joint_path.py",
-    "robot/inverse_kinematics.py",
 )
 
 
@@ -89,3 +88,24 @@ JIT = {
     "error_model": "numpy",
     "fastmath": {"contract"},
 }
+
+_announced: set[str] = set()
+
+
+def announce_compile(dispatcher: object, what: str, seconds: float) -> None:
+    """Say so, once, before ``dispatcher`` compiles because no cached machine code exists.
+
+    A first run otherwise waits in silence while Numba compiles; later
+    processes load the cache and print nothing.
+    """
+    name = getattr(dispatcher, "__qualname__", str(dispatcher))
+    if name in _announced or getattr(dispatcher, "signatures", None):
+        return
+    _announced.add(name)
+    if CACHE_DIR is not None and any(CACHE_DIR.rglob(f"*.{name}-*.nbi")):
+        return
+    where = f"cached in {CACHE_DIR}" if CACHE_DIR is not None else "not cached"
+    print(
+        f"imptune: compiling {what} for the first run, about {seconds:.0f} s; {where}",
+        file=sys.stderr,
+    )

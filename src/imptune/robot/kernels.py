@@ -34,9 +34,11 @@ import math
 import numpy as np
 from numba import njit
 
-# cache=True: a second process loads the machine code from __pycache__ in
+from imptune.numba_setup import JIT
+
+# cached (imptune.numba_setup): a second process loads the machine code in
 # milliseconds instead of compiling again.
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+_JIT = {"cache": JIT["cache"], "nogil": True, "error_model": "numpy"}
 
 
 @njit(**_JIT)

@@ -15,12 +15,14 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from imptune.numba_setup import JIT as _BASE
+from imptune.numba_setup import announce_compile
 from imptune.robot import kernels as K
 from imptune.robot.inverse_kinematics import arm_geometry, ik_closed_form, ik_numeric
 from imptune.robot.model import RobotModel
 
 FloatArray = NDArray[np.float64]
-_JIT = {"cache": True, "nogil": True}
+_JIT = {"cache": _BASE["cache"], "nogil": True}
 
 
 @njit(**_JIT)
@@ -150,6 +152,7 @@ def joint_path(
         _clik(robot.packed_dh, robot.base_R, robot.base_p, robot.tool, q0, x, xd, dt, 0.2 / dt, q)
     qd = np.zeros((S, n))
     qdd = np.zeros((S, n))
+    announce_compile(_rates, "the path planner", 5.0)
     ok = _rates(robot.packed_dh, robot.base_R, robot.base_p, robot.tool, q, xd, xdd, qd, qdd)
     if not ok:
         raise ValueError("task: the desired path passes through a kinematic singularity")

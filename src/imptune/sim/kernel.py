@@ -46,7 +46,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from imptune.numba_setup import JIT
+from imptune.numba_setup import JIT, announce_compile
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot import kernels as K
 from imptune.sim import laws
@@ -632,6 +632,7 @@ def run_block(
     steps = np.zeros(LANES, dtype=np.int64)
     rec = record if record is not None else empty_recording(plan.run.q0.shape[0])
     kernel = _BLOCKS[(plan.dynamics, plan.surface.model)]
+    announce_compile(kernel, "the simulation kernel", 20.0)
     kernel(plan, block, active, record is not None, rec, objective, status, steps)
     return objective[:N], status[:N], steps[:N]
 
