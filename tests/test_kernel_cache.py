@@ -25,7 +25,7 @@ def test_unwritable_home_falls_back_to_a_temporary_cache(tmp_path):
     finally:
         home.chmod(0o700)
     assert res.returncode == 0, res.stderr
-    line = [x for x in res.stdout.splitlines() if x.startswith("CACHE")][0]
+    line = next(x for x in res.stdout.splitlines() if x.startswith("CACHE"))
     if os.geteuid() != 0:  # root writes anywhere; the fallback is then not needed
         assert str(home) not in line
     assert line.endswith("True")
@@ -34,7 +34,7 @@ def test_unwritable_home_falls_back_to_a_temporary_cache(tmp_path):
 def test_cache_folder_is_named_after_the_kernel_sources(tmp_path):
     res = _run({"IMPTUNE_CACHE_DIR": str(tmp_path)})
     assert res.returncode == 0, res.stderr
-    line = [x for x in res.stdout.splitlines() if x.startswith("CACHE")][0]
+    line = next(x for x in res.stdout.splitlines() if x.startswith("CACHE"))
     assert str(tmp_path / numba_setup._sources_hash()) in line
 
 
