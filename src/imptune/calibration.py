@@ -49,6 +49,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from imptune import jsonio
+from imptune.gains import layout_for
 from imptune.optim import available_optimizers, minimize
 from imptune.runfolder import locked, staged
 from imptune.scenario.loader import (
@@ -96,8 +97,7 @@ class TargetSpec(_Spec):
     def _nonzero(self) -> TargetSpec:
         if self.value == 0:
             raise ValueError("value: must be non-zero (the mismatch is relative)")
-        if len(self.gains) not in (3, 9):
-            raise ValueError("gains: needs 3 values (k, b, i) or 9 per-axis")
+        layout_for(len(self.gains), "gains")
         if self.quantity not in METRIC_NAMES:
             raise ValueError(
                 f"quantity: unknown {self.quantity!r}; known: {', '.join(METRIC_NAMES)}"

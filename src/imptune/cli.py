@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from imptune.errors import EvaluationError, InputError, RunInterrupted
+from imptune.gains import layout_for
 from imptune.scenario import Scenario, ScenarioError, as_scenario
 
 #: library argument -> the flag a user types (a command may override, see ``flag_names``)
@@ -87,8 +88,7 @@ def parse_gains(text: str, flag: str = "--gains") -> np.ndarray:
         raise ValueError(f"{flag}: expected numbers {example}, got {text!r}") from None
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"{flag}: must be finite numbers, got {text!r}")
-    if vals.size not in (3, 9):
-        raise ValueError(f"{flag}: expected 3 values (k,b,i) or 9 per-axis, got {vals.size}")
+    layout_for(vals.size, flag)
     if np.any(vals < 0):
         raise ValueError(f"{flag}: must be >= 0 (k, b and i are physical gains), got {text!r}")
     return vals

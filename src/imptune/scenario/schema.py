@@ -13,6 +13,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from imptune.gains import layout_for
+
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -157,8 +159,7 @@ class ControllerSpec(_Spec):
     @field_validator("gains")
     @classmethod
     def _gain_count(cls, v: list[float]) -> list[float]:
-        if len(v) not in (3, 9):
-            raise ValueError("must have 3 values (k, b, i) or 9 per-axis values")
+        layout_for(len(v), "gains")
         return v
 
 
@@ -216,10 +217,9 @@ class TuningSpec(_Spec):
 
     @model_validator(mode="after")
     def _bounds(self) -> TuningSpec:
-        if len(self.p_min) != len(self.p_max) or len(self.p_min) not in (3, 9):
-            raise ValueError(
-                "p_min and p_max: need 3 values (k, b, i) or 9 per-axis, equally many"
-            )
+        if len(self.p_min) != len(self.p_max):
+            raise ValueError("p_min and p_max: need equally many values")
+        layout_for(len(self.p_min), "p_min and p_max")
         for j, (lo, hi) in enumerate(zip(self.p_min, self.p_max, strict=True)):
             if not lo < hi:
                 raise ValueError(f"p_min[{j}] = {lo} must be < p_max[{j}] = {hi}")

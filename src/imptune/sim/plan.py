@@ -8,6 +8,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
+from imptune.gains import to_axes
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot.model import RobotModel
 from imptune.scenario.build import build_robot, reachable_waypoints
@@ -50,26 +51,7 @@ class Prepared:
 
 def gains_to_axes(gains: object, field_name: str = "gains") -> FloatArray:
     """(N, 3) scalar ``k, b, i`` or (N, 9) per-axis gains -> (N, 9), validated."""
-    from imptune.errors import InputError, real_array
-
-    try:  # complex, text and object arrays are refused, not cast
-        g = np.atleast_2d(real_array(gains, field_name))
-    except InputError:
-        raise
-    except (TypeError, ValueError):
-        raise ValueError(f"{field_name}: expected numbers (k, b, i), got {gains!r}") from None
-    if g.ndim != 2 or g.shape[1] not in (3, 9):
-        raise ValueError(
-            f"{field_name}: expected shape (N, 3) for k, b, i or (N, 9) per-axis, got "
-            f"{np.shape(gains)}"
-        )
-    if not np.all(np.isfinite(g)):
-        raise ValueError(f"{field_name}: must be finite")
-    if np.any(g < 0):
-        raise ValueError(f"{field_name}: must be >= 0 (k, b and i are physical gains)")
-    if g.shape[1] == 3:
-        g = np.repeat(g, 3, axis=1)
-    return np.ascontiguousarray(g)
+    return to_axes(gains, field_name)
 
 
 def contact_stiffness_notes(scenario: Scenario, robot: RobotModel, q0: FloatArray) -> list[str]:
