@@ -81,7 +81,7 @@ def test_calibration_spec_errors():
     with pytest.raises(ValueError, match=r"variants\.plate\.model: needs at least one value"):
         CalibrationSpec.model_validate({**base, "targets": [target],
                                         "variants": {"plate.model": []}})  # fmt: skip
-    with pytest.raises(ValueError, match="gains: needs 3 values"):
+    with pytest.raises(ValueError, match=r"gains: expected 3 values \(k, b, i\) or 9 per-axis"):
         CalibrationSpec.model_validate({**base, "targets": [{**target, "gains": [1, 2, 3, 4]}]})
 
 

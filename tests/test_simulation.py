@@ -185,8 +185,10 @@ def test_other_presets_simulate(paper):
 def test_bad_gains_are_rejected(paper):
     with pytest.raises(ValueError, match="gains: must be >= 0"):
         imptune.simulate(paper, [-1.0, 2.0, 3.0])
-    with pytest.raises(ValueError, match=r"gains: expected shape"):
+    with pytest.raises(ValueError, match=r"gains: expected 3 values \(k, b, i\) or 9 per-axis"):
         imptune.evaluate(paper, np.ones((4, 2)))
+    with pytest.raises(ValueError, match=r"gains: expected shape \(N, 3\) or \(N, 9\)"):
+        imptune.evaluate(paper, np.ones((2, 3, 3)))
     with pytest.raises(ValueError, match="gains: must be finite"):
         imptune.evaluate(paper, [[np.nan, 1.0, 1.0]])
 
