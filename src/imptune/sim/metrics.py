@@ -43,6 +43,13 @@ def run_metrics(
     plate (before it the force is zero by construction, not by error); force
     peaks from the moment the force first reaches its target (the paper's two
     peaks: the overshoot and the dip at a corner, not the initial loading).
+
+    A run whose force never reaches a positive target has no dip in that
+    sense: its ``force_peak_max_n`` is the largest force after the first touch
+    (below the target, which says so) and ``force_peak_min_n`` and its time are
+    NaN, rather than the loading ramp's first sample. Without a positive target
+    on the contact segments both peaks are taken after the first touch; with
+    no touch on a contact segment all four peak figures are NaN.
     """
     err = np.linalg.norm(x_desired - x, axis=1)
     touching = normal_force > 0.0
@@ -62,15 +69,18 @@ def run_metrics(
     # peaks: once the force has first reached its target, so that the initial
     # loading ramp (zero force at the first touch) is not reported as a dip
     peaks = window.copy()
-    reached = np.flatnonzero(window & (force_desired > 0) & (normal_force >= force_desired))
+    targeted = window & (force_desired > 0)
+    reached = np.flatnonzero(targeted & (normal_force >= force_desired))
     if reached.size:
         peaks[: reached[0]] = False
     if window.any():
         f = normal_force[peaks]
+        # never reached: the minimum would be the loading ramp, not a dip
+        no_dip = targeted.any() and not reached.size
         out["force_peak_max_n"] = float(f.max())
-        out["force_peak_min_n"] = float(f.min())
+        out["force_peak_min_n"] = float("nan") if no_dip else float(f.min())
         out["time_of_force_peak_max_s"] = float(t[peaks][np.argmax(f)])
-        out["time_of_force_peak_min_s"] = float(t[peaks][np.argmin(f)])
+        out["time_of_force_peak_min_s"] = float("nan") if no_dip else float(t[peaks][np.argmin(f)])
         out["loss_of_contact_s"] = float(np.sum(~touching[window]) * dt)
     else:
         nan = float("nan")

@@ -1,0 +1,160 @@
+"""Metric values on hand-computed series (no kernel involved).
+
+Each series is small enough that every expected number below is worked out
+by hand in the comments; the tests pin the definitions of docs/model.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from imptune.sim.metrics import METRIC_NAMES, run_metrics
+
+DT = 0.1
+
+
+def synthetic():
+    """Ten steps, dt = 0.1 s; contact segment on steps 1..8, target 50 N.
+
+    position error: x = (3a, 4a, 0) with a_k = 0.001 k, so |x_d - x| = 0.005 k
+    force:          0  0  10  30  55  60  45  0  50  0
+    counted:        the contact segment except step 3
+    """
+    k = np.arange(10)
+    t = DT * k
+    a = 0.001 * k
+    x = np.column_stack([3 * a, 4 * a, np.zeros(10)])
+    x_desired = np.zeros((10, 3))
+    force = np.array([0, 0, 10, 30, 55, 60, 45, 0, 50, 0], dtype=float)
+    contact = np.array([0, 1, 1, 1, 1, 1, 1, 1, 1, 0], dtype=bool)
+    desired = 50.0 * contact
+    counted = contact.copy()
+    counted[3] = False
+    return t, x, x_desired, force, desired, contact, counted
+
+
+def test_every_metric_on_a_hand_computed_series():
+    m = run_metrics(*synthetic(), DT)
+    # position: errors 0.005 k, k = 0..9
+    assert m["max_position_error_m"] == pytest.approx(0.045, rel=1e-12)
+    assert m["rms_position_error_m"] == pytest.approx(0.005 * math.sqrt(285 / 10), rel=1e-12)
+    assert m["iae_position_m_s"] == pytest.approx(0.005 * 45 * DT, rel=1e-12)
+    # touching on steps 2, 3, 4, 5, 6, 8
+    assert m["time_in_contact_s"] == pytest.approx(0.6, rel=1e-12)
+    # window: contact segment from the first touch (step 2) -> steps 2..8
+    # step 7 is inside it without touch
+    assert m["loss_of_contact_s"] == pytest.approx(0.1, rel=1e-12)
+    # peaks: from the first step at or above 50 N (step 4): 55 60 45 0 50
+    assert m["force_peak_max_n"] == 60.0
+    assert m["time_of_force_peak_max_s"] == pytest.approx(0.5)
+    assert m["force_peak_min_n"] == 0.0
+    assert m["time_of_force_peak_min_s"] == pytest.approx(0.7)
+    # force errors on counted & window = steps 2, 4, 5, 6, 7, 8: -40 5 10 -5 -50 0
+    assert m["rms_force_error_n"] == pytest.approx(math.sqrt(4250 / 6), rel=1e-12)
+    assert m["max_force_error_n"] == 50.0
+    assert m["iae_force_n_s"] == pytest.approx(110 * DT, rel=1e-12)
+    # run_metrics gives every metric of METRIC_NAMES except the objective terms
+    assert set(m) == set(METRIC_NAMES) - {"objective", "objective_position", "objective_force"}
+
+
+def test_peaks_skip_the_loading_ramp_and_keep_the_first_maximum():
+    t, x, xd, f, fd, contact, counted = synthetic()
+    f = np.array([0, 0, 1, 50, 70, 40, 70, 40, 50, 0], dtype=float)
+    m = run_metrics(t, x, xd, f, fd, contact, counted, DT)
+    assert m["force_peak_max_n"] == 70.0
+    assert m["time_of_force_peak_max_s"] == pytest.approx(0.4)  # first of the two maxima
+    assert m["force_peak_min_n"] == 40.0  # not the 1 N of the loading ramp
+    assert m["time_of_force_peak_min_s"] == pytest.approx(0.5)
+    assert m["loss_of_contact_s"] == 0.0
+
+
+def test_force_that_never_reaches_its_target_has_no_dip():
+    """The documented behaviour: max after the first touch, min NaN (no dip)."""
+    t, x, xd, f, fd, contact, counted = synthetic()
+    f = np.array([0, 0, 5, 20, 35, 42, 30, 0, 25, 0], dtype=float)
+    m = run_metrics(t, x, xd, f, fd, contact, counted, DT)
+    assert m["force_peak_max_n"] == 42.0
+    assert m["time_of_force_peak_max_s"] == pytest.approx(0.5)
+    assert math.isnan(m["force_peak_min_n"]) and math.isnan(m["time_of_force_peak_min_s"])
+    assert m["loss_of_contact_s"] == pytest.approx(0.1)
+    # errors on steps 2, 4, 5, 6, 7, 8: -45 -15 -8 -20 -50 -25
+    assert m["max_force_error_n"] == 50.0
+    assert m["iae_force_n_s"] == pytest.approx(163 * DT, rel=1e-12)
+
+
+def test_contact_without_a_target_takes_both_peaks_after_the_first_touch():
+    t, x, xd, f, _fd, contact, counted = synthetic()
+    m = run_metrics(t, x, xd, f, np.zeros(10), contact, counted, DT)
+    assert m["force_peak_max_n"] == 60.0
+    assert m["force_peak_min_n"] == 0.0  # step 7, inside the window
+    assert m["time_of_force_peak_min_s"] == pytest.approx(0.7)
+
+
+def test_no_touch_on_a_contact_segment():
+    t, x, xd, _f, fd, contact, counted = synthetic()
+    m = run_metrics(t, x, xd, np.zeros(10), fd, contact, counted, DT)
+    for key in ("force_peak_max_n", "force_peak_min_n", "time_of_force_peak_max_s",
+                "time_of_force_peak_min_s", "rms_force_error_n", "max_force_error_n",
+                "iae_force_n_s"):  # fmt: skip
+        assert math.isnan(m[key]), key
+    assert m["loss_of_contact_s"] == pytest.approx(0.8)  # the whole contact segment
+    assert m["time_in_contact_s"] == 0.0
+
+
+def test_touch_only_after_the_contact_segments_is_no_contact():
+    t, x, xd, f, fd, contact, counted = synthetic()
+    f = np.zeros(10)
+    f[9] = 20.0  # touching after the last contact step
+    m = run_metrics(t, x, xd, f, fd, contact, counted, DT)
+    assert math.isnan(m["force_peak_max_n"])
+    assert m["time_in_contact_s"] == pytest.approx(0.1)
+    assert m["loss_of_contact_s"] == pytest.approx(0.8)
+
+
+def test_an_empty_run_gives_zero_errors_and_nan_forces():
+    e = np.zeros(0)
+    m = run_metrics(e, np.zeros((0, 3)), np.zeros((0, 3)), e, e, e.astype(bool),
+                    e.astype(bool), DT)  # fmt: skip
+    assert m["max_position_error_m"] == 0.0 and m["rms_position_error_m"] == 0.0
+    assert m["iae_position_m_s"] == 0.0 and m["time_in_contact_s"] == 0.0
+    assert math.isnan(m["force_peak_max_n"]) and math.isnan(m["rms_force_error_n"])
+
+
+@st.composite
+def recordings(draw):
+    n = draw(st.integers(1, 30))
+    floats = st.floats(0.0, 100.0, allow_nan=False)
+    force = np.array(draw(st.lists(floats, min_size=n, max_size=n)))
+    zeroed = np.array(draw(st.lists(st.booleans(), min_size=n, max_size=n)))
+    force[zeroed] = 0.0
+    contact = np.array(draw(st.lists(st.booleans(), min_size=n, max_size=n)))
+    counted = np.array(draw(st.lists(st.booleans(), min_size=n, max_size=n)))
+    target = draw(st.sampled_from([0.0, 10.0, 50.0, 150.0]))
+    err = np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=3 * n, max_size=3 * n)))
+    return n, force, contact, counted, target * contact, err.reshape(n, 3)
+
+
+@settings(max_examples=200, deadline=None)
+@given(recordings())
+def test_metrics_never_raise_and_keep_their_bounds(rec):
+    """Any recording gives every metric, finite or NaN, within its obvious bounds."""
+    n, force, contact, counted, desired, err = rec
+    t = DT * np.arange(n)
+    m = run_metrics(t, err, np.zeros((n, 3)), force, desired, contact, counted, DT)
+    norms = np.linalg.norm(err, axis=1)
+    assert m["max_position_error_m"] == pytest.approx(norms.max())
+    assert m["rms_position_error_m"] <= m["max_position_error_m"] + 1e-12
+    assert 0.0 <= m["time_in_contact_s"] <= n * DT + 1e-12
+    assert 0.0 <= m["loss_of_contact_s"] <= np.sum(contact) * DT + 1e-12
+    if not math.isnan(m["force_peak_max_n"]):
+        assert force.min() <= m["force_peak_max_n"] <= force.max()
+        assert m["time_of_force_peak_max_s"] in t
+    if not math.isnan(m["force_peak_min_n"]):
+        assert m["force_peak_min_n"] <= m["force_peak_max_n"]
+    if not math.isnan(m["rms_force_error_n"]):
+        assert m["rms_force_error_n"] <= m["max_force_error_n"] + 1e-9
