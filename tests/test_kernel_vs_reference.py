@@ -1,0 +1,214 @@
+"""The compiled kernel (imptune.simulate) against the NumPy reference, option by option.
+
+Every contact model with every force method, every feed-forward mode and
+both integrators run a short stretch of the paper task on the paper arm
+(the closed-form fast path) and on a planar 2R arm (the generic path); each
+divergence and limit check is driven joint by joint. The reference
+(:mod:`imptune.sim.reference`) is the readable Lagrange-Euler twin of the
+step; its objective is accumulated in its own loop.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import imptune
+from imptune.scenario import scenario_from_dict, scenario_to_dict, with_values
+from imptune.sim.plan import gains_to_axes, prepare
+from imptune.sim.reference import reference_rollout
+
+GAINS = [238.84, 49.62, 10.66]
+STEPS = 100
+HUNT_CROSSLEY = {"plate.model": "hunt-crossley", "plate.stiffness": 3e6, "plate.damping": 2.0}
+
+
+@pytest.fixture(scope="module")
+def paper_short():
+    paper = imptune.paper_scenario()
+    return with_values(paper, {f"task.segments[{k}].duration": 0.05 for k in range(7)})
+
+
+@pytest.fixture(scope="module")
+def planar_short():
+    d = scenario_to_dict(imptune.paper_scenario())
+    d["robot"] = {"preset": "planar-2r"}
+    d["task"] = dict(
+        d["task"],
+        waypoints=[[1.2, 0, 0.25], [0.8, 0, 0.25], [0.8, 0, 0.8]],
+        segments=[{"duration": 0.05, "contact": True, "force": 50.0}, {"duration": 0.05}],
+        unreachable="error",
+    )
+    return scenario_from_dict(d)
+
+
+def assert_matches_reference(sc, gains, steps=STEPS):
+    """The kernel's recorded run equals the reference's, step for step."""
+    res = imptune.simulate(sc, gains)
+    ref = reference_rollout(prepare(sc), gains_to_axes(gains)[0], n_steps=steps)
+    k = min(steps, res.steps)
+    assert ref["q"].shape[0] == k
+    np.testing.assert_allclose(res.q[:k], ref["q"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.qd[:k], ref["qd"], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(res.x[:k], ref["x"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.contact_force[:k], ref["f_contact"], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(res.tau[:k], ref["tau"], rtol=0, atol=1e-7)
+    return res, ref
+
+
+OPTIONS = list(
+    itertools.product(
+        ["kelvin-voigt", "hunt-crossley"],
+        ["feedforward", "virtual-trajectory"],
+        ["desired", "measured", "gravity", "none"],
+        ["semi-implicit-euler", "rk4"],
+    )
+)
+
+
+def option_values(model, method, ff, integrator):
+    values = {
+        "task.force_method": method,
+        "controller.feedforward": ff,
+        "simulation.integrator": integrator,
+    }
+    if model == "hunt-crossley":
+        values.update(HUNT_CROSSLEY)
+    return values
+
+
+@pytest.mark.parametrize("model, method, ff, integrator", OPTIONS, ids="-".join)
+def test_every_option_matches_the_reference_on_the_paper_arm(
+    paper_short, model, method, ff, integrator
+):
+    sc = with_values(paper_short, option_values(model, method, ff, integrator))
+    res, _ = assert_matches_reference(sc, GAINS)
+    assert res.normal_force[:STEPS].max() > 1.0  # it really presses on the plate
+
+
+@pytest.mark.parametrize(
+    "model, method, ff, integrator",
+    [("kelvin-voigt", "feedforward", "desired", "semi-implicit-euler"),
+     ("hunt-crossley", "virtual-trajectory", "measured", "rk4"),
+     ("kelvin-voigt", "virtual-trajectory", "gravity", "rk4"),
+     ("hunt-crossley", "feedforward", "none", "semi-implicit-euler")],
+    ids="-".join,
+)  # fmt: skip
+def test_options_match_the_reference_on_a_generic_arm(planar_short, model, method, ff, integrator):
+    sc = with_values(planar_short, option_values(model, method, ff, integrator))
+    res, _ = assert_matches_reference(sc, [500.0, 60.0, 5.0])
+    assert res.q.shape[1] == 2 and res.normal_force[:STEPS].max() > 1.0
+
+
+def free_motion(base, waypoints, duration=0.3):
+    """A free (no contact) straight move; the plate is far out of the way."""
+    return with_values(
+        base,
+        {
+            "task.waypoints": waypoints,
+            "task.segments": [{"duration": duration}],
+            "plate.point": [0.0, 0.0, -5.0],
+            "task.unreachable": "error",
+        },
+    )
+
+
+# straight moves that turn mostly one joint (base yaw, shoulder, elbow)
+PAPER_MOVES = {
+    0: [[1.0, -0.3, 0.6], [1.0, 0.3, 0.6]],  # across the base: q1
+    1: [[1.4, 0.0, 0.0625], [1.4, 0.0, 0.4625]],  # about the shoulder: q2
+    2: [[0.6, 0.0, 0.2625], [1.6, 0.0, 0.2625]],  # reaching out: q3 twice q2
+}
+PLANAR_MOVES = {
+    0: [[1.5, 0.0, -0.3], [1.5, 0.0, 0.3]],  # about the shoulder: q1
+    1: [[0.5, 0.0, 0.0], [1.6, 0.0, 0.0]],  # reaching out: q2
+}
+
+
+def check_speed_limit_on_joint(sc, joint, gains):
+    """Set max_joint_speed between this joint's top speed and the others'; it alone trips it."""
+    free = imptune.simulate(sc, gains)
+    assert not free.diverged
+    top = np.abs(free.qd).max(axis=0)
+    others = np.delete(top, joint).max()
+    assert top[joint] > 1.2 * others, f"the move should turn joint {joint} fastest: {top}"
+    limit = 0.5 * (top[joint] + others)
+    limited = with_values(sc, {"simulation.max_joint_speed": float(limit)})
+    r = imptune.simulate(limited, gains)
+    assert r.diverged and "max_joint_speed" in r.status
+    # the check runs on the state after step s: the first recorded row beyond the limit
+    # is row s + 1 of the free run, and steps = s + 1 completed steps
+    first = int(np.flatnonzero(np.abs(free.qd[:, joint]) > limit)[0])
+    assert r.steps == first
+    np.testing.assert_array_equal(r.q, free.q[:first])
+    S = free.steps
+    assert r.objective == pytest.approx(1e9 * (2.0 - first / S), rel=1e-12)
+    ref = reference_rollout(prepare(limited), gains_to_axes(gains)[0])
+    assert ref["status"] == 2 and ref["q"].shape[0] == first
+    assert ref["objective"] == pytest.approx(r.objective, rel=1e-12)
+
+
+@pytest.mark.parametrize("joint", sorted(PAPER_MOVES))
+def test_speed_limit_trips_on_each_joint_of_the_paper_arm(joint):
+    sc = free_motion(imptune.paper_scenario(), PAPER_MOVES[joint])
+    check_speed_limit_on_joint(sc, joint, GAINS)
+
+
+@pytest.mark.parametrize("joint", sorted(PLANAR_MOVES))
+def test_speed_limit_trips_on_each_joint_of_a_generic_arm(planar_short, joint):
+    sc = free_motion(planar_short, PLANAR_MOVES[joint])
+    check_speed_limit_on_joint(sc, joint, [500.0, 60.0, 5.0])
+
+
+@pytest.mark.parametrize("joint", [0, 1, 2])
+def test_torque_limit_clips_each_joint_alone(paper_short, joint):
+    free = imptune.simulate(paper_short, GAINS)
+    peak = np.abs(free.tau[:STEPS]).max(axis=0)
+    limits = list(10.0 * peak)
+    limits[joint] = 0.6 * peak[joint]
+    sc = with_values(paper_short, {"controller.torque_limits": limits})
+    res, _ = assert_matches_reference(sc, GAINS)
+    tau = res.tau[:STEPS]
+    assert np.abs(tau[:, joint]).max() == pytest.approx(limits[joint], rel=1e-12)
+    assert np.sum(np.isclose(np.abs(tau[:, joint]), limits[joint], rtol=1e-12)) > 5
+    for other in set(range(3)) - {joint}:
+        assert np.abs(tau[:, other]).max() < limits[other]
+    # the first step starts from the same state: its torque is the free one, clipped
+    expected = np.clip(free.tau[0], -np.array(limits), np.array(limits))
+    np.testing.assert_allclose(tau[0], expected, rtol=1e-12)
+
+
+def test_non_finite_state_is_reported_like_the_reference(paper_short):
+    """With no speed limit to stop it, a blow-up ends in a non-finite state."""
+    sc = with_values(
+        paper_short,
+        {"simulation.dt": 0.02, "plate.stiffness": 1e7, "simulation.max_joint_speed": 1e300,
+         "task.segments[0].duration": 2.0},
+    )  # fmt: skip
+    r = imptune.simulate(sc, [250.0, 50.0, 20.0])
+    assert r.diverged and "non-finite" in r.status
+    with np.errstate(all="ignore"):  # the reference overflows on its way to inf, as it should
+        ref = reference_rollout(prepare(sc), gains_to_axes([250.0, 50.0, 20.0])[0])
+    assert ref["status"] == 1
+    assert ref["q"].shape[0] == r.steps
+    assert ref["objective"] == pytest.approx(r.objective, rel=1e-12)
+    assert np.isfinite(r.objective) and r.objective > 1e9
+
+
+@pytest.mark.parametrize("integrator", ["semi-implicit-euler", "rk4"])
+def test_reference_objective_equals_the_kernels(integrator):
+    """The reference accumulates eq. 17 in its own loop: the totals agree."""
+    paper = imptune.paper_scenario()
+    sc = with_values(
+        paper,
+        {"task.waypoints": paper.task.waypoints[:4], "task.segments": paper.task.segments[:3],
+         "simulation.integrator": integrator, "objective.position_weight": 3.0,
+         "objective.force_weight": 0.2},
+    )  # fmt: skip
+    sc = with_values(sc, {f"task.segments[{k}].duration": 0.25 for k in range(3)})
+    r = imptune.simulate(sc, GAINS)
+    ref = reference_rollout(prepare(sc), gains_to_axes(GAINS)[0])
+    assert not r.diverged and ref["status"] == 0 and r.steps == 750
+    assert ref["objective"] == pytest.approx(r.objective, rel=1e-9)
