@@ -13,6 +13,8 @@ from imptune.cli import main
 from imptune.scenario import ScenarioError, load_scenario, save_scenario, with_values
 from imptune.sensitivity import gain_map, sweep_gains
 
+from .oracles import eq17
+
 GAINS_A = [238.84, 49.62, 10.66]
 GAINS_B = [79.17, 32.41, 6.65]
 
@@ -113,13 +115,27 @@ def test_unknown_parameter_path_is_named(quick):
         calibrate(quick, spec, progress=False)
 
 
-def test_sensitivity_sweeps_and_map(quick):
+def test_sensitivity_wiring_sweeps_and_map(quick):
+    """Wiring: the sweeps and the map call evaluate (numbers in the next test)."""
     sw = sweep_gains(quick, GAINS_B, factors=(0.5, 1.0, 2.0))
     base = imptune.evaluate(quick, [GAINS_B])[0]
     assert sw["k"][1] == base and sw["b"][1] == base
     k, b, J = gain_map(quick, GAINS_B[2], n=5)
     assert J.shape == (5, 5) and np.all(np.isfinite(J))
     assert J[2, 2] == imptune.evaluate(quick, [[k[2], b[2], GAINS_B[2]]])[0]
+
+
+def test_sensitivity_numbers_are_eq17_of_the_scaled_gains(quick):
+    """Numbers: each swept value is eq. 17 recomputed from the run with that gain scaled."""
+    sw = sweep_gains(quick, GAINS_B, factors=(0.5, 2.0))
+    for j, name in enumerate("kbi"):
+        for f, value in zip((0.5, 2.0), sw[name]):
+            g = np.array(GAINS_B)
+            g[j] *= f
+            r = imptune.simulate(quick, g)
+            assert not r.diverged
+            assert value == pytest.approx(sum(eq17(quick, r)), rel=1e-9)
+    assert len({v for vals in sw.values() for v in vals}) == 6
 
 
 def test_parameter_paths_take_slices(quick):

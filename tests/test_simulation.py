@@ -11,6 +11,8 @@ from imptune.sim import kernel as Kn
 from imptune.sim.plan import gains_to_axes, prepare
 from imptune.sim.reference import reference_rollout
 
+from .oracles import eq17
+
 PAPER_INITIAL = [238.84, 49.62, 10.66]
 PAPER_OPTIMUM = [79.17, 32.41, 6.65]
 
@@ -68,7 +70,8 @@ def test_kernel_matches_numpy_reference(paper, changes):
     assert res.normal_force[:steps].max() > 1.0  # the runs really press on the plate
 
 
-def test_evaluate_equals_simulate(paper):
+def test_evaluate_wiring_equals_simulate(paper):
+    """Wiring: the batch and the single-run entry points share the kernel (numbers below)."""
     rng = np.random.default_rng(0)
     gains = np.vstack(
         [PAPER_INITIAL, PAPER_OPTIMUM, rng.uniform([0, 0, 0], [250, 50, 20], (4, 3))]
@@ -80,6 +83,26 @@ def test_evaluate_equals_simulate(paper):
     # per-axis gains equal to the scalar ones give the same objective
     per_axis = np.repeat(gains[:2], 3, axis=1)
     np.testing.assert_array_equal(imptune.evaluate(paper, per_axis), batch[:2])
+
+
+def test_evaluate_numbers_match_eq17_and_the_reference(paper):
+    """Numbers: batch objectives equal eq. 17 from the series and the NumPy reference's."""
+    sc = with_values(
+        paper,
+        {"task.waypoints": paper.task.waypoints[:3], "task.segments": paper.task.segments[:2],
+         "objective.position_weight": 1.5, "objective.force_weight": 0.4},
+    )  # fmt: skip
+    sc = with_values(sc, {f"task.segments[{k}].duration": 0.3 for k in range(2)})
+    gains = np.array([PAPER_INITIAL, PAPER_OPTIMUM, [120.0, 20.0, 3.0]])
+    batch = imptune.evaluate(sc, gains, workers=2)
+    prepared = prepare(sc)
+    for g, f in zip(gains, batch):
+        ref = reference_rollout(prepared, gains_to_axes(g)[0])
+        assert ref["status"] == Kn.OK
+        assert f == pytest.approx(ref["objective"], rel=1e-9)
+        pos, force = eq17(sc, imptune.simulate(sc, g))
+        assert f == pytest.approx(pos + force, rel=1e-9)
+    assert len(set(batch.tolist())) == 3
 
 
 def test_paper_gains_run_and_press(paper):

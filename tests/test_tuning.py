@@ -17,6 +17,8 @@ import imptune
 from imptune.cli import main
 from imptune.optim import Checkpoint
 from imptune.scenario import save_scenario, with_values
+from imptune.sim.plan import gains_to_axes, prepare
+from imptune.sim.reference import reference_rollout
 from imptune.tuning import TuningSettings, tune
 
 
@@ -95,8 +97,12 @@ def test_resume_checks_the_scenario(quick, tmp_path):
         )
 
 
-def test_dask_gives_the_local_result(quick):
-    """A local Dask cluster started here gives bit-identical results for the same seed."""
+def test_dask_wiring_gives_the_local_result(quick):
+    """Wiring: a local Dask cluster gives bit-identical results for the same seed.
+
+    Both runs share the kernel; the number check is beside the comparison: the
+    best objective is the NumPy reference's at the best gains.
+    """
     local = tune(quick, settings(quick, iterations=3), progress=False, figures=False)
     dask = tune(
         quick,
@@ -109,6 +115,8 @@ def test_dask_gives_the_local_result(quick):
     assert dask.evaluator.startswith("dask")
     np.testing.assert_array_equal(dask.optimize.history.f, local.optimize.history.f)
     np.testing.assert_array_equal(dask.x, local.x)
+    ref = reference_rollout(prepare(quick), gains_to_axes(dask.x)[0])
+    assert dask.fun == pytest.approx(ref["objective"], rel=1e-9)
 
 
 def test_optimize_cli_writes_results(quick, tmp_path, capsys):
