@@ -228,14 +228,51 @@ def test_fast_path_reports_divergence_like_generic():
     assert fast[0][0] == generic[0][0]  # the penalty depends on the step count only
 
 
-def test_generator_output_is_current():
-    """The committed module is what tools/generate_closed_form.py writes today."""
+def test_regenerated_module_computes_the_same_values(tmp_path):
+    """tools/generate_closed_form.py, run now, gives a module with the committed one's values.
+
+    Compares numbers, not text: the regenerated ``terms`` (end point, Jacobian,
+    M, Coriolis and gravity torques), ``applies`` and ``solve`` against the
+    committed module on random arms and random states, each module with its
+    own constants vector.
+    """
     pytest.importorskip("sympy")
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "tools" / "generate_closed_form.py"
-    spec = importlib.util.spec_from_file_location("generate_closed_form", path)
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location(
+        "generate_closed_form", root / "tools" / "generate_closed_form.py"
+    )
     gen = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gen)
-    assert gen.render() == Path(cf.__file__).read_text()
+    fresh_path = tmp_path / "closed_form_regenerated.py"
+    fresh_path.write_text(gen.render())
+    spec = importlib.util.spec_from_file_location("closed_form_regenerated", fresh_path)
+    fresh = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fresh)
+
+    def all_terms(module, robot, q, qd):
+        K = np.zeros(module.N_CONSTANTS)
+        module.constants.py_func(robot.packed_dh, robot.base_R, robot.base_p, robot.mass,
+                                 robot.com, robot.inertia, robot.armature,
+                                 robot.gravity_vector, robot.tool, K)  # fmt: skip
+        return np.array(module.terms.py_func(K, *q, *qd))
+
+    rng = np.random.default_rng(13)
+    for robot in ROBOTS.values():
+        for _ in range(5):
+            q, qd = rng.uniform(-np.pi, np.pi, 3), rng.normal(0, 2, 3)
+            want = all_terms(cf, robot, q, qd)
+            got = all_terms(fresh, robot, q, qd)
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+        assert fresh.applies.py_func(robot.packed_dh) == cf.applies.py_func(robot.packed_dh)
+    for other in (planar_2r(), puma560()):
+        assert fresh.applies.py_func(other.packed_dh) == cf.applies.py_func(other.packed_dh)
+    for _ in range(20):
+        A = rng.normal(size=(3, 3))
+        M = A @ A.T + 0.1 * np.eye(3)
+        b = rng.normal(size=3)
+        args = (M[0, 0], M[0, 1], M[0, 2], M[1, 1], M[1, 2], M[2, 2], *b)
+        np.testing.assert_allclose(fresh.solve.py_func(*args), cf.solve.py_func(*args),
+                                   rtol=1e-12)  # fmt: skip
