@@ -98,6 +98,10 @@ class PlateSpec(_Spec):
         norm = math.sqrt(sum(c * c for c in v))
         if norm < 1e-12:
             raise ValueError("must be a non-zero vector")
+        if abs(norm - 1.0) <= 1e-15:
+            # already unit (to rounding): dividing again would change the last
+            # bits, and a saved scenario would not load as the same scenario
+            return list(v)
         return [c / norm for c in v]
 
 
