@@ -95,7 +95,8 @@ class CMAES(Optimizer):
     Raises
     ------
     ValueError
-        If a parameter is outside its allowed range.
+        If a parameter is outside its allowed range, or the box has one variable
+        (cma does not handle 1-D searches).
     """
 
     def __init__(
@@ -125,6 +126,12 @@ class CMAES(Optimizer):
                     f"cma.CMAOptions (not {', '.join(_MANAGED_OPTIONS)})"
                 )
         self.cma_options = extra
+        if self.dim < 2:
+            # cma's bound handling fails on its first tell in 1-D (sigma_vec is never sized)
+            raise ValueError(
+                f"bounds: cmaes needs at least 2 variables, got {self.dim}; use another "
+                "optimizer (e.g. 'bees' or 'nelder-mead') for a 1-D search"
+            )
         self.restarts_done = 0
         self._penalty = NonFinitePenalty()
         u0 = self.rng.random(self.dim) if self.x0 is None else self.bounds.to_unit(self.x0)
