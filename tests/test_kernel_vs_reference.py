@@ -20,6 +20,8 @@ from imptune.scenario import scenario_from_dict, scenario_to_dict, with_values
 from imptune.sim.plan import gains_to_axes, prepare
 from imptune.sim.reference import reference_rollout
 
+from .oracles import eq17
+
 GAINS = [238.84, 49.62, 10.66]
 STEPS = 100
 HUNT_CROSSLEY = {"plate.model": "hunt-crossley", "plate.stiffness": 3e6, "plate.damping": 2.0}
@@ -41,6 +43,7 @@ def planar_short():
         segments=[{"duration": 0.05, "contact": True, "force": 50.0}, {"duration": 0.05}],
         unreachable="error",
     )
+    d["objective"] = dict(d["objective"], position_weight=2.5, force_weight=0.3)
     return scenario_from_dict(d)
 
 
@@ -100,6 +103,9 @@ def test_options_match_the_reference_on_a_generic_arm(planar_short, model, metho
     sc = with_values(planar_short, option_values(model, method, ff, integrator))
     res, _ = assert_matches_reference(sc, [500.0, 60.0, 5.0])
     assert res.q.shape[1] == 2 and res.normal_force[:STEPS].max() > 1.0
+    # the whole run is these 100 steps: its objective is eq. 17 of the series
+    assert not res.diverged and res.steps == STEPS
+    assert res.objective == pytest.approx(sum(eq17(sc, res)), rel=1e-9)
 
 
 def free_motion(base, waypoints, duration=0.3):
@@ -162,18 +168,23 @@ def test_speed_limit_trips_on_each_joint_of_a_generic_arm(planar_short, joint):
     check_speed_limit_on_joint(sc, joint, [500.0, 60.0, 5.0])
 
 
-@pytest.mark.parametrize("joint", [0, 1, 2])
-def test_torque_limit_clips_each_joint_alone(paper_short, joint):
-    free = imptune.simulate(paper_short, GAINS)
+@pytest.mark.parametrize("arm, joint", [("paper", 0), ("paper", 1), ("paper", 2),
+                                        ("planar", 0), ("planar", 1)])  # fmt: skip
+def test_torque_limit_clips_each_joint_alone(paper_short, planar_short, arm, joint):
+    base, gains = (paper_short, GAINS) if arm == "paper" else (planar_short, [500.0, 60.0, 5.0])
+    free = imptune.simulate(base, gains)
     peak = np.abs(free.tau[:STEPS]).max(axis=0)
     limits = list(10.0 * peak)
-    limits[joint] = 0.6 * peak[joint]
-    sc = with_values(paper_short, {"controller.torque_limits": limits})
-    res, _ = assert_matches_reference(sc, GAINS)
+    limits[joint] = 0.5 * peak[joint]
+    sc = with_values(base, {"controller.torque_limits": limits})
+    res, _ = assert_matches_reference(sc, gains)
     tau = res.tau[:STEPS]
+    n = tau.shape[1]
     assert np.abs(tau[:, joint]).max() == pytest.approx(limits[joint], rel=1e-12)
-    assert np.sum(np.isclose(np.abs(tau[:, joint]), limits[joint], rtol=1e-12)) > 5
-    for other in set(range(3)) - {joint}:
+    # the limit is active on several steps, not grazed once
+    clipped = np.isclose(np.abs(tau[:, joint]), limits[joint], rtol=1e-12)
+    assert np.sum(clipped) > 5
+    for other in set(range(n)) - {joint}:
         assert np.abs(tau[:, other]).max() < limits[other]
     # the first step starts from the same state: its torque is the free one, clipped
     expected = np.clip(free.tau[0], -np.array(limits), np.array(limits))
