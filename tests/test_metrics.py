@@ -21,15 +21,16 @@ DT = 0.1
 def synthetic():
     """Ten steps, dt = 0.1 s; contact segment on steps 1..8, target 50 N.
 
-    position error: x = (3a, 4a, 0) with a_k = 0.001 k, so |x_d - x| = 0.005 k
+    position error: x = x_d - (3a, 4a, 0) with a_k = 0.001 k, so |x_d - x| = 0.005 k
+    (x_d off the origin, so that x_d + x would not pass for the error)
     force:          0  0  10  30  55  60  45  0  50  0
     counted:        the contact segment except step 3
     """
     k = np.arange(10)
     t = DT * k
     a = 0.001 * k
-    x = np.column_stack([3 * a, 4 * a, np.zeros(10)])
-    x_desired = np.zeros((10, 3))
+    x_desired = np.tile([0.8, 0.5, 0.25], (10, 1)) + 0.01 * k[:, None]
+    x = x_desired - np.column_stack([3 * a, 4 * a, np.zeros(10)])
     force = np.array([0, 0, 10, 30, 55, 60, 45, 0, 50, 0], dtype=float)
     contact = np.array([0, 1, 1, 1, 1, 1, 1, 1, 1, 0], dtype=bool)
     desired = 50.0 * contact
