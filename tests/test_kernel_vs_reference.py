@@ -223,3 +223,28 @@ def test_reference_objective_equals_the_kernels(integrator):
     ref = reference_rollout(prepare(sc), gains_to_axes(GAINS)[0])
     assert not r.diverged and ref["status"] == 0 and r.steps == 750
     assert ref["objective"] == pytest.approx(r.objective, rel=1e-9)
+
+
+@pytest.mark.parametrize("arm", ["paper", "planar"])
+@pytest.mark.parametrize("model", ["kelvin-voigt", "hunt-crossley"])
+def test_virtual_trajectory_offset_uses_the_gain_along_the_normal(
+    paper_short, planar_short, arm, model
+):
+    """Per-axis gains all different: the offset is (F / k)^(1/p) + F / k_z for normal z."""
+    base = paper_short if arm == "paper" else planar_short
+    values = {"task.force_method": "virtual-trajectory", "plate.model": model}
+    if model == "hunt-crossley":
+        values.update(HUNT_CROSSLEY)
+    sc = with_values(base, values)
+    kx, ky, kz = 700.0, 300.0, 450.0
+    r = imptune.simulate(sc, [kx, ky, kz, 50.0, 50.0, 50.0, 0.0, 0.0, 0.0])
+    k, p = sc.plate.stiffness, sc.plate.exponent if model == "hunt-crossley" else 1.0
+    F = r.force_desired
+    pressing = F > 0
+    assert pressing.sum() > 10
+    offset = (F[pressing] / k) ** (1.0 / p) + F[pressing] / kz
+    np.testing.assert_allclose(
+        r.x_desired[pressing, 2] - r.x_reference[pressing, 2], offset, rtol=1e-12
+    )
+    np.testing.assert_allclose(r.x_reference[:, :2], r.x_desired[:, :2], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(r.x_reference[~pressing], r.x_desired[~pressing])
