@@ -32,7 +32,49 @@ def field_paths(model: type[BaseModel], prefix: str = "") -> list[str]:
 
 def test_every_scenario_field_is_documented():
     text = DOC.read_text()
-    missing = [
-        p for p in field_paths(Scenario) if "." in p and f"`{p}`" not in text
-    ]
+    missing = [p for p in field_paths(Scenario) if "." in p and f"`{p}`" not in text]
     assert not missing, f"docs/scenarios.md does not document: {missing}"
+
+
+def documented_defaults() -> dict[str, object]:
+    """``path -> default`` for every row of docs/scenarios.md whose default is a literal."""
+    import json
+    import re
+
+    out = {}
+    for line in DOC.read_text().splitlines():
+        m = re.match(r"\| `([a-z_.\[\]]+)` \| (.+?) \|", line)
+        if not m:
+            continue
+        cell = m.group(2).strip().strip("`")
+        try:
+            out[m.group(1)] = json.loads(cell)
+        except ValueError:
+            continue  # "none", "required", "every step", ...: checked by hand below
+    return out
+
+
+def test_documented_defaults_are_the_schemas():
+    """Each default in docs/scenarios.md is the schema's: changing one is deliberate."""
+    from imptune.scenario import schema as S
+
+    models = {
+        "robot": S.RobotSpec, "robot.links[i]": S.LinkSpec, "plate": S.PlateSpec,
+        "task": S.TaskSpec, "task.segments[i]": S.SegmentSpec,
+        "controller": S.ControllerSpec, "simulation": S.SimulationSpec,
+        "objective": S.ObjectiveSpec, "tuning": S.TuningSpec,
+    }  # fmt: skip
+    documented = documented_defaults()
+    assert len(documented) > 40
+    for path, value in documented.items():
+        owner, _, name = path.rpartition(".")
+        field = models[owner].model_fields[name]
+        assert field.default == value, f"{path}: schema {field.default!r}, docs {value!r}"
+    # the rows whose default is not a literal
+    assert S.PlateSpec(model="kelvin-voigt").damping_value == 600.0
+    assert S.PlateSpec(model="hunt-crossley").damping_value == 1.0
+    assert S.TuningSpec().options == {"n": 10, "m": 7, "e": 4, "nep": 5, "nsp": 3, "ngh": 0.1}
+    for path in ("robot.preset", "robot.links", "controller.torque_limits",
+                 "objective.sample_period", "objective.t_end"):  # fmt: skip
+        owner, _, name = path.rpartition(".")
+        assert models[owner].model_fields[name].default is None, path

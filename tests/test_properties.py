@@ -163,6 +163,11 @@ INVALID = [
     ("robot.links[0].radius", NEGATIVE),
     ("robot.gravity", st.lists(st.floats(-10, 10), min_size=4, max_size=6)),
     ("controller.gains[1]", NEGATIVE),
+    (
+        "controller.torque_limits",
+        st.lists(pos(1.0, 100.0), min_size=4, max_size=6)
+        | st.lists(pos(1.0, 100.0), min_size=1, max_size=2),
+    ),  # the paper arm has 3 joints
     ("controller.feedforward", text_not_in({"desired", "measured", "gravity", "none"})),
     ("simulation.dt", NON_POSITIVE | st.floats(0.0500001, 10.0)),
     ("simulation.integrator", text_not_in({"semi-implicit-euler", "rk4"})),

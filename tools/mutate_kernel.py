@@ -191,7 +191,8 @@ def run_suite(tree: Path, cache: Path, files: list[str], timeout: float) -> tupl
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(
-            [sys.executable, "-m", "pytest", *PYTEST, *files], cwd=tree, env=env,
+            [sys.executable, "-m", "pytest", "-c", str(tree / "pyproject.toml"),
+             "--rootdir", str(tree), *PYTEST, *files], cwd=tree, env=env,
             capture_output=True, text=True, timeout=timeout,
         )  # fmt: skip
     except subprocess.TimeoutExpired:
