@@ -25,7 +25,7 @@ MODULES = {
                   "test_objective.py", "test_simulation.py"], 240),
     "optim": (["src/imptune/optim"],
               ["test_properties.py", "test_optim_api.py", "test_optim_bees.py",
-               "test_optim_conformance.py"], 240),
+               "test_optim_conformance.py", "test_optim_recorded.py"], 240),
     "tuning": (["src/imptune/tuning"], ["test_tuning.py"], 300),
 }  # fmt: skip
 
