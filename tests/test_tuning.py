@@ -235,3 +235,13 @@ def test_resume_from_the_folder_alone_extends_the_run(quick, tmp_path, capsys):
     rb = json.loads((b / "results.json").read_text())
     assert ra["nit"] == 4 and ra["history"]["f"] == rb["history"]["f"]
     assert ra["best_gains"] == rb["best_gains"]
+
+
+def test_scenario_options_belong_to_the_scenarios_optimizer(quick):
+    """Table 3 options go to bees only; another optimizer starts from its own defaults."""
+    assert quick.tuning.optimizer == "bees"
+    own = TuningSettings.from_scenario(quick)
+    assert own.options == dict(quick.tuning.options) and own.optimizer == "bees"
+    for other in ("cmaes", "pso", "de", "random"):
+        s = TuningSettings.from_scenario(quick, optimizer=other)
+        assert s.optimizer == other and s.options == {}
