@@ -213,10 +213,10 @@ def test_any_invalid_field_is_refused_with_its_name(tmp_path_factory, case):
     assert "Traceback" not in message
 
 
-def box(min_dim=1):
+def box():
     """Random boxes: 1 to 4 dimensions, widths from 1e-3 to 1e4, anywhere on the line."""
     return (
-        st.integers(min_dim, 4)
+        st.integers(1, 4)
         .flatmap(
             lambda d: st.lists(
                 st.tuples(st.floats(-1e3, 1e3), st.floats(1e-3, 1e4)), min_size=d, max_size=d
@@ -232,7 +232,6 @@ def tilted_bowl(X):
 
 
 OPTIMIZERS = available_optimizers()
-MIN_DIM = {"cmaes": 2}  # cma does not search in 1-D; the wrapper says so (last test)
 SMALL = settings(max_examples=12, deadline=None)
 
 
@@ -240,7 +239,7 @@ SMALL = settings(max_examples=12, deadline=None)
 @SMALL
 @given(data=st.data(), seed=st.integers(0, 2**32 - 1))
 def test_optimizers_stay_in_bounds_and_repeat_with_the_seed(name, data, seed):
-    bounds = data.draw(box(MIN_DIM.get(name, 1)))
+    bounds = data.draw(box())
     lo, hi = np.array(bounds).T
     run = [
         minimize(tilted_bowl, bounds, name, seed=seed, max_evals=60, vectorized=True)
@@ -262,7 +261,7 @@ def test_optimizers_stay_in_bounds_and_repeat_with_the_seed(name, data, seed):
 @given(seed=st.integers(0, 2**32 - 1), data=st.data())
 def test_ask_tell_contract(name, seed, data):
     """Any finite values told back: ask stays in the box, the best is the least told."""
-    bounds = data.draw(box(MIN_DIM.get(name, 1)))
+    bounds = data.draw(box())
     lo, hi = np.array(bounds).T
     opt = make_optimizer(name, bounds, seed=seed)
     try:
@@ -294,6 +293,10 @@ def test_ask_tell_contract(name, seed, data):
         opt.close()
 
 
-def test_cmaes_refuses_a_one_dimensional_box():
-    with pytest.raises(ValueError, match="cmaes needs at least 2 variables"):
-        make_optimizer("cmaes", [(0.0, 1.0)])
+@pytest.mark.parametrize("seed", range(10))
+def test_cmaes_searches_a_one_dimensional_box(seed):
+    """cma itself fails in 1-D for some seeds; the wrapper's dummy coordinate does not."""
+    res = minimize(lambda x: float((x[0] - 0.3) ** 2), [(0.0, 1.0)], "cmaes", seed=seed,
+                   max_evals=200)  # fmt: skip
+    assert res.history.X.shape[1] == 1
+    assert abs(res.x[0] - 0.3) < 1e-3

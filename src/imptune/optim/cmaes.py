@@ -95,8 +95,13 @@ class CMAES(Optimizer):
     Raises
     ------
     ValueError
-        If a parameter is outside its allowed range, or the box has one variable
-        (cma does not handle 1-D searches).
+        If a parameter is outside its allowed range.
+
+    Notes
+    -----
+    cma does not search in 1-D (its bound handling fails on the first tell for
+    about half the seeds), so a 1-D box is searched in 2-D with a second,
+    dummy coordinate that the objective never sees.
     """
 
     def __init__(
@@ -126,15 +131,10 @@ class CMAES(Optimizer):
                     f"cma.CMAOptions (not {', '.join(_MANAGED_OPTIONS)})"
                 )
         self.cma_options = extra
-        if self.dim < 2:
-            # cma's bound handling fails on its first tell in 1-D (sigma_vec is never sized)
-            raise ValueError(
-                f"bounds: cmaes needs at least 2 variables, got {self.dim}; use another "
-                "optimizer (e.g. 'bees' or 'nelder-mead') for a 1-D search"
-            )
         self.restarts_done = 0
         self._penalty = NonFinitePenalty()
         u0 = self.rng.random(self.dim) if self.x0 is None else self.bounds.to_unit(self.x0)
+        u0 = self._padded(u0)
         self._es = self._new_strategy(u0, self.popsize)
         self._first_popsize = int(self._es.popsize)
         self._solutions: list[FloatArray] | None = None
@@ -143,6 +143,10 @@ class CMAES(Optimizer):
     def strategy(self) -> cma.CMAEvolutionStrategy:
         """The current ``cma.CMAEvolutionStrategy`` (in unit-cube coordinates)."""
         return self._es
+
+    def _padded(self, u: FloatArray) -> FloatArray:
+        """``u`` with the dummy coordinate of a 1-D search (see Notes)."""
+        return np.append(u, 0.5) if self.dim == 1 else u
 
     def _new_strategy(self, u0: FloatArray, popsize: int | None) -> cma.CMAEvolutionStrategy:
         opts: dict[str, Any] = {
@@ -165,7 +169,8 @@ class CMAES(Optimizer):
 
     def _ask(self) -> FloatArray:
         self._solutions = self._es.ask()
-        return self.bounds.lower + np.asarray(self._solutions) * self.bounds.width
+        u = np.asarray(self._solutions)[:, : self.dim]
+        return self.bounds.lower + u * self.bounds.width
 
     def _tell(self, X: FloatArray, f: FloatArray) -> None:
         self._es.tell(self._solutions, self._penalty(f))
@@ -179,4 +184,4 @@ class CMAES(Optimizer):
             return
         self.restarts_done += 1
         popsize = round(self._first_popsize * self.incpopsize**self.restarts_done)
-        self._es = self._new_strategy(self.rng.random(self.dim), popsize)
+        self._es = self._new_strategy(self._padded(self.rng.random(self.dim)), popsize)
