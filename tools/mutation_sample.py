@@ -31,7 +31,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=13)
     args = ap.parse_args(argv)
     with use_db(args.session, WorkDB.Mode.open) as db:
-        pending = sorted(item.job_id for item in db.pending_work_items)
+        # ordered by the mutation, not by job id (random per init): the same seed
+        # then picks the same mutants from every fresh session of the same code
+        items = sorted(
+            db.pending_work_items,
+            key=lambda item: [
+                (str(m.module_path), m.operator_name, m.occurrence) for m in item.mutations
+            ],
+        )
+        pending = [item.job_id for item in items]
         keep = set(random.Random(args.seed).sample(pending, min(args.n, len(pending))))
         skipped = [job for job in pending if job not in keep]
         db.set_multiple_results(
