@@ -16,6 +16,8 @@ import pytest
 import imptune
 from imptune.cli import main
 from imptune.scenario import save_scenario, with_values
+from imptune.sim.plan import gains_to_axes, prepare
+from imptune.sim.reference import reference_rollout
 from imptune.tuning import TuningSettings, tune
 from imptune.tuning.folder import load_checkpoint, load_history
 
@@ -97,8 +99,12 @@ def test_resume_checks_the_scenario(quick, tmp_path):
         )
 
 
-def test_dask_gives_the_local_result(quick):
-    """A local Dask cluster started here gives bit-identical results for the same seed."""
+def test_dask_wiring_gives_the_local_result(quick):
+    """Wiring: a local Dask cluster gives bit-identical results for the same seed.
+
+    Both runs share the kernel; the number check is beside the comparison: the
+    best objective is the NumPy reference's at the best gains.
+    """
     local = tune(quick, settings(quick, iterations=3), progress=False, figures=False)
     dask = tune(
         quick,
@@ -111,6 +117,8 @@ def test_dask_gives_the_local_result(quick):
     assert dask.evaluator.startswith("dask")
     np.testing.assert_array_equal(dask.optimize.history.f, local.optimize.history.f)
     np.testing.assert_array_equal(dask.x, local.x)
+    ref = reference_rollout(prepare(quick), gains_to_axes(dask.x)[0])
+    assert dask.fun == pytest.approx(ref["objective"], rel=1e-9)
 
 
 def test_optimize_cli_writes_results(quick, tmp_path, capsys):
@@ -231,3 +239,13 @@ def test_resume_from_the_folder_alone_extends_the_run(quick, tmp_path, capsys):
     assert ra["nit"] == 4
     np.testing.assert_array_equal(load_history(a).f, load_history(b).f)
     assert ra["best_gains"] == rb["best_gains"]
+
+
+def test_scenario_options_belong_to_the_scenarios_optimizer(quick):
+    """Table 3 options go to bees only; another optimizer starts from its own defaults."""
+    assert quick.tuning.optimizer == "bees"
+    own = TuningSettings.from_scenario(quick)
+    assert own.options == dict(quick.tuning.options) and own.optimizer == "bees"
+    for other in ("cmaes", "pso", "de", "random"):
+        s = TuningSettings.from_scenario(quick, optimizer=other)
+        assert s.optimizer == other and s.options == {}

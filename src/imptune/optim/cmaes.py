@@ -96,6 +96,12 @@ class CMAES(Optimizer):
     ------
     ValueError
         If a parameter is outside its allowed range.
+
+    Notes
+    -----
+    cma does not search in 1-D (its bound handling fails on the first tell for
+    about half the seeds), so a 1-D box is searched in 2-D with a second,
+    dummy coordinate that the objective never sees.
     """
 
     def __init__(
@@ -128,6 +134,7 @@ class CMAES(Optimizer):
         self.restarts_done = 0
         self._penalty = NonFinitePenalty()
         u0 = self.rng.random(self.dim) if self.x0 is None else self.bounds.to_unit(self.x0)
+        u0 = self._padded(u0)
         self._es = self._new_strategy(u0, self.popsize)
         self._first_popsize = int(self._es.popsize)
         self._solutions: list[FloatArray] | None = None
@@ -136,6 +143,10 @@ class CMAES(Optimizer):
     def strategy(self) -> cma.CMAEvolutionStrategy:
         """The current ``cma.CMAEvolutionStrategy`` (in unit-cube coordinates)."""
         return self._es
+
+    def _padded(self, u: FloatArray) -> FloatArray:
+        """``u`` with the dummy coordinate of a 1-D search (see Notes)."""
+        return np.append(u, 0.5) if self.dim == 1 else u
 
     def _new_strategy(self, u0: FloatArray, popsize: int | None) -> cma.CMAEvolutionStrategy:
         opts: dict[str, Any] = {
@@ -158,7 +169,8 @@ class CMAES(Optimizer):
 
     def _ask(self) -> FloatArray:
         self._solutions = self._es.ask()
-        return self.bounds.lower + np.asarray(self._solutions) * self.bounds.width
+        u = np.asarray(self._solutions)[:, : self.dim]
+        return self.bounds.lower + u * self.bounds.width
 
     def _tell(self, X: FloatArray, f: FloatArray) -> None:
         self._es.tell(self._solutions, self._penalty(f))
@@ -172,4 +184,4 @@ class CMAES(Optimizer):
             return
         self.restarts_done += 1
         popsize = round(self._first_popsize * self.incpopsize**self.restarts_done)
-        self._es = self._new_strategy(self.rng.random(self.dim), popsize)
+        self._es = self._new_strategy(self._padded(self.rng.random(self.dim)), popsize)
