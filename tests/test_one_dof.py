@@ -69,8 +69,10 @@ def test_kelvin_voigt_push_follows_the_damped_oscillator():
     assert r.metrics["force_peak_max_n"] == pytest.approx(np.max(k * y + c * yd), rel=2e-3)
     # statics: the plate takes k / (K + k) of the feed-forward force
     assert r.normal_force[-1] == pytest.approx(k * FORCE / (K + k), rel=1e-4)
-    # cos(90 deg) in floating point puts the tip 6e-17 m into the wall at t = 0
-    assert r.metrics["time_in_contact_s"] == pytest.approx(0.4, abs=1e-9)
+    # cos(90 deg) in floating point puts the tip 6e-17 m into the wall at t = 0,
+    # below sim.laws.CONTACT_DEPTH_TOL: contact starts with the first step's push
+    dt = r.t[1] - r.t[0]
+    assert r.metrics["time_in_contact_s"] == pytest.approx(0.4 - dt, abs=1e-9)
 
 
 def one_dof_ode(K, B, k, c, p, reference, feedforward):

@@ -12,8 +12,9 @@ each suite killed (a suite kills a mutant when pytest fails or times out).
 Safety: the working tree is never modified. The tree (``src``, ``tests``,
 ``pyproject.toml``) is copied to a temporary folder, mutants are applied to
 the copy, and tests run with ``PYTHONPATH`` pointing at the copy and a private
-``NUMBA_CACHE_DIR``; the kernel's cache files are deleted before every mutant
-so that Numba compiles the mutated source (its cache checks only timestamps).
+``NUMBA_CACHE_DIR``; imptune names its cache folder after a hash of the kernel
+sources (``imptune.numba_setup``), so every mutant compiles afresh, and the
+mutated module's cache files are deleted as well.
 Several suites share one compile per mutant.
 
 Re-pointing after a rewrite: every mutant is ``(file, exact old text, new
@@ -48,94 +49,92 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 KERNEL = "src/imptune/sim/kernel.py"
+LAWS = "src/imptune/sim/laws.py"
+VECMATH = "src/imptune/vecmath.py"
 
 # (file, exact old text, new text, description); the old text must be unique in the file
 MUTANTS: list[tuple[str, str, str, str]] = [
-    # --- shared helpers (both paths)
-    (KERNEL, "depth = (force / k) ** (1.0 / expo)", "depth = (force / k) ** expo",
-     "virtual trajectory: Hunt-Crossley depth exponent inverted"),
-    (KERNEL, "return depth + (force / kn if kn > 0.0 else 0.0)",
-     "return depth - (force / kn if kn > 0.0 else 0.0)",
+    # --- step laws (sim/laws.py, vecmath.py)
+    (LAWS, "return (force / k) ** (1.0 / expo)", "return (force / k) ** expo",
+     "virtual trajectory: Hunt-Crossley deflection exponent inverted"),
+    (LAWS, "return deflection + (force / kn if kn > 0.0 else 0.0)",
+     "return deflection - (force / kn if kn > 0.0 else 0.0)",
      "virtual trajectory: controller deflection subtracted"),
-    (KERNEL, "scale = -mu * fn / math.sqrt(", "scale = mu * fn / math.sqrt(",
+    (LAWS, "return -mu * fn / math.sqrt(", "return mu * fn / math.sqrt(",
      "friction pushes along the sliding velocity"),
-    (KERNEL, "depth = plane_offset - (n[0] * p[0] + n[1] * p[1] + n[2] * p[2])",
-     "depth = plane_offset - (n[0] * p[0] + n[1] * p[1] + n[2] * p[1])",
-     "generic contact: depth reads p[1] for p[2]"),
-    # --- generic path (_rollout)
-    (KERNEL, "kn = gains[0] * nx * nx + gains[1] * ny * ny + gains[2] * nz * nz",
-     "kn = gains[0] * nx * nx + gains[1] * ny * ny + gains[1] * nz * nz",
-     "generic: normal stiffness takes ky for kz"),
-    (KERNEL, "xr = x_d[s, r] - off * normal[r]", "xr = x_d[s, r] + off * normal[r]",
-     "generic: virtual trajectory aims above the surface"),
-    (KERNEL, "gains[3 + r] * (xd_d[s, r] - v[r])", "gains[3 + r] * (xd_d[s, r] + v[r])",
-     "generic: damping sign"),
-    (KERNEL, "+ gains[6 + r] * integ[r] + f_ff[s, r])", "+ gains[6 + r] * integ[r] - f_ff[s, r])",
-     "generic: force feed-forward sign"),
-    (KERNEL, "gravity, qd, qdd_d[s], 1.0, tau, work)",
-     "gravity, qd, qdd_d[s - 1], 1.0, tau, work)", "generic: measured feed-forward one step late"),
-    (KERNEL, "gravity, zero, zero, 1.0, tau, work)", "gravity, qd, zero, 1.0, tau, work)",
-     "generic: gravity feed-forward includes Coriolis"),
-    (KERNEL, "tau[i] = min(max(t, -lim), lim)", "tau[i] = max(t, -lim)",
-     "generic: upper torque limit dropped"),
-    (KERNEL, "objective += w_pos[s] * pos_err2 + w_force[s] * ferr * ferr\n        if record:\n"
-     "            for i in range(n):",
-     "objective += w_force[s] * pos_err2 + w_pos[s] * ferr * ferr\n        if record:\n"
-     "            for i in range(n):",
-     "generic: eq. 17 weights swapped"),
-    (KERNEL, "+ fn * (J[0, i] * normal[0] + J[1, i] * normal[1]",
-     "- fn * (J[0, i] * normal[0] + J[1, i] * normal[1]",
-     "generic: plate force pulls"),
-    (KERNEL, "qd[i] += dt * qdd[i]\n                q[i] += dt * qd[i]",
-     "q[i] += dt * qd[i]\n                qd[i] += dt * qdd[i]",
-     "generic: explicit instead of semi-implicit Euler"),
-    (KERNEL, "a = 0.5 * dt if stage < 3 else dt", "a = 0.5 * dt if stage < 2 else dt",
-     "generic RK4: third stage at the full step"),
-    (KERNEL, "integ[r] += dt * dx[r]", "integ[r] += dt * e[r]",
-     "generic: integral on the virtual-trajectory error"),
-    (KERNEL, "elif abs(qd[i]) > max_speed:", "elif i < n - 1 and abs(qd[i]) > max_speed:",
-     "generic: speed check skips the last joint"),
-    (KERNEL, "rec_xr[s, r] = e[r] + p[r]", "rec_xr[s, r] = e[r] + x_d[s, r]",
-     "generic: recorded reference off"),
-    (KERNEL, "# diverging later is better than diverging sooner, and both worse than any run\n"
-     "        objective = penalty * (2.0 - steps / S)",
-     "# diverging later is better than diverging sooner, and both worse than any run\n"
-     "        objective = penalty * (2.0 - (steps - 1) / S)",
-     "generic: divergence penalty counts one step less"),
-    # --- closed-form path (_rollout_rrr)
-    (KERNEL, "kn = kx * nx * nx + ky * ny * ny + kz * nz * nz",
-     "kn = kx * nx * nx + ky * ny * ny + kx * nz * nz", "rrr: normal stiffness takes kx for kz"),
-    (KERNEL, "e2 = (x_d[s, 2] - off * nz) - p2", "e2 = (x_d[s, 2] + off * nz) - p2",
-     "rrr: virtual trajectory aims above the surface"),
-    (KERNEL, "F1 = ky * e1 + by * (xd_d[s, 1] - v1) + iy * int1 + f_ff[s, 1]",
-     "F1 = ky * e1 + by * (xd_d[s, 1] - v1) + iy * int0 + f_ff[s, 1]",
-     "rrr: y integral reads the x integral"),
-    (KERNEL, "pos_err2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2",
-     "pos_err2 = dx0 * dx0 + dx1 * dx1 + dx1 * dx1", "rrr: position error drops z"),
-    (KERNEL, "objective += w_pos[s] * pos_err2 + w_force[s] * ferr * ferr\n        if record:\n"
-     "            rec_q[s, 0] = q0",
-     "objective += w_force[s] * pos_err2 + w_pos[s] * ferr * ferr\n        if record:\n"
-     "            rec_q[s, 0] = q0",
-     "rrr: eq. 17 weights swapped"),
-    (KERNEL, "u1 = (M01 * a0 + M11 * a1 + M12 * a2) + (t[19] + t[22])",
-     "u1 = (M01 * a0 + M11 * a1 + M12 * a2) + (t[19] - t[22])",
-     "rrr: measured feed-forward gravity sign on joint 2"),
-    (KERNEL, "u0, u1, u2 = t[21], t[22], t[23]", "u0, u1, u2 = t[21], t[23], t[22]",
-     "rrr: gravity feed-forward joints 2 and 3 swapped"),
-    (KERNEL, "-lim2), lim2)", "-lim2), lim1)", "rrr: joint 3 clipped at joint 2's limit"),
-    (KERNEL, "if abs(qd0) > max_speed or abs(qd1) > max_speed or abs(qd2) > max_speed:",
-     "if abs(qd0) > max_speed or abs(qd1) > max_speed:", "rrr: speed check skips joint 3"),
-    (KERNEL, "qd1 += dt / 6.0 * (kv[0, 1] + 2.0 * kv[1, 1] + 2.0 * kv[2, 1] + kv[3, 1])",
-     "qd1 += dt / 6.0 * (kv[0, 1] + 2.0 * kv[1, 1] + 2.0 * kv[1, 1] + kv[3, 1])",
-     "rrr RK4: joint 2 velocity uses stage 2 twice"),
-    (KERNEL, "int2 += dt * dx2", "int2 += dt * e2",
-     "rrr: z integral on the virtual-trajectory error"),
-    (KERNEL, "contact_c, contact_exp, ts[0], ts[1], ts[2],",
-     "contact_c, contact_exp, p0, p1, p2,", "rrr RK4: stage contact at the step's start point"),
-    (KERNEL, "b0 = tau0 - (c0 + g0) + fn", "b0 = tau0 - (c0 - g0) + fn",
-     "rrr: gravity sign on joint 1's acceleration"),
-    (KERNEL, "rec_f_contact[s, 0] = fn * nx + ft0", "rec_f_contact[s, 0] = fn * nx",
-     "rrr: recorded plate force drops x friction"),
+    (LAWS, "f = k * depth + c * rate", "f = k * depth - c * rate",
+     "Kelvin-Voigt damping sign flipped"),
+    (LAWS, "return f if ((depth > CONTACT_DEPTH_TOL) & (f > 0.0)) else 0.0",
+     "return f if (depth > CONTACT_DEPTH_TOL) else 0.0", "plate may pull"),
+    (VECMATH, "    if quadrant >= 2.0:\n", "    if quadrant > 2.0:\n",
+     "sine sign wrong in the third quadrant"),
+    # --- control law
+    (KERNEL, "kn = gains[l] * nx * nx + gains[LANES + l] * ny * ny + gains[2 * LANES + l] * nz * nz",
+     "kn = gains[l] * nx * nx + gains[l] * ny * ny + gains[2 * LANES + l] * nz * nz",
+     "normal stiffness: y axis reads the x gain"),
+    (KERNEL, "e2 = (xd[2] - off * nz) - w[(DYN + 2) * LANES + l]",
+     "e2 = (xd[2] + off * nz) - w[(DYN + 2) * LANES + l]",
+     "virtual trajectory offset above the surface (z)"),
+    (KERNEL, "gains[4 * LANES + l] * (vd[1] - v1)", "gains[4 * LANES + l] * (vd[1] + v1)",
+     "damping sign on y"),
+    (KERNEL, "+ gains[8 * LANES + l] * w[(INTEG + 2) * LANES + l] + ff[2])",
+     "+ gains[8 * LANES + l] * w[(INTEG + 2) * LANES + l] - ff[2])",
+     "force feed-forward sign on z"),
+    (KERNEL, "u_meas += w[(DYN + M0 + i * n + j) * LANES + l] * qdd_d[j]",
+     "u_meas += w[(DYN + M0 + i * n + j) * LANES + l] * qdd_d[i]",
+     "measured feed-forward: wrong acceleration index"),
+    (KERNEL, "u = w[(DYN + G0 + i) * LANES + l] if mode == FF_GRAVITY else u",
+     "u = w[(DYN + H0 + i) * LANES + l] if mode == FF_GRAVITY else u",
+     "gravity feed-forward includes Coriolis"),
+    (KERNEL, "w[(TAU + i) * LANES + l] = lim if t > lim else t", "w[(TAU + i) * LANES + l] = t",
+     "torque clipped only from below"),
+    # --- dynamics and contact
+    (KERNEL, "acc = (w[(TAU + i) * LANES + l] - w[(DYN + H0 + i) * LANES + l]) + (",
+     "acc = (w[(TAU + i) * LANES + l] + w[(DYN + H0 + i) * LANES + l]) + (",
+     "bias torque added instead of subtracted"),
+    (KERNEL, "w[(DYN + J0 + i) * LANES + l] * fx + w[(DYN + J0 + n + i) * LANES + l] * fy",
+     "w[(DYN + J0 + i) * LANES + l] * fy + w[(DYN + J0 + n + i) * LANES + l] * fx",
+     "plate force: x and y swapped in J^T f"),
+    (KERNEL, "fx = fn * nx + s * t0", "fx = fn * nx", "friction dropped on x"),
+    (KERNEL, "acc -= w[(CH + kk * n + i) * LANES + l] * w[(QDD + kk) * LANES + l]",
+     "acc += w[(CH + kk * n + i) * LANES + l] * w[(QDD + kk) * LANES + l]",
+     "Cholesky back substitution sign"),
+    (KERNEL, "v1 += w[(DYN + J0 + n + i) * LANES + l] * z", "v1 += w[(DYN + J0 + i) * LANES + l] * z",
+     "end-point velocity: y row of J reads the x row"),
+    (KERNEL, "w[d + 15 * LANES] = M01", "w[d + 15 * LANES] = M02",
+     "closed form: M[1, 0] reads M[0, 2]"),
+    (KERNEL, "w[d + 21 * LANES] = c0 + g0", "w[d + 21 * LANES] = c0 - g0",
+     "closed form: gravity subtracted in h"),
+    (KERNEL, "w[(DYN + J0 + r * n + i) * LANES + l] = J[r, i]",
+     "w[(DYN + J0 + r * n + i) * LANES + l] = -J[r, i]", "generic path: Jacobian negated"),
+    # --- objective, integrator, divergence
+    (KERNEL, "term = wp * (d0 * d0 + d1 * d1 + d2 * d2) + wf * (ferr * ferr)",
+     "term = wp * (d0 * d0 + d1 * d1) + wf * (ferr * ferr)", "eq. 17 drops the z error"),
+    (KERNEL, "w[OBJ * LANES + l] += term if live else 0.0", "w[OBJ * LANES + l] += term",
+     "objective counts a singular step"),
+    (KERNEL, "w[vi * LANES + l] += dt * w[(KV + i) * LANES + l]\n"
+             "                    w[qi * LANES + l] += dt * w[vi * LANES + l]",
+     "w[qi * LANES + l] += dt * w[vi * LANES + l]\n"
+     "                    w[vi * LANES + l] += dt * w[(KV + i) * LANES + l]",
+     "explicit instead of semi-implicit Euler"),
+    (KERNEL, "+ 2.0 * w[(KQ + 2 * n + i) * LANES + l] + w[(KQ + 3 * n + i) * LANES + l]",
+     "+ 1.0 * w[(KQ + 2 * n + i) * LANES + l] + w[(KQ + 3 * n + i) * LANES + l]",
+     "RK4 weight of stage 3 in q"),
+    (KERNEL, "a = 0.0 if stage == 0 else (0.5 * dt if stage < 3 else dt)",
+     "a = 0.0 if stage == 0 else (0.5 * dt if stage < 2 else dt)", "RK4 stage step"),
+    (KERNEL, "w[(INTEG + r) * LANES + l] += dt * w[(DX + r) * LANES + l]",
+     "w[(INTEG + r) * LANES + l] += dt * w[(E + r) * LANES + l]",
+     "integral on the reference error (winds up under a virtual trajectory)"),
+    (KERNEL, "c = TOO_FAST if (finite and abs(xv) > run.max_speed) else c",
+     "c = TOO_FAST if (finite and i < n - 1 and abs(xv) > run.max_speed) else c",
+     "speed limit skips the last joint"),
+    (KERNEL, "objective[l] = run.penalty * (2.0 - steps[l] / S)",
+     "objective[l] = run.penalty * (1.0 + steps[l] / S)",
+     "penalty prefers diverging sooner"),
+    (KERNEL, "steps[l] = s if status[l] == SINGULAR else s + 1", "steps[l] = s + 1",
+     "singular step counted as completed"),
+    (KERNEL, "rec.xr[s, r] = w[(E + r) * LANES] + w[(DYN + r) * LANES]",
+     "rec.xr[s, r] = w[(E + r) * LANES]", "recorded reference is the error"),
 ]  # fmt: skip
 
 DEFAULT_SUITES = {

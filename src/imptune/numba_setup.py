@@ -6,8 +6,9 @@ cached kernel inlined. So the cache lives in a folder named after a hash of
 all of imptune's kernel sources, under ``$IMPTUNE_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/imptune`` (``~/.cache/imptune``), else the system's
 temporary folder; when none is writable, kernels compile uncached (with a
-notice). A user's own ``NUMBA_CACHE_DIR`` is respected. This module must be
-imported before any module that defines a kernel.
+notice). A user's own ``NUMBA_CACHE_DIR`` is used as the first root (with the
+same hash-named folder inside). This module must be imported before any
+module that defines a kernel.
 """
 
 from __future__ import annotations
@@ -55,9 +56,9 @@ def _writable(path: Path) -> bool:
 
 
 def _cache_dir() -> Path | None:
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return Path(os.environ["NUMBA_CACHE_DIR"])
     roots = []
+    if os.environ.get("NUMBA_CACHE_DIR"):  # the user's choice of root comes first
+        roots.append(Path(os.environ["NUMBA_CACHE_DIR"]))
     if os.environ.get("IMPTUNE_CACHE_DIR"):
         roots.append(Path(os.environ["IMPTUNE_CACHE_DIR"]))
     xdg = os.environ.get("XDG_CACHE_HOME")

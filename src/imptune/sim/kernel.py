@@ -50,11 +50,12 @@ from imptune.numba_setup import JIT, announce_compile
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot import kernels as K
 from imptune.sim import laws
+from imptune.vecmath import SINCOS_LIMIT
 
 OK, NON_FINITE, TOO_FAST, SINGULAR = 0, 1, 2, 3
 STATUS_TEXT = {
     OK: "ok",
-    NON_FINITE: "state became non-finite",
+    NON_FINITE: "state became non-finite (or a joint angle passed 1e6 rad)",
     TOO_FAST: "a joint exceeded simulation.max_joint_speed",
     SINGULAR: "the mass matrix became singular",
 }
@@ -536,7 +537,8 @@ def _lockstep(kind, model, n, plan, gains, active, record, rec, objective, statu
                         + 2.0 * w[(KV + 2 * n + i) * LANES + l] + w[(KV + 3 * n + i) * LANES + l]
                     )  # fmt: skip
                 x, xv = w[qi * LANES + l], w[vi * LANES + l]
-                finite = (x - x == 0.0) and (xv - xv == 0.0)
+                # an angle past the vectorised sine's range counts as diverged
+                finite = (x - x == 0.0) & (xv - xv == 0.0) & (abs(x) < SINCOS_LIMIT)
                 c = OK if finite else NON_FINITE
                 c = TOO_FAST if (finite and abs(xv) > run.max_speed) else c
                 code = max(code, c)

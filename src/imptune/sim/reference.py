@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from imptune.robot import lagrange_euler as le
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
+from imptune.vecmath import SINCOS_LIMIT
 from imptune.sim.plan import Prepared
 
 FloatArray = NDArray[np.float64]
@@ -120,7 +121,8 @@ def reference_rollout(
             q = q + run.dt / 6 * (kq[0] + 2 * kq[1] + 2 * kq[2] + kq[3])
             qd = qd + run.dt / 6 * (kv[0] + 2 * kv[1] + 2 * kv[2] + kv[3])
         integral = integral + run.dt * (task.x_d[s] - p)  # task-path error, see kernel
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        finite = np.all(np.isfinite(q)) and np.all(np.isfinite(qd))
+        if not finite or np.abs(q).max() >= SINCOS_LIMIT:  # as the kernel: see vecmath
             status = Kn.NON_FINITE
         elif np.abs(qd).max() > run.max_speed:
             status = Kn.TOO_FAST
