@@ -21,6 +21,7 @@ import pytest
 
 from imptune.optim import (
     Checkpoint,
+    Evaluated,
     available_optimizers,
     get_optimizer_class,
     make_optimizer,
@@ -339,3 +340,80 @@ def test_ask_is_idempotent_and_tell_is_checked(name):
 def test_bad_bounds_are_rejected(name, bounds, match):
     with pytest.raises(ValueError, match=match):
         make_optimizer(name, bounds)
+
+
+# ------------------------------------------------------------------ constraints
+# Sphere around CENTRE subject to x[0] >= 2: the unconstrained minimum (x[0] = 1.2) is
+# infeasible, the constrained one is (2, -2.3, 0.7) with value 0.8**2 = 0.64.
+CONSTRAINED_OPTIMUM = 0.64
+# optimizer -> tolerance on the best feasible value above CONSTRAINED_OPTIMUM
+CONSTRAINED_TOLERANCE = {"random": 2.5}
+INFEASIBLE_START = [-3.0, 4.1, -2.7]
+
+
+def constrained_sphere(X: np.ndarray) -> Evaluated:
+    return Evaluated(sphere(X), np.maximum(0.0, 2.0 - X[:, 0]) / 2.0)
+
+
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_constraints_are_honoured_feasibility_first(name):
+    options = {"x0": INFEASIBLE_START} if name in LOCAL else None
+    seeds = [0] if name in LOCAL else range(3)
+    tol = CONSTRAINED_TOLERANCE.get(name, 0.02)
+    for seed in seeds:
+        result = minimize(constrained_sphere, [(-5.0, 5.0)] * 3, name, seed=seed,
+                          max_evals=2000, vectorized=True, options=options)
+        assert result.constrained and result.feasible and result.violation == 0.0
+        assert result.x[0] >= 2.0  # the unconstrained minimum would have x[0] = 1.2
+        assert CONSTRAINED_OPTIMUM - 1e-9 <= result.fun <= CONSTRAINED_OPTIMUM + tol, (
+            seed, result.fun, result.x)
+        h = result.history
+        assert h.violation.shape == (result.nfev,)
+        # the reported best is the best by Deb's rules over the whole history
+        feasible = h.violation == 0.0
+        assert result.fun == h.f[feasible].min()
+        assert h.best_per_eval[-1] == result.fun and h.best_violation_per_eval[-1] == 0.0
+
+
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_without_a_feasible_point_the_least_violation_wins(name):
+    # x[0] >= 6 is outside the box [-5, 5]: nothing is feasible; the least violation
+    # is at x[0] = 5, whatever the objective says there.
+    def impossible(X):
+        return Evaluated(-X[:, 0] ** 0 + sphere(X), np.maximum(0.0, 6.0 - X[:, 0]))
+
+    options = {"x0": INFEASIBLE_START} if name in LOCAL else None
+    result = minimize(impossible, [(-5.0, 5.0)] * 3, name, seed=1, max_evals=600,
+                      vectorized=True, options=options)
+    assert result.success and not result.feasible
+    assert "no feasible point" in result.message
+    assert result.violation == result.history.violation.min()
+    assert result.violation < 1.6  # it moved towards the boundary x[0] = 5
+
+
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_constrained_resume_equals_uninterrupted(name):
+    first, total = _iteration_budgets(name)
+    options = {"x0": INFEASIBLE_START} if name in LOCAL else None
+    bounds = [(-5.0, 5.0)] * 3
+    full = minimize(constrained_sphere, bounds, name, seed=7, max_iter=total,
+                    vectorized=True, options=options)
+    part = minimize(constrained_sphere, bounds, name, seed=7, max_iter=first,
+                    vectorized=True, options=options)
+    checkpoint = part.checkpoint
+    checkpoint.optimizer_state = None  # replay: the violations must be replayed too
+    resumed = minimize(constrained_sphere, bounds, name, seed=7, max_iter=total,
+                       vectorized=True, options=options, resume_from=checkpoint)
+    _same_run(full, resumed)
+    assert np.array_equal(full.history.violation, resumed.history.violation)
+    assert resumed.violation == full.violation
+
+
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_all_feasible_constrained_run_equals_the_unconstrained_run(name):
+    # Zero violation everywhere: the ranking key is the objective itself.
+    fun, bounds = PROBLEMS["rastrigin"]
+    plain = minimize(fun, bounds, name, seed=4, max_evals=300, vectorized=True)
+    zero = minimize(lambda X: Evaluated(fun(X), np.zeros(len(X))), bounds, name, seed=4,
+                    max_evals=300, vectorized=True)
+    _same_run(plain, zero)

@@ -28,6 +28,7 @@ from .base import (
 )
 from .bees import BeesAlgorithm, BeesSites
 from .cmaes import CMAES
+from .feasibility import INFEASIBLE_FLOOR, Evaluated, deb_better, feasibility_rank
 from .minimize import DEFAULT_MAX_ITER, minimize, replay, restore_optimizer
 from .pattern import HookeJeeves
 from .random_search import RandomSearch
@@ -38,12 +39,14 @@ from .swarm import ParticleSwarm
 __all__ = [
     "CMAES",
     "DEFAULT_MAX_ITER",
+    "INFEASIBLE_FLOOR",
     "BeesAlgorithm",
     "BeesSites",
     "Bounds",
     "BoundsLike",
     "Checkpoint",
     "DifferentialEvolution",
+    "Evaluated",
     "History",
     "HookeJeeves",
     "IterationState",
@@ -57,6 +60,8 @@ __all__ = [
     "as_bounds",
     "as_generator",
     "available_optimizers",
+    "deb_better",
+    "feasibility_rank",
     "get_optimizer_class",
     "make_optimizer",
     "minimize",

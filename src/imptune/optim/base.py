@@ -22,6 +22,8 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .feasibility import check_violation, feasibility_rank
+
 __all__ = [
     "Bounds",
     "BoundsLike",
@@ -347,6 +349,9 @@ class Optimizer(abc.ABC):
         Best point told so far (``None`` until a finite value has been told).
     best_f : float
         Its value (``inf`` until a finite value has been told).
+    best_violation : float
+        Its total normalised constraint violation (``0``: feasible, or an
+        unconstrained run).
     message : str
         Why the optimizer stopped, once :attr:`done` is true.
     """
@@ -361,6 +366,8 @@ class Optimizer(abc.ABC):
         self.nfev = 0
         self.best_x: FloatArray | None = None
         self.best_f = float("inf")
+        self.best_violation = 0.0
+        self._best_rank = float("inf")
         self.message = ""
         self._done = False
         self._pending: FloatArray | None = None
@@ -410,7 +417,7 @@ class Optimizer(abc.ABC):
         self._pending = X
         return X
 
-    def tell(self, X: ArrayLike, f: ArrayLike) -> None:
+    def tell(self, X: ArrayLike, f: ArrayLike, violation: ArrayLike | None = None) -> None:
         """Report the objective values of the batch returned by :meth:`ask`.
 
         Parameters
@@ -420,6 +427,12 @@ class Optimizer(abc.ABC):
             array).
         f : array_like, shape (N,)
             Objective values; ``nan`` and infinities are allowed and rank worst.
+        violation : array_like, shape (N,), optional
+            Total normalised constraint violations (``>= 0``, ``0``: feasible) of a
+            constrained problem. The points are then ranked feasibility-first by
+            Deb's rules: the subclass receives the ranking key of
+            :func:`~imptune.optim.feasibility.feasibility_rank` in place of ``f``,
+            so every optimizer compares candidates by that order.
 
         Raises
         ------
@@ -444,10 +457,13 @@ class Optimizer(abc.ABC):
                 f"tell: f must have shape ({pending.shape[0]},) to match the batch, got "
                 f"shape {values.shape}"
             )
-        ranked = np.where(np.isfinite(values), values, np.inf)
+        v = None if violation is None else check_violation(violation, pending.shape[0])
+        ranked = feasibility_rank(values, v)
         i = int(np.argmin(ranked))
-        if ranked[i] < self.best_f:
-            self.best_f = float(ranked[i])
+        if ranked[i] < self._best_rank:
+            self._best_rank = float(ranked[i])
+            self.best_f = float(values[i])
+            self.best_violation = 0.0 if v is None else float(v[i])
             self.best_x = pending[i].copy()
         self._pending = None
         self.nit += 1
@@ -460,7 +476,13 @@ class Optimizer(abc.ABC):
 
     @abc.abstractmethod
     def _tell(self, X: FloatArray, f: FloatArray) -> None:
-        """Update the state with the values ``f`` (non-finite already mapped to ``+inf``)."""
+        """Update the state with the ranking keys ``f`` (smaller is better).
+
+        Unconstrained, ``f`` is the objective with non-finite values mapped to
+        ``+inf``; constrained, it is the feasibility-first key of
+        :func:`~imptune.optim.feasibility.feasibility_rank`. Only its order may be
+        relied on.
+        """
 
     def _finish(self, message: str) -> None:
         """Mark the optimizer as stopped with the given reason."""

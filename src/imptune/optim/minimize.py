@@ -22,6 +22,7 @@ from .base import (
     get_optimizer_class,
     make_optimizer,
 )
+from .feasibility import Evaluated, check_violation, feasibility_rank
 from .result import Checkpoint, History, IterationState, OptimizeResult
 
 __all__ = ["DEFAULT_MAX_ITER", "minimize", "replay", "restore_optimizer"]
@@ -39,6 +40,7 @@ def replay(
     X: ArrayLike,
     f: ArrayLike,
     batch_sizes: ArrayLike,
+    violation: ArrayLike | None = None,
 ) -> None:
     """Fast-forward a fresh optimizer through a recorded evaluation history.
 
@@ -59,6 +61,8 @@ def replay(
         Their values.
     batch_sizes : array_like of int, shape (nit,)
         Size of each recorded iteration.
+    violation : array_like, shape (nfev,), optional
+        Recorded constraint violations of a constrained run.
 
     Raises
     ------
@@ -68,6 +72,7 @@ def replay(
     """
     X = np.asarray(X, dtype=float)
     f = np.asarray(f, dtype=float)
+    v = None if violation is None else np.asarray(violation, dtype=float)
     start = 0
     for iteration, size in enumerate(np.asarray(batch_sizes, dtype=int).tolist(), start=1):
         asked = optimizer.ask()
@@ -77,7 +82,7 @@ def replay(
                 f"replay diverged at iteration {iteration}: the optimizer asked for other "
                 "points than recorded (different seed, options or library version?)"
             )
-        optimizer.tell(asked, f[start:stop])
+        optimizer.tell(asked, f[start:stop], None if v is None else v[start:stop])
         start = stop
     if start < X.shape[0]:
         asked = optimizer.ask()
@@ -125,7 +130,8 @@ def restore_optimizer(checkpoint: Checkpoint, *, mode: str = "auto") -> Optimize
         assert checkpoint.optimizer_state is not None
         optimizer.load_state_dict(checkpoint.optimizer_state)
     else:
-        replay(optimizer, checkpoint.X, checkpoint.f, checkpoint.batch_sizes)
+        replay(optimizer, checkpoint.X, checkpoint.f, checkpoint.batch_sizes,
+               checkpoint.violation)
     return optimizer
 
 
@@ -136,17 +142,26 @@ class _Recorder:
         self.dim = dim
         self._X: list[FloatArray] = []
         self._f: list[FloatArray] = []
+        self._v: list[FloatArray] = []
+        self.constrained: bool | None = None  # set by the first batch
         self.batch_sizes: list[int] = []
         self.nfev = 0
         self.told = 0  # evaluations belonging to completed iterations
         self.best_x: FloatArray | None = None
         self.best_f = np.inf
+        self.best_violation = 0.0
+        self._best_rank = np.inf
         self.first_x: FloatArray | None = None
 
     @classmethod
     def from_checkpoint(cls, checkpoint: Checkpoint) -> _Recorder:
         recorder = cls(int(checkpoint.bounds.shape[0]))
-        recorder.add(np.asarray(checkpoint.X, dtype=float), np.asarray(checkpoint.f, dtype=float))
+        v = checkpoint.violation
+        recorder.add(
+            np.asarray(checkpoint.X, dtype=float),
+            np.asarray(checkpoint.f, dtype=float),
+            None if v is None else np.asarray(v, dtype=float),
+        )
         recorder.batch_sizes = [int(s) for s in checkpoint.batch_sizes]
         recorder.told = sum(recorder.batch_sizes)
         return recorder
@@ -159,22 +174,42 @@ class _Recorder:
     def n_pending(self) -> int:
         return self.nfev - self.told
 
-    def add(self, X: FloatArray, f: FloatArray) -> None:
+    def add(self, X: FloatArray, f: FloatArray, v: FloatArray | None = None) -> None:
         if X.shape[0] == 0:
             return
+        constrained = v is not None
+        if self.constrained is None:
+            self.constrained = constrained
+        elif self.constrained != constrained:
+            raise ValueError(
+                "the evaluator must return an Evaluated(f, violation) for every batch of a "
+                "constrained run and plain values for every batch of an unconstrained one"
+            )
         self._X.append(np.array(X, dtype=float))
         self._f.append(np.array(f, dtype=float))
+        if v is not None:
+            self._v.append(np.array(v, dtype=float))
         if self.first_x is None:
             self.first_x = self._X[-1][0].copy()
         self.nfev += X.shape[0]
-        ranked = np.where(np.isfinite(f), f, np.inf)
+        ranked = feasibility_rank(f, v)
         i = int(np.argmin(ranked))
-        if ranked[i] < self.best_f:
-            self.best_f = float(ranked[i])
+        if ranked[i] < self._best_rank:
+            self._best_rank = float(ranked[i])
+            self.best_f = float(f[i])
+            self.best_violation = 0.0 if v is None else float(v[i])
             self.best_x = np.array(X[i], dtype=float)
 
-    def pending_values(self) -> FloatArray:
-        return self.arrays()[1][self.told:]
+    def pending_values(self) -> tuple[FloatArray, FloatArray | None]:
+        v = self.violations()
+        return self.arrays()[1][self.told:], None if v is None else v[self.told:]
+
+    def violations(self) -> FloatArray | None:
+        if not self.constrained:
+            return None
+        if len(self._v) > 1:
+            self._v = [np.concatenate(self._v)]
+        return self._v[0] if self._v else np.empty(0)
 
     def complete_iteration(self, size: int) -> None:
         self.batch_sizes.append(size)
@@ -190,13 +225,19 @@ class _Recorder:
 
     def history(self) -> History:
         X, f = self.arrays()
-        return History(X=X.copy(), f=f.copy(), batch_sizes=np.array(self.batch_sizes, dtype=int))
+        v = self.violations()
+        return History(
+            X=X.copy(),
+            f=f.copy(),
+            batch_sizes=np.array(self.batch_sizes, dtype=int),
+            violation=None if v is None else v.copy(),
+        )
 
 
 def _batch_evaluator(
     fun: Objective | None, vectorized: bool, evaluator: BatchEvaluator | None
-) -> Callable[[FloatArray], FloatArray]:
-    """Build ``evaluate(X) -> f`` from the user's objective or batch evaluator."""
+) -> Callable[[FloatArray], tuple[FloatArray, FloatArray | None]]:
+    """Build ``evaluate(X) -> (f, violation or None)`` from the objective or evaluator."""
     if evaluator is not None:
         if not callable(evaluator):
             raise ValueError(f"evaluator must be callable, got {evaluator!r}")
@@ -209,8 +250,13 @@ def _batch_evaluator(
         def batch(X: FloatArray) -> list[Any]:
             return [fun(x) for x in X]
 
-    def evaluate(X: FloatArray) -> FloatArray:
+    def evaluate(X: FloatArray) -> tuple[FloatArray, FloatArray | None]:
         raw = batch(np.array(X, dtype=float))  # a private, writable copy
+        violation = None
+        if isinstance(raw, Evaluated):
+            raw, violation = raw.f, raw.violation
+        elif isinstance(raw, list) and raw and all(isinstance(r, Evaluated) for r in raw):
+            raw, violation = [r.f for r in raw], [r.violation for r in raw]
         try:
             values = np.asarray(raw, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -220,7 +266,9 @@ def _batch_evaluator(
                 f"the objective returned {values.size} values for a batch of {X.shape[0]} "
                 f"points (shape {values.shape})"
             )
-        return values.reshape(-1)
+        if violation is not None:
+            violation = check_violation(violation, X.shape[0])
+        return values.reshape(-1), violation
 
     return evaluate
 
@@ -288,6 +336,14 @@ def minimize(
         ``evaluator(X) -> f`` for ``X`` of shape ``(N, d)``; when given it replaces
         ``fun`` for every evaluation (the hook for parallel or distributed batch
         evaluation). It receives a private copy of the batch.
+
+        Constrained problems: ``fun`` (or ``evaluator``) returns an
+        :class:`~imptune.optim.Evaluated` ``(f, violation)`` instead of plain values,
+        a batch of them (vectorised or evaluator) or one per point; ``violation >= 0``
+        is the total normalised constraint violation (``0``: feasible). Every
+        optimizer then ranks feasibility-first by Deb's rules (see
+        :mod:`imptune.optim.feasibility`), and the result says whether ``x`` is
+        ``feasible`` and its ``violation``.
     resume_from : Checkpoint or OptimizeResult, optional
         Continue a previous run (from ``result.checkpoint``, a
         ``state.checkpoint()`` taken in a callback, or :meth:`Checkpoint.load`). The
@@ -300,7 +356,8 @@ def minimize(
     -------
     OptimizeResult
         With ``x``, ``fun``, ``nfev``, ``nit``, ``success``, ``message``,
-        ``method``, ``history`` and ``checkpoint``.
+        ``method``, ``history``, ``checkpoint``, ``violation``, ``feasible`` and
+        ``constrained``.
 
     Raises
     ------
@@ -372,6 +429,7 @@ def minimize(
             f=f.copy(),
             batch_sizes=np.array(recorder.batch_sizes, dtype=int),
             optimizer_state=state,
+            violation=None if recorder.violations() is None else recorder.violations().copy(),
         )
 
     try:
@@ -385,9 +443,18 @@ def minimize(
     if not success:
         message += "; no finite objective value was found"
     x = recorder.best_x if success else recorder.first_x
+    feasible = success and recorder.best_violation == 0.0
+    if success and not feasible:
+        message += (
+            f"; no feasible point was found (least total violation "
+            f"{recorder.best_violation:.4g})"
+        )
     return OptimizeResult(
         x=None if x is None else x.copy(),
-        fun=recorder.best_f,
+        fun=recorder.best_f if success else np.inf,
+        violation=recorder.best_violation if success else np.inf,
+        feasible=feasible,
+        constrained=bool(recorder.constrained),
         nfev=recorder.nfev,
         nit=recorder.nit,
         success=success,
@@ -421,16 +488,21 @@ def _run(
         if max_evals is not None and recorder.nfev + size - done_before > max_evals:
             take = max_evals - recorder.nfev
             part = X[done_before:done_before + take]
-            recorder.add(part, evaluate(part))
+            recorder.add(part, *evaluate(part))
             return (
                 f"maximum number of evaluations reached ({max_evals}); the last batch was "
                 f"cut short ({done_before + take} of {size} points evaluated, not told)"
             )
         rest = X[done_before:]
-        f_rest = evaluate(rest)
-        f = np.concatenate((recorder.pending_values(), f_rest)) if done_before else f_rest
-        recorder.add(rest, f_rest)
-        optimizer.tell(X, f)
+        f_rest, v_rest = evaluate(rest)
+        recorder.add(rest, f_rest, v_rest)
+        f, v = f_rest, v_rest
+        if done_before:
+            f_before, v_before = recorder.pending_values()
+            f = np.concatenate((f_before[:done_before], f_rest))
+            if v_rest is not None and v_before is not None:
+                v = np.concatenate((v_before[:done_before], v_rest))
+        optimizer.tell(X, f, v)
         recorder.complete_iteration(size)
         if callback is not None:
             state = IterationState(
@@ -441,6 +513,8 @@ def _run(
                 X=np.array(X),
                 f=np.array(f),
                 _make_checkpoint=make_checkpoint,
+                violation=recorder.best_violation,
+                feasible=recorder.best_violation == 0.0,
             )
             if callback(state):
                 return f"stopped by callback at iteration {recorder.nit}"

@@ -12,6 +12,7 @@ import numpy as np
 import scipy.optimize
 
 from .base import FloatArray
+from .feasibility import feasibility_rank, running_best
 
 __all__ = ["Checkpoint", "History", "IterationState", "OptimizeResult"]
 
@@ -33,25 +34,40 @@ class History:
         Their objective values, as returned (``nan``/``inf`` included).
     batch_sizes : ndarray of int, shape (nit,)
         Number of evaluations of each completed iteration.
+    violation : ndarray, shape (nfev,) or None
+        Total normalised constraint violation of every point (``None`` for an
+        unconstrained run).
     best_per_eval : ndarray, shape (nfev,)
-        Best objective value after each evaluation (non-finite values never count;
-        ``inf`` until the first finite value).
+        Objective value of the best point after each evaluation (non-finite values
+        never count; ``inf`` until the first finite value). In a constrained run the
+        best point is the best by Deb's rules, so the value may rise when the first
+        feasible point replaces an infeasible one.
     best_per_iteration : ndarray, shape (nit,)
-        Best objective value after each completed iteration.
+        The same after each completed iteration.
+    best_violation_per_eval : ndarray, shape (nfev,)
+        Violation of the best point after each evaluation (zeros when unconstrained;
+        ``inf`` until the first finite value).
     """
 
     X: FloatArray
     f: FloatArray
     batch_sizes: np.ndarray
+    violation: FloatArray | None = None
     best_per_eval: FloatArray = field(init=False)
     best_per_iteration: FloatArray = field(init=False)
+    best_violation_per_eval: FloatArray = field(init=False)
 
     def __post_init__(self) -> None:
-        ranked = np.where(np.isfinite(self.f), self.f, np.inf)
-        best = np.minimum.accumulate(ranked) if ranked.size else np.empty(0)
+        index = running_best(feasibility_rank(self.f, self.violation))
+        found = index >= 0
+        safe = np.where(found, index, 0)
+        best = np.where(found, self.f[safe] if self.f.size else 0.0, np.inf)
+        v = np.zeros(self.f.size) if self.violation is None else self.violation
+        best_v = np.where(found, v[safe] if v.size else 0.0, np.inf)
         ends = np.cumsum(self.batch_sizes) - 1
         object.__setattr__(self, "best_per_eval", best)
         object.__setattr__(self, "best_per_iteration", best[ends] if ends.size else np.empty(0))
+        object.__setattr__(self, "best_violation_per_eval", best_v)
 
     @property
     def nfev(self) -> int:
@@ -94,6 +110,8 @@ class Checkpoint:
         :meth:`~imptune.optim.Optimizer.state_dict` of the optimizer at the time of
         the checkpoint, or ``None`` for optimizers without one (the scipy bridges).
         When ``None``, resuming replays ``X``/``f`` into a fresh optimizer.
+    violation : ndarray or None
+        Constraint violations of ``X`` in a constrained run (``None`` otherwise).
     """
 
     method: str
@@ -106,6 +124,7 @@ class Checkpoint:
     batch_sizes: np.ndarray
     optimizer_state: dict[str, Any] | None
     version: int = 1
+    violation: FloatArray | None = None
 
     @property
     def nfev(self) -> int:
@@ -155,6 +174,10 @@ class IterationState:
         The batch of this iteration.
     f : ndarray, shape (N,)
         Its objective values.
+    violation : float
+        Total normalised constraint violation of the best point (0 if feasible).
+    feasible : bool
+        Whether the best point meets every constraint (always true unconstrained).
     """
 
     iteration: int
@@ -164,6 +187,8 @@ class IterationState:
     X: FloatArray
     f: FloatArray
     _make_checkpoint: Callable[[], Checkpoint] = field(repr=False)
+    violation: float = 0.0
+    feasible: bool = True
 
     def checkpoint(self) -> Checkpoint:
         """A :class:`Checkpoint` of the run at this iteration.
@@ -183,6 +208,16 @@ class OptimizeResult(scipy.optimize.OptimizeResult):
         If no finite value was ever obtained, the first evaluated point.
     fun : float
         Its objective value (``inf`` if none was finite).
+    violation : float
+        Total normalised constraint violation of ``x`` (``0``: feasible; always ``0``
+        for an unconstrained run).
+    feasible : bool
+        Whether ``x`` meets every constraint (true for an unconstrained run with a
+        finite value). In a constrained run ``x`` is the best point by Deb's rules:
+        the feasible point of lowest objective, or if there is none, the point of
+        least violation.
+    constrained : bool
+        Whether the objective returned violations.
     nfev : int
         Number of objective evaluations.
     nit : int
