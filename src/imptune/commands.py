@@ -102,8 +102,31 @@ def run_optimize(args: argparse.Namespace) -> int:
     print(f"message    {r.optimize.message}")
     m = r.best_run.metrics
     print(f"force peaks {m['force_peak_max_n']:.2f} N / {m['force_peak_min_n']:.2f} N")
+    _print_tradeoff(r)
     print(f"wrote {out}/results.json, convergence.png and the best run's figures")
     return 0
+
+
+def _print_tradeoff(r) -> None:
+    """Position error beside the claimed improvement, the limits, and the warnings."""
+    from imptune.tuning.constraints import format_constraint_rows
+    from imptune.tuning.tradeoff import position_text
+
+    line = f"best       {position_text(r.best_run.metrics)}"
+    if r.start_run is not None:
+        s = r.start_run
+        gain = 100.0 * (1.0 - r.fun / s.objective) if s.objective else float("nan")
+        line += f"  (objective {gain:+.1f} % better than the scenario's gains)"
+        print(line)
+        print(f"start      {position_text(s.metrics)}  (objective {s.objective:.6g})")
+    else:
+        print(line)
+    if r.constraints:
+        print(f"feasible   {'yes' if r.feasible else 'NO: a limit is not met'}")
+        for row in format_constraint_rows(r.constraints):
+            print(row)
+    for text in r.warnings:
+        print(f"warning: {text}")
 
 
 register("optimize", "tune the gains (k, b, i) with an optimizer", _optimize_args, run_optimize)

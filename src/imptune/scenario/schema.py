@@ -169,6 +169,41 @@ class SimulationSpec(_Spec):
     divergence_penalty: PositiveFloat = 1.0e9
 
 
+class ConstraintSpec(_Spec):
+    """A limit on one metric of the run: ``min <= metric <= max`` (either or both).
+
+    The optimizers rank candidates feasibility-first (Deb's rules): a run that
+    meets every limit beats one that does not; of two that do not, the one with
+    less total normalised violation wins. The violation of one limit is how far
+    the metric lies outside it divided by ``scale`` (default: the limit's
+    magnitude, or 1 in the metric's unit for a limit of 0).
+    """
+
+    metric: str
+    min: float | None = None
+    max: float | None = None
+    scale: PositiveFloat | None = None
+
+    @field_validator("metric")
+    @classmethod
+    def _known_metric(cls, v: str) -> str:
+        from imptune.sim.metrics import METRIC_NAMES
+
+        if v not in METRIC_NAMES:
+            raise ValueError(f"unknown metric {v!r}; allowed: {', '.join(METRIC_NAMES)}")
+        return v
+
+    @model_validator(mode="after")
+    def _a_limit(self) -> ConstraintSpec:
+        if self.min is None and self.max is None:
+            raise ValueError(f"constraint on {self.metric!r}: give 'min', 'max' or both")
+        if self.min is not None and self.max is not None and not self.min <= self.max:
+            raise ValueError(
+                f"constraint on {self.metric!r}: min = {self.min:g} must be <= max = {self.max:g}"
+            )
+        return self
+
+
 class ObjectiveSpec(_Spec):
     """Eq. 17: position error over the window plus force error on counted segments."""
 
@@ -181,6 +216,8 @@ class ObjectiveSpec(_Spec):
     force_weight: NonNegFloat = 1.0
     t_start: NonNegFloat = 0.0  # t1 of eq. 17 [s]
     t_end: PositiveFloat | None = None  # t2 of eq. 17 [s]; None: end of run
+    #: limits the tuned gains must meet, ``[[objective.constraints]]`` tables
+    constraints: list[ConstraintSpec] = []
 
 
 class TuningSpec(_Spec):

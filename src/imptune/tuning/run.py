@@ -27,7 +27,9 @@ from imptune.scenario.loader import scenario_to_dict
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import simulate
+from imptune.tuning.constraints import constraint_report, constraints_of
 from imptune.tuning.evaluators import make_evaluator
+from imptune.tuning.tradeoff import position_warnings
 
 FloatArray = NDArray[np.float64]
 CHECKPOINT = "checkpoint.pkl"
@@ -110,12 +112,42 @@ class TuningResult:
     evaluator: str
     out_dir: Path | None = None
     files: list[Path] = field(default_factory=list)
+    #: the run at the scenario's ``controller.gains`` (the starting point of reports)
+    start_run: SimulationResult | None = None
+
+    @property
+    def feasible(self) -> bool:
+        """Whether the best gains meet every ``[[objective.constraints]]`` limit."""
+        return all(row["satisfied"] for row in self.constraints)
+
+    @property
+    def constraints(self) -> list[dict[str, Any]]:
+        """Each limit of the scenario with its achieved value at the best gains."""
+        b = self.best_run
+        return constraint_report(constraints_of(b.scenario), b.metrics, b.objective, b.diverged)
+
+    @property
+    def warnings(self) -> list[str]:
+        """Position-for-force trade warnings (see :mod:`imptune.tuning.tradeoff`)."""
+        start = None if self.start_run is None else self.start_run.metrics
+        return position_warnings(self.best_run.metrics, start, self.best_run.scenario)
 
     def to_dict(self) -> dict[str, Any]:
         h = self.optimize.history
+        start = self.start_run
         return {
             "best_gains": self.x.tolist(),
             "objective": self.fun,
+            "feasible": self.feasible,
+            "constraints": self.constraints,
+            "warnings": self.warnings,
+            "start": None
+            if start is None
+            else {
+                "gains": start.gains.tolist(),
+                "objective": start.objective,
+                "metrics": start.metrics,
+            },
             "metrics": self.best_run.metrics,
             "nfev": int(self.optimize.nfev),
             "nit": int(self.optimize.nit),
@@ -129,10 +161,17 @@ class TuningResult:
                 "best_per_eval": np.asarray(h.best_per_eval).tolist(),
                 "X": np.asarray(h.X).tolist(),
                 "f": np.asarray(h.f).tolist(),
+                "violation": None if h.violation is None else np.asarray(h.violation).tolist(),
             },
             "scenario": scenario_to_dict(self.best_run.scenario),
             "versions": package_versions(),
         }
+
+
+def _start_run(scenario: Scenario, n_gains: int) -> SimulationResult | None:
+    """The run at the scenario's gains, when they have the tuned layout (3 or 9)."""
+    gains = scenario.controller.gains
+    return simulate(scenario, gains) if len(gains) == n_gains else None
 
 
 def _atomic_write(path: Path, write) -> None:
@@ -279,6 +318,7 @@ def tune(
     result = TuningResult(
         np.asarray(res.x), float(res.fun), res, best, settings, elapsed, evaluator.description, out
     )
+    result.start_run = _start_run(scenario, len(res.x))
     if out is not None:
         _atomic_write(out / CHECKPOINT, res.checkpoint.save)
         _atomic_write(out / RESULTS, lambda p: p.write_text(jsonio.dumps(result.to_dict())))

@@ -1,0 +1,191 @@
+"""Constraints on run metrics: the scenario table, the violation, and constrained tuning."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import imptune
+from imptune.cli import main
+from imptune.optim import Evaluated
+from imptune.scenario import ScenarioError, save_scenario, scenario_from_dict, with_values
+from imptune.scenario.loader import load_scenario, scenario_to_dict
+from imptune.scenario.schema import ConstraintSpec
+from imptune.sim.metrics import METRIC_NAMES
+from imptune.tuning import TuningSettings, tune
+from imptune.tuning.constraints import constraint_report, total_violation
+from imptune.tuning.evaluators import LocalEvaluator, evaluate_constrained
+
+LIMIT = {"metric": "rms_position_error_m", "max": 0.6}
+
+
+@pytest.fixture(scope="module")
+def quick():
+    """The paper scenario on a shorter task, so a tuning run takes seconds."""
+    sc = imptune.paper_scenario()
+    return with_values(sc, {f"task.segments[{k}].duration": 0.4 for k in range(7)})
+
+
+def _with_constraints(sc, constraints):
+    data = scenario_to_dict(sc)
+    data["objective"]["constraints"] = constraints
+    return scenario_from_dict(data)
+
+
+# ------------------------------------------------------------------ the scenario table
+def test_constraint_table_reads_from_toml(tmp_path):
+    text = imptune.scenario.loader.resources.files("imptune") / "data/scenarios/paper.toml"
+    path = tmp_path / "c.toml"
+    path.write_text(
+        text.read_text()
+        + '\n[[objective.constraints]]\nmetric = "rms_position_error_m"\nmax = 0.02\n'
+        + '\n[[objective.constraints]]\nmetric = "force_peak_min_n"\nmin = 40.0\nmax = 60.0\n'
+    )
+    sc = load_scenario(path)
+    assert sc.objective.constraints == [
+        ConstraintSpec(metric="rms_position_error_m", max=0.02),
+        ConstraintSpec(metric="force_peak_min_n", min=40.0, max=60.0),
+    ]
+    save_scenario(sc, tmp_path / "again.toml")  # written back, and read the same
+    assert load_scenario(tmp_path / "again.toml").objective.constraints == sc.objective.constraints
+
+
+@pytest.mark.parametrize(
+    ("entry", "match"),
+    [
+        (
+            {"metric": "rms_position_err", "max": 1.0},
+            r"objective\.constraints\[0\]\.metric: unknown metric 'rms_position_err'; allowed: "
+            r"objective, .*rms_position_error_m",
+        ),
+        (
+            {"metric": "rms_position_error_m"},
+            r"objective\.constraints\[0\]: .*give 'min', 'max' or both",
+        ),
+        ({"metric": "objective", "min": 2.0, "max": 1.0}, r"min = 2 must be <= max = 1"),
+        ({"metric": "objective", "max": 1.0, "limit": 3}, r"constraints\[0\]\.limit: unknown key"),
+        ({"metric": "objective", "max": float("nan")}, r"constraints\[0\]\.max: must be a finite"),
+        (
+            {"metric": "objective", "max": 1.0, "scale": 0.0},
+            r"constraints\[0\]\.scale: must be > 0",
+        ),
+    ],
+)
+def test_bad_constraint_tables_name_the_field(entry, match):
+    with pytest.raises(ScenarioError, match=match):
+        _with_constraints(imptune.paper_scenario(), [entry])
+
+
+def test_every_metric_name_is_allowed():
+    specs = [ConstraintSpec(metric=name, max=1.0) for name in METRIC_NAMES]
+    assert [s.metric for s in specs] == list(METRIC_NAMES)
+
+
+# ------------------------------------------------------------------------- violation
+def test_violation_is_normalised_by_the_limit():
+    cs = [
+        ConstraintSpec(metric="rms_position_error_m", max=0.02),  # 0.03: 50 % over
+        ConstraintSpec(metric="force_peak_min_n", min=40.0),  # 30: 25 % under
+        ConstraintSpec(metric="loss_of_contact_s", max=0.0),  # 0.1 s over a zero limit
+        ConstraintSpec(metric="objective", max=100.0, scale=10.0),  # 120: 2 scales over
+    ]
+    metrics = {"rms_position_error_m": 0.03, "force_peak_min_n": 30.0, "loss_of_contact_s": 0.1}
+    assert total_violation(cs, metrics, 120.0) == pytest.approx(0.5 + 0.25 + 0.1 + 2.0)
+    rows = constraint_report(cs, metrics, 120.0)
+    assert [r["satisfied"] for r in rows] == [False] * 4
+    assert rows[0]["value"] == 0.03 and rows[0]["margin"] == pytest.approx(-0.01)
+    assert rows[1]["margin"] == pytest.approx(-10.0)
+    ok = {"rms_position_error_m": 0.01, "force_peak_min_n": 45.0, "loss_of_contact_s": 0.0}
+    assert total_violation(cs, ok, 90.0) == 0.0
+    assert all(r["satisfied"] for r in constraint_report(cs, ok, 90.0))
+
+
+def test_undefined_metric_or_divergence_is_not_feasible():
+    cs = [ConstraintSpec(metric="force_peak_max_n", max=60.0)]
+    assert total_violation(cs, {"force_peak_max_n": math.nan}, 1.0) == math.inf
+    assert total_violation(cs, {"force_peak_max_n": 10.0}, 1.0, diverged=True) == math.inf
+    assert total_violation([], {}, 1.0, diverged=True) == 0.0  # no limits: nothing to miss
+
+
+def test_constrained_evaluator_matches_simulate(quick):
+    sc = _with_constraints(quick, [LIMIT])
+    X = np.array([[238.84, 49.62, 10.66], [34.7, 0.0, 13.2], [5.0, 1.0, 0.0]])
+    out = LocalEvaluator(sc, workers=2)(X)
+    assert isinstance(out, Evaluated)
+    np.testing.assert_array_equal(out.f, imptune.evaluate(sc, X, workers=1))
+    for g, f, v in zip(X, out.f, out.violation, strict=True):
+        r = imptune.simulate(sc, g)
+        rms = r.metrics["rms_position_error_m"]
+        assert f == r.objective
+        expected = math.inf if r.diverged else max(0.0, rms - 0.6) / 0.6
+        assert v == pytest.approx(expected)
+    assert out.violation[0] == 0.0 and out.violation[1] > 0.0  # one feasible, one not
+    # one thread and two give the same numbers
+    one = evaluate_constrained(sc, X, workers=1)
+    np.testing.assert_array_equal(one.violation, out.violation)
+
+
+def test_unconstrained_evaluator_returns_plain_values(quick):
+    out = LocalEvaluator(quick, workers=1)(np.array([[100.0, 30.0, 5.0]]))
+    assert not isinstance(out, Evaluated) and out.shape == (1,)
+
+
+# -------------------------------------------------------------------- constrained tuning
+def test_constrained_tuning_meets_the_limit_the_unconstrained_run_breaks(quick, tmp_path):
+    plain = tune(
+        quick,
+        TuningSettings.from_scenario(quick, iterations=6, seed=3),
+        progress=False,
+        figures=False,
+    )
+    assert plain.best_run.metrics["rms_position_error_m"] > 0.6  # eq. 17 gives position up
+    sc = _with_constraints(quick, [LIMIT])
+    res = tune(
+        sc,
+        TuningSettings.from_scenario(sc, iterations=6, seed=3),
+        out_dir=tmp_path,
+        progress=False,
+        figures=False,
+    )
+    assert res.optimize.feasible and res.feasible
+    rms = imptune.simulate(sc, res.x).metrics["rms_position_error_m"]
+    assert rms <= 0.6
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["feasible"] is True
+    [row] = data["constraints"]
+    assert row["metric"] == "rms_position_error_m" and row["max"] == 0.6
+    assert row["value"] == pytest.approx(rms) and row["satisfied"] is True
+    assert row["margin"] == pytest.approx(0.6 - rms)
+    assert len(data["history"]["violation"]) == res.optimize.nfev
+    assert data["start"]["objective"] == imptune.simulate(sc).objective
+
+
+def test_an_impossible_limit_is_reported_infeasible(quick, tmp_path, capsys):
+    sc = _with_constraints(quick, [{"metric": "rms_position_error_m", "max": 1e-4}])
+    path = tmp_path / "impossible.toml"
+    save_scenario(sc, path)
+    code = main(
+        [
+            "optimize",
+            "-s",
+            str(path),
+            "--iterations",
+            "3",
+            "--out",
+            str(tmp_path / "run"),
+            "--no-progress",
+            "--workers",
+            "1",
+        ]
+    )
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "feasible   NO" in text and "NOT MET" in text
+    assert "position error RMS" in text
+    data = json.loads((tmp_path / "run" / "results.json").read_text())
+    assert data["feasible"] is False
+    assert data["constraints"][0]["satisfied"] is False
+    assert data["constraints"][0]["violation"] > 0
