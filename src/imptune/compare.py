@@ -12,7 +12,9 @@ from imptune import jsonio
 from imptune.optim import available_optimizers, get_optimizer_class, minimize
 from imptune.plotting import plot_convergence_bands
 from imptune.scenario.schema import Scenario
+from imptune.sim.rollout import simulate
 from imptune.tuning.evaluators import make_evaluator
+from imptune.tuning.tradeoff import position_warnings
 
 
 @dataclass
@@ -23,6 +25,33 @@ class CompareTable:
     gains: dict[str, list[list[float]]] = field(default_factory=dict)
     seconds: dict[str, list[float]] = field(default_factory=dict)
     curves: dict[str, np.ndarray] = field(default_factory=dict)
+    #: metrics of each run's best gains (position errors beside the objective)
+    metrics: dict[str, list[dict[str, float]]] = field(default_factory=dict)
+    #: whether each run's best gains meet the scenario's constraints (None: unconstrained)
+    feasible: dict[str, list[bool]] = field(default_factory=dict)
+    #: metrics at the scenario's own gains, the reference of the warnings
+    start_metrics: dict[str, float] | None = None
+    constrained: bool = False
+    scenario: Scenario | None = None
+
+    def _best_run(self, name: str) -> int:
+        """Index of the run that is best by Deb's rules (feasible first)."""
+        b = np.array(self.best[name])
+        if self.constrained:
+            feasible = np.array(self.feasible[name], dtype=bool)
+            if feasible.any():
+                return int(np.flatnonzero(feasible)[np.argmin(b[feasible])])
+        return int(np.argmin(b))
+
+    def warnings(self, scenario: Scenario | None = None) -> list[str]:
+        """Position-for-force trade warnings for each optimizer's best run."""
+        out = []
+        for name in self.best:
+            if not self.metrics.get(name):
+                continue
+            m = self.metrics[name][self._best_run(name)]
+            out += [f"{name}: {w}" for w in position_warnings(m, self.start_metrics, scenario)]
+        return out
 
     def rows(self) -> list[tuple[str, ...]]:
         out = [
@@ -34,13 +63,24 @@ class CompareTable:
                 "max",
                 "median time [s]",
                 "gains of the best run",
+                "its RMS / max position error [mm]",
             )
+            + (("feasible runs",) if self.constrained else ())
         ]
         order = sorted(self.best, key=lambda k: np.median(self.best[k]))
         for name in order:
             b = np.array(self.best[name])
             q1, q3 = np.percentile(b, [25, 75])
-            g = self.gains[name][int(np.argmin(b))]
+            best_run = self._best_run(name)
+            g = self.gains[name][best_run]
+            m = self.metrics[name][best_run] if self.metrics.get(name) else None
+            position = (
+                "-"
+                if m is None
+                else f"{1000 * m['rms_position_error_m']:.1f} / "
+                f"{1000 * m['max_position_error_m']:.1f}"
+            )
+            extra = (f"{sum(self.feasible[name])} of {len(b)}",) if self.constrained else ()
             out.append(
                 (
                     name,
@@ -50,6 +90,8 @@ class CompareTable:
                     f"{b.max():.2f}",
                     f"{np.median(self.seconds[name]):.2f}",
                     ", ".join(f"{v:.2f}" for v in g),
+                    position,
+                    *extra,
                 )
             )
         return out
@@ -63,6 +105,15 @@ class CompareTable:
             "|" + "---|" * len(rows[0]),
         ]
         md += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+        if self.start_metrics is not None:
+            m = self.start_metrics
+            md += [
+                "",
+                f"At the scenario's own gains: RMS / max position error "
+                f"{1000 * m['rms_position_error_m']:.1f} / "
+                f"{1000 * m['max_position_error_m']:.1f} mm.",
+            ]
+        md += [f"\n**Warning:** {w}" for w in self.warnings(self.scenario)]
         return "\n".join(md)
 
 
@@ -93,6 +144,10 @@ def compare(
     t = scenario.tuning
     bounds = list(zip(t.p_min, t.p_max, strict=True))
     table = CompareTable(evals, seeds)
+    table.constrained = bool(scenario.objective.constraints)
+    table.scenario = scenario
+    if len(scenario.controller.gains) == len(t.p_min):
+        table.start_metrics = simulate(scenario).metrics
     evaluator = make_evaluator(scenario, dask=dask, workers=workers)
     bar = None
     if progress:
@@ -103,6 +158,7 @@ def compare(
         for name in optimizers:
             options = dict(t.options) if name == t.optimizer else {}
             table.best[name], table.gains[name], table.seconds[name] = [], [], []
+            table.metrics[name], table.feasible[name] = [], []
             curves = []
             takes_start = "x0" in get_optimizer_class(name).option_names()
             for seed in range(seeds):
@@ -124,6 +180,8 @@ def compare(
                 table.seconds[name].append(time.perf_counter() - t0)
                 table.best[name].append(float(r.fun))
                 table.gains[name].append(np.asarray(r.x).tolist())
+                table.metrics[name].append(simulate(scenario, r.x).metrics)
+                table.feasible[name].append(bool(r.feasible))
                 c = np.asarray(r.history.best_per_eval, dtype=float)
                 # a method that stopped early keeps its best value to the budget
                 curves.append(np.concatenate([c, np.full(evals - len(c), c[-1])]))
@@ -145,6 +203,10 @@ def compare(
             "best": table.best,
             "gains": table.gains,
             "seconds": table.seconds,
+            "metrics_of_best": table.metrics,
+            "feasible": table.feasible if table.constrained else None,
+            "start_metrics": table.start_metrics,
+            "warnings": table.warnings(scenario),
         }
         (out / "compare.json").write_text(jsonio.dumps(payload))
         (out / "compare.md").write_text(table.markdown() + "\n")

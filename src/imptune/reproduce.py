@@ -13,6 +13,7 @@ from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import simulate
 from imptune.tuning.run import TuningResult, TuningSettings, tune
+from imptune.tuning.tradeoff import position_warnings
 
 #: What the paper reports (Table 4, section 3, conclusions).
 PAPER = {
@@ -83,12 +84,24 @@ class Reproduction:
     def improvement_percent(self) -> float:
         return 100.0 * (1.0 - self.tuned.fun / self.initial.objective)
 
+    @property
+    def warnings(self) -> list[str]:
+        """Position-for-force trade warnings of our optimum against the initial gains."""
+        return position_warnings(
+            self.tuned.best_run.metrics, self.initial.metrics, self.scenario
+        )
+
     def rows(self) -> list[tuple[str, ...]]:
         P = PAPER
         k, b, i = self.tuned.x[:3]
         f = self.initial.objective
         fo = self.paper_optimum.objective
         m_opt, m_ours = self.paper_optimum.metrics, self.tuned.best_run.metrics
+        m_init = self.initial.metrics
+
+        def mm(m: dict[str, float], key: str) -> str:
+            return f"{1000 * m[key]:.1f}"
+
         return [
             ("", "k", "b", "i", "paper objective", "our objective"),
             (
@@ -135,6 +148,22 @@ class Reproduction:
                 f"{P['force_peak_min_n']:.2f}",
                 f"{m_opt['force_peak_min_n']:.2f} / {m_ours['force_peak_min_n']:.2f}",
             ),
+            (
+                "RMS position error [mm] (initial / paper optimum / ours)",
+                "",
+                "",
+                "",
+                "-",
+                " / ".join(mm(m, "rms_position_error_m") for m in (m_init, m_opt, m_ours)),
+            ),
+            (
+                "max position error [mm] (initial / paper optimum / ours)",
+                "",
+                "",
+                "",
+                "-",
+                " / ".join(mm(m, "max_position_error_m") for m in (m_init, m_opt, m_ours)),
+            ),
         ]
 
     def table(self) -> str:
@@ -142,6 +171,7 @@ class Reproduction:
         widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
         lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)) for r in rows]
         lines.insert(1, "  ".join("-" * w for w in widths))
+        lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
     def markdown(self) -> str:
@@ -155,6 +185,7 @@ class Reproduction:
                 "",
                 *md,
                 "",
+                *(f"**Warning:** {w}\n" for w in self.warnings),
                 f"Bees Algorithm: {t.settings.options}, bounds p_min={t.settings.p_min}, "
                 f"p_max={t.settings.p_max}, seed {t.settings.seed}; {t.optimize.nfev} "
                 f"evaluations in {t.elapsed_s:.1f} s ({t.evaluator}).",
@@ -246,6 +277,7 @@ def reproduce(
             "bees_gains": tuned.x.tolist(),
             "bees_objective": tuned.fun,
             "improvement_percent": rep.improvement_percent,
+            "warnings": rep.warnings,
             "paper_optimum_metrics": paper_opt.metrics,
             "bees_metrics": tuned.best_run.metrics,
             "initial_metrics": initial.metrics,
