@@ -119,7 +119,7 @@ def _load_commands() -> None:
     """Import the modules that register further sub-commands."""
     import importlib
 
-    for mod in ("imptune.commands",):
+    for mod in ("imptune.commands", "imptune.commands_gains"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as err:

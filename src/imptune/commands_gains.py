@@ -1,0 +1,88 @@
+"""Sub-commands on tuned gains: ``export`` (registered on import)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from imptune.cli import parse_gains, read_scenario, register
+
+
+# -- export ----------------------------------------------------------------------------
+def _export_args(p: argparse.ArgumentParser) -> None:
+    from imptune.export import FORMATS
+
+    p.add_argument("--results", "-r", help="results.json of imptune optimize (its best gains)")
+    p.add_argument("--gains", "-g", help="k,b,i or 9 per-axis values instead of --results")
+    p.add_argument(
+        "--scenario",
+        "-s",
+        help="scenario for the apparent mass (default: the one in --results, else paper)",
+    )
+    p.add_argument("--format", "-f", required=True, choices=list(FORMATS), help="target")
+    p.add_argument("--mass", help="apparent end-point mass [kg], 1 or 3 values (x,y,z)")
+    p.add_argument("--out", "-o", help="file to write (default: print)")
+
+
+def run_export(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from imptune.export import export_gains, gains_from_results
+    from imptune.scenario.loader import scenario_from_dict
+
+    if (args.results is None) == (args.gains is None):
+        raise ValueError("give exactly one of --results FILE or --gains K,B,I")
+    source: dict[str, object] = {}
+    scenario = None
+    if args.results is not None:
+        path = Path(args.results)
+        if path.is_dir():
+            path = path / "results.json"
+        if not path.is_file():
+            raise ValueError(f"--results: no such file {path}")
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"--results: {path} is not valid JSON ({err})") from None
+        gains, scenario_dict = gains_from_results(data)
+        scenario = scenario_from_dict(scenario_dict, f"{path}: scenario")
+        source = {
+            "results": str(path),
+            "objective": data.get("objective"),
+            "feasible": data.get("feasible"),
+        }
+    else:
+        gains = parse_gains(args.gains)
+    if args.scenario is not None:
+        scenario = read_scenario(args.scenario)
+    elif scenario is None and args.mass is None:
+        scenario = read_scenario("paper")
+    if scenario is not None:
+        source["scenario"] = scenario.name
+    mass = None
+    if args.mass is not None:
+        try:
+            mass = np.array([float(v) for v in args.mass.split(",")])
+        except ValueError:
+            raise ValueError(
+                f"--mass: expected numbers like 4.2 or 4,5,6, got {args.mass!r}"
+            ) from None
+    exported = export_gains(gains, args.format, scenario=scenario, mass=mass, source=source)
+    if args.out:
+        Path(args.out).write_text(exported.text)
+        print(f"wrote {args.out} ({args.format})")
+    else:
+        print(exported.text, end="")
+    for w in exported.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    return 0
+
+
+register(
+    "export",
+    "write tuned gains for franka_ros, ros2_control admittance, robosuite, Isaac Lab",
+    _export_args,
+    run_export,
+)
