@@ -65,6 +65,8 @@ CONVERGENCE: dict[str, dict[str, tuple[int, float]]] = {
     "cmaes": {"sphere": (2000, 1e-10), "rosenbrock": (3000, 1e-8), "rastrigin": (3000, 1e-6)},
     "nelder-mead": {"sphere": (2000, 1e-8), "rosenbrock": (3000, 1e-8)},
     "hooke-jeeves": {"sphere": (2000, 1e-8), "rosenbrock": (3000, 1e-6)},
+    # Bayesian optimisation: few evaluations (each TPE step costs milliseconds)
+    "tpe": {"sphere": (300, 0.01), "rosenbrock": (300, 0.05), "rastrigin": (300, 1.5)},
 }
 
 CONVERGENCE_CASES = [
@@ -76,7 +78,7 @@ CONVERGENCE_CASES = [
 
 def test_registry_holds_the_expected_optimizers():
     assert set(OPTIMIZERS) == {
-        "bees", "random", "pso", "de", "cmaes", "nelder-mead", "hooke-jeeves"
+        "bees", "random", "pso", "de", "cmaes", "nelder-mead", "hooke-jeeves", "tpe"
     }
     assert set(CONVERGENCE) == set(OPTIMIZERS)
 
@@ -347,7 +349,8 @@ def test_bad_bounds_are_rejected(name, bounds, match):
 # infeasible, the constrained one is (2, -2.3, 0.7) with value 0.8**2 = 0.64.
 CONSTRAINED_OPTIMUM = 0.64
 # optimizer -> tolerance on the best feasible value above CONSTRAINED_OPTIMUM
-CONSTRAINED_TOLERANCE = {"random": 2.5}
+CONSTRAINED_TOLERANCE = {"random": 2.5, "tpe": 0.1}
+CONSTRAINED_BUDGET = {"tpe": 400}  # evaluations (default 2000)
 INFEASIBLE_START = [-3.0, 4.1, -2.7]
 
 
@@ -362,7 +365,8 @@ def test_constraints_are_honoured_feasibility_first(name):
     tol = CONSTRAINED_TOLERANCE.get(name, 0.02)
     for seed in seeds:
         result = minimize(constrained_sphere, [(-5.0, 5.0)] * 3, name, seed=seed,
-                          max_evals=2000, vectorized=True, options=options)
+                          max_evals=CONSTRAINED_BUDGET.get(name, 2000), vectorized=True,
+                          options=options)
         assert result.constrained and result.feasible and result.violation == 0.0
         assert result.x[0] >= 2.0  # the unconstrained minimum would have x[0] = 1.2
         assert CONSTRAINED_OPTIMUM - 1e-9 <= result.fun <= CONSTRAINED_OPTIMUM + tol, (

@@ -10,7 +10,8 @@ Quick start::
 
 Registered optimizers (see :func:`available_optimizers`): ``"bees"`` (the Bees
 Algorithm, :class:`BeesAlgorithm`), ``"random"``, ``"pso"``, ``"de"`` (scipy),
-``"cmaes"`` (cma), ``"nelder-mead"`` (scipy) and ``"hooke-jeeves"``.
+``"cmaes"`` (cma), ``"nelder-mead"`` (scipy), ``"hooke-jeeves"`` and ``"tpe"``
+(Bayesian optimisation with Optuna's TPE sampler, optional extra ``imptune[bayes]``).
 """
 
 from .base import (
@@ -26,6 +27,7 @@ from .base import (
     make_optimizer,
     register_optimizer,
 )
+from .bayes import OptunaTPE
 from .bees import BeesAlgorithm, BeesSites
 from .cmaes import CMAES
 from .feasibility import INFEASIBLE_FLOOR, Evaluated, deb_better, feasibility_rank
@@ -54,6 +56,7 @@ __all__ = [
     "NonFinitePenalty",
     "OptimizeResult",
     "Optimizer",
+    "OptunaTPE",
     "ParticleSwarm",
     "RandomSearch",
     "SeedLike",
