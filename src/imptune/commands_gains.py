@@ -1,4 +1,4 @@
-"""Sub-commands on tuned gains: ``export`` (registered on import)."""
+"""Sub-commands on tuned gains: ``export`` and ``pareto`` (registered on import)."""
 
 from __future__ import annotations
 
@@ -85,4 +85,67 @@ register(
     "write tuned gains for franka_ros, ros2_control admittance, robosuite, Isaac Lab",
     _export_args,
     run_export,
+)
+
+
+# -- pareto ----------------------------------------------------------------------------
+def _pareto_args(p: argparse.ArgumentParser) -> None:
+    from imptune.cli import scenario_arg
+    from imptune.tuning.pareto import PICK_RULES
+
+    scenario_arg(p)
+    p.add_argument("--pop", type=int, default=40, help="NSGA-II population size (default 40)")
+    p.add_argument("--generations", type=int, default=25, help="generations (default 25)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--pick",
+        choices=PICK_RULES,
+        default="position-limit",
+        help="rule for the one point to use (default: least force error under the position limit)",
+    )
+    p.add_argument("--workers", type=int, help="threads (default: all cores)")
+    p.add_argument("--out", "-o", default="out/pareto", help="output folder")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def run_pareto(args: argparse.Namespace) -> int:
+    from imptune.tuning.pareto import OBJECTIVES, pareto_front
+    from imptune.tuning.tradeoff import position_limit_m
+
+    scenario = read_scenario(args.scenario)
+    r = pareto_front(
+        scenario,
+        pop_size=args.pop,
+        generations=args.generations,
+        seed=args.seed,
+        workers=args.workers,
+        out_dir=args.out,
+        rule=args.pick,
+        progress=not args.no_progress,
+    )
+    print(
+        f"NSGA-II: {len(r.all_F)} runs in {r.elapsed_s:.1f} s; {len(r.F)} points on the front "
+        f"of ({', '.join(OBJECTIVES)})"
+    )
+    if len(r.F) == 0:
+        print("no feasible point: every run diverged or broke a limit")
+        return 1
+    for label, rule in (("picked", args.pick), ("knee", "knee")):
+        i = r.pick(rule)
+        g = ", ".join(f"{v:.4g}" for v in r.X[i])
+        pos, force, effort = r.F[i]
+        print(
+            f"{label:7s} ({rule}) gains {g}: RMS position error {1000 * pos:.1f} mm, "
+            f"RMS force error {force:.3f} N, RMS joint torque {effort:.2f} N m"
+        )
+    print(f"position limit {1000 * position_limit_m(scenario):.1f} mm")
+    print(f"wrote {args.out}/pareto.json, pareto.csv, pareto.png")
+    return 0
+
+
+register(
+    "pareto",
+    "Pareto front of position error, force error and effort (NSGA-II), and one pick",
+    _pareto_args,
+    run_pareto,
 )

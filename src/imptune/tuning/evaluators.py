@@ -10,18 +10,44 @@ every candidate, not only its objective: the evaluators then return an
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from imptune.optim import Evaluated
 from imptune.scenario.schema import Scenario
+from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import default_workers, evaluate, simulate
 from imptune.tuning.constraints import constraints_of, total_violation
 
 FloatArray = NDArray[np.float64]
+T = TypeVar("T")
+
+
+def map_runs(
+    scenario: Scenario,
+    X: FloatArray,
+    summarise: Callable[[SimulationResult], T],
+    workers: int = 1,
+) -> list[T]:
+    """``summarise(simulate(scenario, g))`` for every gain vector ``g`` of ``X``, in order.
+
+    The runs go to a pool of ``workers`` threads (the compiled rollout releases the
+    GIL); only the summaries are kept, so a large batch does not hold every time
+    series in memory.
+    """
+    X = np.asarray(X, dtype=float)
+
+    def one(g: FloatArray) -> T:
+        return summarise(simulate(scenario, g))
+
+    if workers > 1 and len(X) > 1:
+        with ThreadPoolExecutor(max_workers=min(workers, len(X))) as pool:
+            return list(pool.map(one, X))
+    return [one(g) for g in X]
 
 
 def evaluate_metrics(
@@ -29,9 +55,9 @@ def evaluate_metrics(
 ) -> tuple[FloatArray, list[dict[str, float]], NDArray[np.bool_]]:
     """Objective, metrics and divergence flag of every gain vector of a batch.
 
-    Today this runs :func:`imptune.simulate` per gain vector on a thread pool (the
-    compiled rollout releases the GIL); it is the single seam to replace when the
-    batch kernel reports metrics itself.
+    Today this runs :func:`imptune.simulate` per gain vector on a thread pool
+    (:func:`map_runs`); it is the single seam to replace when the batch kernel
+    reports metrics itself.
 
     Parameters
     ----------
@@ -45,17 +71,7 @@ def evaluate_metrics(
     metrics : N dicts, ``SimulationResult.metrics`` of each run
     diverged : (N,) bool
     """
-    X = np.asarray(X, dtype=float)
-
-    def one(g: FloatArray):
-        r = simulate(scenario, g)
-        return r.objective, r.metrics, r.diverged
-
-    if workers > 1 and len(X) > 1:
-        with ThreadPoolExecutor(max_workers=min(workers, len(X))) as pool:
-            runs = list(pool.map(one, X))
-    else:
-        runs = [one(g) for g in X]
+    runs = map_runs(scenario, X, lambda r: (r.objective, r.metrics, r.diverged), workers)
     objective = np.array([r[0] for r in runs], dtype=float)
     diverged = np.array([r[2] for r in runs], dtype=bool)
     return objective, [r[1] for r in runs], diverged
