@@ -189,3 +189,17 @@ def test_an_impossible_limit_is_reported_infeasible(quick, tmp_path, capsys):
     assert data["feasible"] is False
     assert data["constraints"][0]["satisfied"] is False
     assert data["constraints"][0]["violation"] > 0
+
+
+def test_bundled_constrained_scenario_starts_feasible():
+    sc = imptune.bundled_scenario("paper-constrained")
+    assert [c.metric for c in sc.objective.constraints] == [
+        "rms_position_error_m",
+        "force_peak_max_n",
+        "loss_of_contact_s",
+    ]
+    r = imptune.simulate(sc)  # the paper's initial gains meet every limit
+    assert total_violation(sc.objective.constraints, r.metrics, r.objective) == 0.0
+    # and it is the calibrated scenario otherwise
+    base = imptune.bundled_scenario("paper-calibrated")
+    assert r.objective == imptune.simulate(base).objective

@@ -36,3 +36,11 @@ def test_every_scenario_field_is_documented():
         p for p in field_paths(Scenario) if "." in p and f"`{p}`" not in text
     ]
     assert not missing, f"docs/scenarios.md does not document: {missing}"
+
+
+def test_every_constraint_metric_is_documented():
+    from imptune.sim.metrics import METRIC_NAMES
+
+    text = DOC.read_text()
+    missing = [name for name in METRIC_NAMES if f"`{name}`" not in text]
+    assert not missing, f"docs/scenarios.md does not list the constraint metrics {missing}"
