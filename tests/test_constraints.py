@@ -203,3 +203,15 @@ def test_bundled_constrained_scenario_starts_feasible():
     # and it is the calibrated scenario otherwise
     base = imptune.bundled_scenario("paper-calibrated")
     assert r.objective == imptune.simulate(base).objective
+
+
+def test_dask_gives_the_local_constrained_result(quick):
+    sc = _with_constraints(quick, [LIMIT])
+    s = TuningSettings.from_scenario(sc, iterations=2, seed=3)
+    local = tune(sc, s, progress=False, figures=False, workers=1)
+    dask = tune(sc, s, dask="local", workers=2, progress=False, figures=False)
+    assert dask.evaluator.startswith("dask")
+    np.testing.assert_array_equal(dask.optimize.history.f, local.optimize.history.f)
+    np.testing.assert_array_equal(
+        dask.optimize.history.violation, local.optimize.history.violation
+    )
