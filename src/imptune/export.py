@@ -385,7 +385,14 @@ def _plain_read(p: Mapping[str, Any], m: FloatArray | None) -> Gains:
 def _dump_yaml(params: Mapping[str, Any]) -> str:
     import yaml
 
-    return yaml.safe_dump(dict(params), sort_keys=False, default_flow_style=False, width=1000)
+    class Dumper(yaml.SafeDumper):
+        """Block mappings, lists on one line (``mass: [3.3, 2.6, ...]``) as ROS files have."""
+
+    def flow_list(dumper: yaml.SafeDumper, data: list[Any]) -> Any:
+        return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=True)
+
+    Dumper.add_representer(list, flow_list)
+    return yaml.dump(dict(params), Dumper=Dumper, sort_keys=False, width=1000)
 
 
 def _load_yaml(text: str) -> Any:
