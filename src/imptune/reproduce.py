@@ -87,9 +87,7 @@ class Reproduction:
     @property
     def warnings(self) -> list[str]:
         """Position-for-force trade warnings of our optimum against the initial gains."""
-        return position_warnings(
-            self.tuned.best_run.metrics, self.initial.metrics, self.scenario
-        )
+        return position_warnings(self.tuned.best_run.metrics, self.initial.metrics, self.scenario)
 
     def rows(self) -> list[tuple[str, ...]]:
         P = PAPER
