@@ -4,7 +4,7 @@ Bayesian optimisation (``"tpe"``, Optuna's TPE sampler) against the Bees
 Algorithm, CMA-ES and differential evolution on a scenario (default: the
 calibrated paper scenario). For every optimizer and seed the run gets ``--evals``
 evaluations; the number of evaluations after which its best value is within
-``--within`` (default 1 %) of the best known objective is recorded (``> budget``
+``--within`` (default: 1 % and 5 %) of the best known objective is recorded (``> budget``
 when it never gets there). Printed: the median over seeds, how many seeds got
 there, the median best value at the budget and the median wall time. No
 assertions; timings are measured on the machine it runs on.
@@ -44,7 +44,9 @@ def main() -> None:
     parser.add_argument("--evals", type=int, default=2000)
     parser.add_argument("--optimizers", default="tpe,bees,cmaes,de")
     parser.add_argument("--best-known", type=float, default=601.22)
-    parser.add_argument("--within", type=float, default=0.01, help="relative tolerance")
+    parser.add_argument(
+        "--within", default="0.01,0.05", help="relative tolerances, comma-separated"
+    )
     parser.add_argument("--workers", type=int, default=None)
     args = parser.parse_args()
 
@@ -76,11 +78,17 @@ def main() -> None:
     finally:
         evaluator.close()
     best = min(args.best_known, *(float(c[-1]) for cs in curves.values() for c in cs))
-    target = best * (1.0 + args.within)
+    tolerances = [float(t) for t in args.within.split(",")]
     print(
-        f"\n{args.scenario}: best known {best:.2f}, target {target:.2f} "
-        f"(within {100 * args.within:g} %), {args.evals} evaluations, {args.seeds} seeds\n"
+        f"\n{args.scenario}: best known {best:.2f}, {args.evals} evaluations, {args.seeds} seeds"
     )
+    for tol in tolerances:
+        _table(names, curves, seconds, best, tol, args)
+
+
+def _table(names, curves, seconds, best, tol, args) -> None:
+    target = best * (1.0 + tol)
+    print(f"\nwithin {100 * tol:g} % (objective <= {target:.2f}):\n")
     print(
         "| optimizer | median evals to target | seeds reaching it | median best "
         "| median time [s] |"
