@@ -215,3 +215,18 @@ def test_dask_gives_the_local_constrained_result(quick):
     np.testing.assert_array_equal(
         dask.optimize.history.violation, local.optimize.history.violation
     )
+
+
+def test_constrained_run_resumes_to_the_uninterrupted_result(quick, tmp_path):
+    sc = _with_constraints(quick, [LIMIT])
+    s = TuningSettings.from_scenario(sc, iterations=4, seed=2)
+    full = tune(sc, s, progress=False, figures=False, workers=1)
+    out = tmp_path / "run"
+    tune(sc, s, out_dir=out, progress=False, figures=False, workers=1, stop_after=2)
+    resumed = tune(sc, s, out_dir=out, resume=True, progress=False, figures=False, workers=1)
+    np.testing.assert_array_equal(resumed.optimize.history.f, full.optimize.history.f)
+    np.testing.assert_array_equal(
+        resumed.optimize.history.violation, full.optimize.history.violation
+    )
+    assert resumed.feasible == full.feasible
+    np.testing.assert_array_equal(resumed.x, full.x)
