@@ -27,7 +27,6 @@ from .base import (
     make_optimizer,
     register_optimizer,
 )
-from .bayes import OptunaTPE
 from .bees import BeesAlgorithm, BeesSites
 from .cmaes import CMAES
 from .feasibility import INFEASIBLE_FLOOR, Evaluated, deb_better, feasibility_rank
@@ -37,6 +36,7 @@ from .random_search import RandomSearch
 from .result import Checkpoint, History, IterationState, OptimizeResult
 from .scipy_bridge import DifferentialEvolution, NelderMead
 from .swarm import ParticleSwarm
+from .tpe import OptunaTPE
 
 __all__ = [
     "CMAES",
