@@ -230,3 +230,19 @@ def test_constrained_run_resumes_to_the_uninterrupted_result(quick, tmp_path):
     )
     assert resumed.feasible == full.feasible
     np.testing.assert_array_equal(resumed.x, full.x)
+
+
+def test_effort_metrics_and_a_torque_limit(quick):
+    r = imptune.simulate(quick, [100.0, 30.0, 5.0])
+    m = r.metrics
+    assert m["max_joint_torque_nm"] == np.abs(r.tau).max()
+    assert m["max_joint_speed_rad_s"] == np.abs(r.qd).max()
+    assert m["rms_joint_torque_nm"] == pytest.approx(np.sqrt(np.mean(np.sum(r.tau**2, axis=1))))
+    # a joint-torque limit that the paper's initial gains break (117.6 N m) is met
+    base = imptune.bundled_scenario("paper-calibrated")
+    sc = _with_constraints(base, [{"metric": "max_joint_torque_nm", "max": 105.0}])
+    assert imptune.simulate(sc).metrics["max_joint_torque_nm"] > 105.0
+    res = tune(sc, TuningSettings.from_scenario(sc, iterations=3, seed=1), progress=False,
+               figures=False, workers=2)  # fmt: skip
+    assert res.feasible and res.constraints[0]["value"] <= 105.0
+    assert imptune.simulate(sc, res.x).metrics["max_joint_torque_nm"] <= 105.0

@@ -24,7 +24,27 @@ METRIC_NAMES = (
     "rms_force_error_n",
     "max_force_error_n",
     "iae_force_n_s",
+    "rms_joint_torque_nm",
+    "max_joint_torque_nm",
+    "max_joint_speed_rad_s",
 )
+
+
+def effort_metrics(tau: FloatArray, qd: FloatArray) -> dict[str, float]:
+    """Actuator effort and joint speed of a run (one row per completed step).
+
+    ``rms_joint_torque_nm`` is the RMS over the run of the torque norm ``|tau|``
+    (the control effort); ``max_joint_torque_nm`` and ``max_joint_speed_rad_s`` the
+    largest magnitude of any joint's torque [N m] and speed [rad/s].
+    """
+    if tau.size == 0:
+        return {"rms_joint_torque_nm": 0.0, "max_joint_torque_nm": 0.0,
+                "max_joint_speed_rad_s": 0.0}  # fmt: skip
+    return {
+        "rms_joint_torque_nm": float(np.sqrt(np.mean(np.sum(tau**2, axis=1)))),
+        "max_joint_torque_nm": float(np.abs(tau).max()),
+        "max_joint_speed_rad_s": float(np.abs(qd).max()) if qd.size else 0.0,
+    }
 
 
 def run_metrics(

@@ -43,6 +43,13 @@ class SimulationResult:
     metrics: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
+    def __post_init__(self) -> None:
+        # effort and speed follow from the stored series, whichever code built the result
+        from imptune.sim.metrics import effort_metrics
+
+        for key, value in effort_metrics(self.tau, self.qd).items():
+            self.metrics.setdefault(key, value)
+
     @property
     def position_error(self) -> FloatArray:
         """``x_desired - x``, (S, 3) [m]."""

@@ -11,7 +11,9 @@ weights, :func:`pareto_front` finds the gains no other gains beat on all three o
   ``|tau|``, the control effort,
 
 with pymoo's NSGA-II (optional extra ``pip install "imptune[pareto]"``) driven by
-its ask/tell interface, the batches evaluated on a thread pool. A diverged run, or
+its ask/tell interface, the batches evaluated by
+:func:`imptune.tuning.evaluators.evaluate_metrics` (the same seam as constrained
+single-objective runs). A diverged run, or
 one that breaks a limit of ``[[objective.constraints]]``, is infeasible; pymoo
 ranks feasibility first (Deb's rules, as our single-objective optimizers do), so
 such points are never on the front while a feasible point exists.
@@ -46,7 +48,7 @@ from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import default_workers
 from imptune.tuning.constraints import constraints_of, total_violation
-from imptune.tuning.evaluators import map_runs
+from imptune.tuning.evaluators import evaluate_metrics
 from imptune.tuning.tradeoff import position_limit_m
 
 __all__ = ["OBJECTIVES", "PICK_RULES", "ParetoResult", "pareto_front", "run_objectives"]
@@ -61,19 +63,24 @@ UNDEFINED = 1e12  # objective value of a metric a run does not define (never tou
 _G_CAP = 1e12  # pymoo wants finite constraint values
 
 
-def run_objectives(r: SimulationResult) -> tuple[FloatArray, float]:
+def objectives_of(
+    scenario: Scenario, metrics: dict[str, float], objective: float, diverged: bool
+) -> tuple[FloatArray, float]:
     """The three objectives of one run and its constraint violation (``inf``: diverged).
 
     A metric the run does not define (the force error of a run that never touches
     the plate) counts as :data:`UNDEFINED`, so such a run is dominated.
     """
-    m = r.metrics
-    effort = float(np.sqrt(np.mean(np.sum(r.tau**2, axis=1)))) if r.tau.size else 0.0
-    values = np.array([m["rms_position_error_m"], m["rms_force_error_n"], effort])
+    values = np.array([metrics[name] for name in OBJECTIVES], dtype=float)
     values = np.where(np.isfinite(values), values, UNDEFINED)
-    limits = constraints_of(r.scenario)
-    violation = math.inf if r.diverged else total_violation(limits, m, r.objective)
+    limits = constraints_of(scenario)
+    violation = math.inf if diverged else total_violation(limits, metrics, objective)
     return values, violation
+
+
+def run_objectives(r: SimulationResult) -> tuple[FloatArray, float]:
+    """:func:`objectives_of` a simulated run."""
+    return objectives_of(r.scenario, r.metrics, r.objective, r.diverged)
 
 
 @dataclass
@@ -257,7 +264,11 @@ def pareto_front(
         for _ in range(generations):
             pop = algorithm.ask()
             X = np.clip(np.asarray(pop.get("X"), dtype=float), lo, hi)
-            runs = map_runs(sc, X, run_objectives, w)
+            objective, metrics, diverged = evaluate_metrics(sc, X, w)
+            runs = [
+                objectives_of(sc, m, f, bool(d))
+                for m, f, d in zip(metrics, objective, diverged, strict=True)
+            ]
             F = np.array([r[0] for r in runs])
             v = np.array([r[1] for r in runs])
             G = np.minimum(v, _G_CAP)[:, None]  # > 0: infeasible
