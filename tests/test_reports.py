@@ -76,3 +76,17 @@ def test_reproduce_and_compare_show_position_errors(quick, tmp_path, capsys):
             assert metrics["rms_position_error_m"] == pytest.approx(
                 r.metrics["rms_position_error_m"]
             )
+
+
+def test_constrained_compare_ranks_methods_that_meet_the_limits_first():
+    from imptune.compare import CompareTable
+
+    t = CompareTable(10, 2, constrained=True)
+    t.best = {"low-but-infeasible": [1.0, 2.0], "feasible": [5.0, 6.0]}
+    t.gains = {k: [[1.0, 1.0, 1.0]] * 2 for k in t.best}
+    t.seconds = {k: [1.0, 1.0] for k in t.best}
+    t.feasible = {"low-but-infeasible": [False, False], "feasible": [False, True]}
+    t.metrics = {k: [m(0.01, 0.02), m(0.03, 0.04)] for k in t.best}
+    rows = t.rows()
+    assert [r[0] for r in rows[1:]] == ["feasible", "low-but-infeasible"]
+    assert rows[1][-2:] == ("30.0 / 40.0", "1 of 2")  # its best run is the feasible one

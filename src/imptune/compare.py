@@ -67,7 +67,13 @@ class CompareTable:
             )
             + (("feasible runs",) if self.constrained else ())
         ]
-        order = sorted(self.best, key=lambda k: np.median(self.best[k]))
+
+        def rank(name: str) -> tuple[int, float]:
+            # constrained: the methods whose runs meet the limits more often first
+            feasible = sum(self.feasible.get(name, [])) if self.constrained else 0
+            return (-feasible, float(np.median(self.best[name])))
+
+        order = sorted(self.best, key=rank)
         for name in order:
             b = np.array(self.best[name])
             q1, q3 = np.percentile(b, [25, 75])
