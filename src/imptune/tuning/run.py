@@ -29,7 +29,9 @@ from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import simulate
 from imptune.tuning import folder as F
+from imptune.tuning.constraints import constraint_report, constraints_of
 from imptune.tuning.evaluators import check_dask_address, check_workers, make_evaluator
+from imptune.tuning.tradeoff import position_warnings
 
 FloatArray = NDArray[np.float64]
 CHECKPOINT, SETTINGS, RESULTS, HISTORY = F.CHECKPOINT, F.SETTINGS, F.RESULTS, F.HISTORY
@@ -168,12 +170,42 @@ class TuningResult:
     files: list[Path] = field(default_factory=list)
     #: the run in ``out_dir`` had already reached its budget: nothing was run or written
     already_complete: bool = False
+    #: the run at the scenario's ``controller.gains`` (the starting point of reports)
+    start_run: SimulationResult | None = None
+
+    @property
+    def feasible(self) -> bool:
+        """Whether the best gains meet every ``[[objective.constraints]]`` limit."""
+        return all(row["satisfied"] for row in self.constraints)
+
+    @property
+    def constraints(self) -> list[dict[str, Any]]:
+        """Each limit of the scenario with its achieved value at the best gains."""
+        b = self.best_run
+        return constraint_report(constraints_of(b.scenario), b.metrics, b.objective, b.diverged)
+
+    @property
+    def warnings(self) -> list[str]:
+        """Position-for-force trade warnings (see :mod:`imptune.tuning.tradeoff`)."""
+        start = None if self.start_run is None else self.start_run.metrics
+        return position_warnings(self.best_run.metrics, start, self.best_run.scenario)
 
     def to_dict(self) -> dict[str, Any]:
         h = self.optimize.history
+        start = self.start_run
         return {
             "best_gains": self.x.tolist(),
             "objective": self.fun,
+            "feasible": self.feasible,
+            "constraints": self.constraints,
+            "warnings": self.warnings,
+            "start": None
+            if start is None
+            else {
+                "gains": start.gains.tolist(),
+                "objective": start.objective,
+                "metrics": start.metrics,
+            },
             "metrics": self.best_run.metrics,
             "nfev": int(self.optimize.nfev),
             "nit": int(self.optimize.nit),
@@ -182,11 +214,23 @@ class TuningResult:
             "elapsed_s": self.elapsed_s,
             "evaluator": self.evaluator,
             "optimizer": self.settings.to_dict(),
-            # the full history (every X and f) is in history.npz beside this file
-            "history": {"file": HISTORY, "nfev": h.nfev, "nit": h.nit},
+            # the full history (every X, f and, constrained, violation) is in
+            # history.npz beside this file
+            "history": {
+                "file": HISTORY,
+                "nfev": h.nfev,
+                "nit": h.nit,
+                "constrained": h.violation is not None,
+            },
             "scenario": scenario_to_dict(self.best_run.scenario),
             "versions": package_versions(),
         }
+
+
+def _start_run(scenario: Scenario, n_gains: int) -> SimulationResult | None:
+    """The run at the scenario's gains, when they have the tuned layout (3 or 9)."""
+    gains = scenario.controller.gains
+    return simulate(scenario, gains) if len(gains) == n_gains else None
 
 
 def saved_run(out: str | Path) -> tuple[Scenario, TuningSettings]:
@@ -417,6 +461,7 @@ def _run(
         np.asarray(res.x), float(res.fun), res, best, settings, elapsed, description, out,
         already_complete=complete,
     )  # fmt: skip
+    result.start_run = _start_run(scenario, len(res.x))
     if out is not None and not complete:
         _write_outputs(result, out, bound, figures)
     elif out is not None:
