@@ -15,7 +15,7 @@ from imptune.scenario import ScenarioError, save_scenario, scenario_from_dict, w
 from imptune.scenario.loader import load_scenario, scenario_to_dict
 from imptune.scenario.schema import ConstraintSpec
 from imptune.sim.metrics import METRIC_NAMES
-from imptune.tuning import TuningSettings, tune
+from imptune.tuning import TuningSettings, load_history, tune
 from imptune.tuning.constraints import constraint_report, total_violation
 from imptune.tuning.evaluators import LocalEvaluator, evaluate_constrained
 
@@ -159,7 +159,17 @@ def test_constrained_tuning_meets_the_limit_the_unconstrained_run_breaks(quick, 
     assert row["metric"] == "rms_position_error_m" and row["max"] == 0.6
     assert row["value"] == pytest.approx(rms) and row["satisfied"] is True
     assert row["margin"] == pytest.approx(0.6 - rms)
-    assert len(data["history"]["violation"]) == res.optimize.nfev
+    # results.json is a summary; every evaluation's violation is in history.npz
+    assert data["history"] == {
+        "file": "history.npz",
+        "nfev": res.optimize.nfev,
+        "nit": res.optimize.nit,
+        "constrained": True,
+    }
+    saved = load_history(tmp_path)
+    assert len(saved.violation) == res.optimize.nfev
+    np.testing.assert_array_equal(saved.violation, res.optimize.history.violation)
+    np.testing.assert_array_equal(saved.best_per_eval, res.optimize.history.best_per_eval)
     assert data["start"]["objective"] == imptune.simulate(sc).objective
 
 
@@ -230,6 +240,18 @@ def test_constrained_run_resumes_to_the_uninterrupted_result(quick, tmp_path):
     )
     assert resumed.feasible == full.feasible
     np.testing.assert_array_equal(resumed.x, full.x)
+    # the folder's history and summary are the uninterrupted run's
+    saved = load_history(out)
+    np.testing.assert_array_equal(saved.X, full.optimize.history.X)
+    np.testing.assert_array_equal(saved.violation, full.optimize.history.violation)
+    data = json.loads((out / "results.json").read_text())
+    assert data["feasible"] == full.feasible and data["constraints"] == full.constraints
+    # resuming the finished run reports it as it is, constraints included
+    again = tune(sc, s, out_dir=out, resume=True, progress=False, figures=False, workers=1)
+    assert again.already_complete and again.feasible == full.feasible
+    np.testing.assert_array_equal(
+        again.optimize.history.violation, full.optimize.history.violation
+    )
 
 
 def test_effort_metrics_and_a_torque_limit(quick):

@@ -4,7 +4,8 @@ A run folder holds::
 
     run.json        settings and scenario of the run (written once the run starts)
     checkpoint.pkl  the optimizer's state, bound to the run (see :func:`binding`)
-    history.npz     every evaluation (X, f, batch sizes, best so far)
+    history.npz     every evaluation (X, f, batch sizes, best so far; violations
+                    of a constrained run)
     results.json    summary of the finished run, written last: the commit mark
     *.png, best_timeseries.csv   the best run's figures and time series
 
@@ -284,15 +285,18 @@ def remove_run(out: Path) -> None:
 
 # ------------------------------------------------------------------- history
 def history_bytes(history: History) -> bytes:
+    arrays = {
+        "X": np.asarray(history.X),
+        "f": np.asarray(history.f),
+        "batch_sizes": np.asarray(history.batch_sizes),
+        "best_per_eval": np.asarray(history.best_per_eval),
+        "best_per_iteration": np.asarray(history.best_per_iteration),
+    }
+    if history.violation is not None:  # a constrained run
+        arrays["violation"] = np.asarray(history.violation)
+        arrays["best_violation_per_eval"] = np.asarray(history.best_violation_per_eval)
     buf = io.BytesIO()
-    np.savez(
-        buf,
-        X=np.asarray(history.X),
-        f=np.asarray(history.f),
-        batch_sizes=np.asarray(history.batch_sizes),
-        best_per_eval=np.asarray(history.best_per_eval),
-        best_per_iteration=np.asarray(history.best_per_iteration),
-    )
+    np.savez(buf, **arrays)
     return buf.getvalue()
 
 
@@ -307,6 +311,10 @@ def load_history(out: str | Path) -> History:
     results = json.loads((out / RESULTS).read_text(encoding="utf-8"))
     with np.load(out / HISTORY) as data:
         nfev, nit = int(results["nfev"]), int(results["nit"])
+        violation = data["violation"][:nfev] if "violation" in data.files else None
         return History(
-            X=data["X"][:nfev], f=data["f"][:nfev], batch_sizes=data["batch_sizes"][:nit]
+            X=data["X"][:nfev],
+            f=data["f"][:nfev],
+            batch_sizes=data["batch_sizes"][:nit],
+            violation=violation,
         )
