@@ -11,6 +11,7 @@ import yaml
 
 import imptune
 from imptune.cli import main
+from imptune.errors import InputError
 from imptune.export import FORMATS, Gains, apparent_mass, export_gains, read_gains
 from imptune.scenario.build import build_robot, reachable_waypoints
 
@@ -135,11 +136,11 @@ def test_apparent_mass_matches_pinocchio():
 
 
 def test_bad_export_input_is_a_clear_error():
-    with pytest.raises(ValueError, match="--format: unknown 'abb'; allowed: franka"):
+    with pytest.raises(InputError, match="format: unknown 'abb'; allowed: franka"):
         export_gains([1, 1, 0], "abb")
     with pytest.raises(ValueError, match="needs the arm's apparent mass"):
         export_gains([1, 1, 0], "robosuite")
-    with pytest.raises(ValueError, match="--mass: expected 1 or 3 positive"):
+    with pytest.raises(InputError, match="mass: expected 1 or 3 positive"):
         export_gains([1, 1, 0], "robosuite", mass=[-1.0])
     with pytest.raises(ValueError, match="no damping ratio"):
         export_gains([0.0, 5.0, 0.0], "isaaclab")
@@ -176,3 +177,18 @@ def test_export_cli_from_results(tmp_path, capsys):
     assert "exactly one of --results FILE or --gains" in capsys.readouterr().err
     assert main(["export", "--results", str(tmp_path / "nope.json"), "--format", "json"]) == 2
     assert "--results: no such file" in capsys.readouterr().err
+    # the library names its arguments (mass, results), the command line its flags
+    bad = tmp_path / "other.json"
+    bad.write_text("{}")
+    for argv, message in (
+        (["--gains", "1,1,0", "--format", "robosuite", "--mass", "-1"], "error: --mass: expected"),
+        (
+            ["--gains", "1,1,0", "--format", "robosuite", "--mass", "1_0"],
+            "error: --mass: expected",
+        ),
+        (["--results", str(bad), "--format", "json"], "error: --results: not an imptune"),
+        (["--gains", "1,1,0", "--format", "json", "--out", str(tmp_path)], "is a folder"),
+    ):
+        assert main(["export", *argv]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, (argv, err)

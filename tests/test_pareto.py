@@ -10,6 +10,7 @@ import pytest
 
 import imptune
 from imptune.cli import main
+from imptune.errors import InputError
 from imptune.scenario import save_scenario, scenario_from_dict, with_values
 from imptune.scenario.loader import scenario_to_dict
 from imptune.tuning.pareto import ParetoResult, _non_dominated, pareto_front, run_objectives
@@ -52,7 +53,7 @@ def test_pick_rules_follow_their_definitions():
         np.ptp(F, axis=0) > 0, np.ptp(F, axis=0), 1
     )
     assert r.pick("knee") == int(np.argmin(np.linalg.norm(scaled, axis=1))) == 2
-    with pytest.raises(ValueError, match="--pick: unknown rule 'best'; allowed: position-limit"):
+    with pytest.raises(InputError, match="rule: unknown 'best'; allowed: position-limit"):
         r.pick("best")
 
 
@@ -92,11 +93,25 @@ def test_missing_pymoo_is_a_clear_error(quick, monkeypatch):
         pareto_front(quick, pop_size=4, generations=1)
 
 
-def test_bad_budgets_name_the_flag(quick):
-    with pytest.raises(ValueError, match="--pop: must be an integer >= 4"):
+def test_bad_budgets_name_the_argument_and_the_cli_the_flag(quick, tmp_path, capsys):
+    with pytest.raises(InputError, match="pop_size: must be an integer >= 4"):
         pareto_front(quick, pop_size=2)
-    with pytest.raises(ValueError, match="--generations: must be an integer >= 1"):
+    with pytest.raises(InputError, match="generations: must be an integer >= 1"):
         pareto_front(quick, generations=0)
+    with pytest.raises(InputError, match="workers: must be >= 1"):
+        pareto_front(quick, workers=0)
+    with pytest.raises(InputError, match="seed: must be an integer >= 0"):
+        pareto_front(quick, seed=-1)
+    for argv, message in (
+        (["--pop", "2"], "error: --pop: must be an integer >= 4"),
+        (["--generations", "0"], "error: --generations: must be an integer >= 1"),
+        (["--workers", "0"], "error: --workers: must be >= 1"),
+    ):
+        out = tmp_path / "never"
+        assert main(["pareto", *argv, "--out", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
+        assert not out.exists()  # checked before the folder is made
 
 
 def test_pareto_cli(quick, tmp_path, capsys):
@@ -112,3 +127,9 @@ def test_pareto_cli(quick, tmp_path, capsys):
     assert len(data["front"]) == len(np.loadtxt(out / "pareto.csv", delimiter=",", skiprows=1,
                                                 ndmin=2))  # fmt: skip
     assert (out / "pareto.png").stat().st_size > 0
+    # the folder holds pareto's output: another command does not write into it
+    before = (out / "pareto.json").read_bytes()
+    assert main(["simulate", "--gains", "1,1,0", "--out", str(out), "--no-figures"]) == 2
+    assert "holds the output of imptune pareto" in capsys.readouterr().err
+    assert (out / "pareto.json").read_bytes() == before
+    assert not list(out.glob(".imptune-staging-*"))

@@ -41,6 +41,13 @@ FLAG_NAMES = {
     "targets": "--targets",
     "checkpoint_every": "--checkpoint-every",
     "overwrite": "--overwrite",
+    # export and pareto (commands_gains.py)
+    "results": "--results",
+    "format": "--format",
+    "mass": "--mass",
+    "pop_size": "--pop",
+    "generations": "--generations",
+    "rule": "--pick",
 }
 
 COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Callable, str]] = {}

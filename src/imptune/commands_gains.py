@@ -63,6 +63,8 @@ def run_export(args: argparse.Namespace) -> int:
         source["scenario"] = scenario.name
     mass = None
     if args.mass is not None:
+        if "_" in args.mass:  # float() reads 1_0 as 10
+            raise ValueError(f"--mass: expected numbers like 4.2 or 4,5,6, got {args.mass!r}")
         try:
             mass = np.array([float(v) for v in args.mass.split(",")])
         except ValueError:
@@ -71,7 +73,12 @@ def run_export(args: argparse.Namespace) -> int:
             ) from None
     exported = export_gains(gains, args.format, scenario=scenario, mass=mass, source=source)
     if args.out:
-        Path(args.out).write_text(exported.text)
+        from imptune.runfolder import write_text
+
+        out = Path(args.out)
+        if out.is_dir():
+            raise ValueError(f"--out: {out} is a folder; give the file to write")
+        write_text(out, exported.text)  # whole: an old file is replaced only by a complete one
         print(f"wrote {args.out} ({args.format})")
     else:
         print(exported.text, end="")

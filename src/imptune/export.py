@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from imptune.errors import InputError, real_array
 from imptune.scenario.schema import Scenario
 
 __all__ = [
@@ -154,11 +155,11 @@ def apparent_mass(scenario: Scenario, waypoint: int | None = None) -> FloatArray
 
 
 def _check_mass(mass: ArrayLike) -> FloatArray:
-    m = np.asarray(mass, dtype=float).reshape(-1)
+    m = real_array(mass, "mass").reshape(-1)  # text or complex values are refused
     if m.size == 1:
         m = np.repeat(m, 3)
     if m.size != 3 or not np.all(np.isfinite(m)) or np.any(m <= 0):
-        raise ValueError(f"--mass: expected 1 or 3 positive masses [kg], got {m.tolist()}")
+        raise InputError("mass", f"expected 1 or 3 positive masses [kg], got {m.tolist()}")
     return m
 
 
@@ -448,7 +449,7 @@ def _format(name: str) -> _Format:
     try:
         return FORMATS[name]
     except KeyError:
-        raise ValueError(f"--format: unknown {name!r}; allowed: {', '.join(FORMATS)}") from None
+        raise InputError("format", f"unknown {name!r}; allowed: {', '.join(FORMATS)}") from None
 
 
 def export_gains(
@@ -488,8 +489,8 @@ def export_gains(
     elif scenario is not None:
         m = apparent_mass(scenario)
     if fmt.needs_mass and m is None:
-        raise ValueError(
-            f"--format {format}: needs the arm's apparent mass; give --scenario or --mass"
+        raise InputError(
+            "format", f"{format} needs the arm's apparent mass; give `scenario` or `mass`"
         )
     params, warnings, notes = fmt.build(g, m)
     header = [f"imptune export --format {format}", *notes]
@@ -539,6 +540,7 @@ def gains_from_results(data: Mapping[str, Any]) -> tuple[FloatArray, Sequence[An
     try:
         return np.asarray(data["best_gains"], dtype=float), data["scenario"]
     except (KeyError, TypeError, ValueError):
-        raise ValueError(
-            "--results: not an imptune optimize results.json (needs 'best_gains' and 'scenario')"
+        raise InputError(
+            "results",
+            "not an imptune optimize results.json (needs 'best_gains' and 'scenario')",
         ) from None

@@ -32,6 +32,7 @@ _KIND_NAMES = {
     "compare": "the output of imptune compare",
     "calibrate": "the output of imptune calibrate",
     "sensitivity": "the output of imptune sensitivity",
+    "pareto": "the output of imptune pareto",
 }
 TMP_SUFFIX = ".imptune-tmp"
 STAGING_PREFIX = ".imptune-staging-"

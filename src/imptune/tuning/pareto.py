@@ -43,12 +43,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imptune import jsonio
+from imptune.errors import InputError
+from imptune.runfolder import locked, moved_paths, staged
 from imptune.scenario.loader import as_scenario
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import default_workers
 from imptune.tuning.constraints import constraints_of, total_violation
-from imptune.tuning.evaluators import evaluate_metrics
+from imptune.tuning.evaluators import check_workers, evaluate_metrics
 from imptune.tuning.tradeoff import position_limit_m
 
 __all__ = ["OBJECTIVES", "PICK_RULES", "ParetoResult", "pareto_front", "run_objectives"]
@@ -107,7 +109,7 @@ class ParetoResult:
     def pick(self, rule: str = "position-limit", limit_m: float | None = None) -> int:
         """Index into ``X``/``F`` of the point the rule picks (see the module docstring)."""
         if rule not in PICK_RULES:
-            raise ValueError(f"--pick: unknown rule {rule!r}; allowed: {', '.join(PICK_RULES)}")
+            raise InputError("rule", f"unknown {rule!r}; allowed: {', '.join(PICK_RULES)}")
         if len(self.F) == 0:
             raise ValueError("the front is empty: no feasible point was found")
         if rule == "knee":
@@ -239,16 +241,22 @@ def pareto_front(
         NSGA-II's last population.
     """
     sc = as_scenario(scenario)
-    if isinstance(pop_size, bool) or not isinstance(pop_size, int) or pop_size < 4:
-        raise ValueError(f"--pop: must be an integer >= 4, got {pop_size!r}")
-    if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
-        raise ValueError(f"--generations: must be an integer >= 1, got {generations!r}")
+    for argument, value, minimum in (("pop_size", pop_size, 4), ("generations", generations, 1),
+                                     ("seed", seed, 0)):  # fmt: skip
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+            raise InputError(argument, f"must be an integer >= {minimum}, got {value!r}")
     if rule not in PICK_RULES:
-        raise ValueError(f"--pick: unknown rule {rule!r}; allowed: {', '.join(PICK_RULES)}")
+        raise InputError("rule", f"unknown {rule!r}; allowed: {', '.join(PICK_RULES)}")
+    check_workers(workers)
     w = default_workers() if workers is None else workers
-    if w < 1:
-        raise ValueError(f"--workers: must be >= 1, got {workers}")
-    NSGA2, Evaluator, Problem, NoTermination, StaticProblem = _pymoo()
+    pymoo = _pymoo()
+    # the folder is checked and locked before the runs: one writer, whole files
+    with locked(out_dir, "pareto"):
+        return _pareto(sc, pymoo, pop_size, generations, seed, w, out_dir, rule, progress)
+
+
+def _pareto(sc, pymoo, pop_size, generations, seed, w, out_dir, rule, progress) -> ParetoResult:
+    NSGA2, Evaluator, Problem, NoTermination, StaticProblem = pymoo
     lo, hi = np.array(sc.tuning.p_min, float), np.array(sc.tuning.p_max, float)
     problem = Problem(n_var=lo.size, n_obj=3, n_ieq_constr=1, xl=lo, xu=hi)
     algorithm = NSGA2(pop_size=pop_size)
@@ -302,12 +310,13 @@ def pareto_front(
     )
     if out_dir is not None:
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "pareto.json").write_text(jsonio.dumps(result.to_dict(rule), indent=2))
-        header = ",".join([*(f"g{j}" for j in range(lo.size)), *OBJECTIVES])
-        np.savetxt(out / "pareto.csv", np.column_stack((result.X, result.F)), delimiter=",",
-                   header=header, comments="", fmt="%.9g")  # fmt: skip
-        result.files = [out / "pareto.json", out / "pareto.csv"]
-        if len(result.F):
-            result.files.append(result.plot(out / "pareto.png", rule))
+        with staged(out) as stage:
+            (stage / "pareto.json").write_text(jsonio.dumps(result.to_dict(rule), indent=2))
+            header = ",".join([*(f"g{j}" for j in range(lo.size)), *OBJECTIVES])
+            np.savetxt(stage / "pareto.csv", np.column_stack((result.X, result.F)),
+                       delimiter=",", header=header, comments="", fmt="%.9g")  # fmt: skip
+            files = [stage / "pareto.json", stage / "pareto.csv"]
+            if len(result.F):
+                files.append(result.plot(stage / "pareto.png", rule))
+        result.files = moved_paths(files, stage, out)
     return result
