@@ -15,7 +15,7 @@ from imptune.scenario import ScenarioError, save_scenario, scenario_from_dict, w
 from imptune.scenario.loader import load_scenario, scenario_to_dict
 from imptune.scenario.schema import ConstraintSpec
 from imptune.sim.metrics import METRIC_NAMES
-from imptune.tuning import TuningSettings, load_history, tune
+from imptune.tuning import TuningSettings, load_checkpoint, load_history, tune
 from imptune.tuning.constraints import constraint_report, total_violation
 from imptune.tuning.evaluators import LocalEvaluator, evaluate_constrained
 
@@ -268,3 +268,43 @@ def test_effort_metrics_and_a_torque_limit(quick):
                figures=False, workers=2)  # fmt: skip
     assert res.feasible and res.constraints[0]["value"] <= 105.0
     assert imptune.simulate(sc, res.x).metrics["max_joint_torque_nm"] <= 105.0
+
+
+def test_constrained_run_killed_after_a_periodic_checkpoint_resumes_bit_identically(
+    quick, tmp_path
+):
+    """The checkpoint written by elapsed time (issue 8) carries the violations (issue 10)."""
+    sc = _with_constraints(quick, [LIMIT])
+    s = TuningSettings.from_scenario(sc, iterations=4, seed=5)
+    full = tune(sc, s, progress=False, figures=False, workers=1)
+
+    class DiesInThirdBatch:
+        description = "local, dies in its third batch"
+
+        def __init__(self):
+            self.inner, self.calls = LocalEvaluator(sc, workers=1), 0
+
+        def __call__(self, X):
+            self.calls += 1
+            if self.calls == 3:
+                raise RuntimeError("worker lost")
+            return self.inner(X)
+
+        def close(self):
+            pass
+
+    out = tmp_path / "run"
+    with pytest.raises(RuntimeError, match="worker lost"):
+        tune(sc, s, out_dir=out, progress=False, figures=False, checkpoint_every=0,
+             evaluator=DiesInThirdBatch())  # fmt: skip
+    assert not (out / "results.json").exists()
+    saved = load_checkpoint(out / "checkpoint.pkl").checkpoint
+    assert saved.violation is not None and len(saved.violation) == saved.nfev > 0
+    resumed = tune(sc, s, out_dir=out, resume=True, progress=False, figures=False, workers=1)
+    np.testing.assert_array_equal(resumed.optimize.history.X, full.optimize.history.X)
+    np.testing.assert_array_equal(resumed.optimize.history.f, full.optimize.history.f)
+    np.testing.assert_array_equal(
+        resumed.optimize.history.violation, full.optimize.history.violation
+    )
+    np.testing.assert_array_equal(load_history(out).violation, full.optimize.history.violation)
+    assert resumed.feasible == full.feasible and resumed.constraints == full.constraints
