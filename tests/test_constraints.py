@@ -164,7 +164,6 @@ def test_constrained_tuning_meets_the_limit_the_unconstrained_run_breaks(quick, 
         "file": "history.npz",
         "nfev": res.optimize.nfev,
         "nit": res.optimize.nit,
-        "constrained": True,
     }
     saved = load_history(tmp_path)
     assert len(saved.violation) == res.optimize.nfev

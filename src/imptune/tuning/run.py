@@ -214,14 +214,9 @@ class TuningResult:
             "elapsed_s": self.elapsed_s,
             "evaluator": self.evaluator,
             "optimizer": self.settings.to_dict(),
-            # the full history (every X, f and, constrained, violation) is in
-            # history.npz beside this file
-            "history": {
-                "file": HISTORY,
-                "nfev": h.nfev,
-                "nit": h.nit,
-                "constrained": h.violation is not None,
-            },
+            # the full history (every X and f, and a constrained run's violations)
+            # is in history.npz beside this file
+            "history": {"file": HISTORY, "nfev": h.nfev, "nit": h.nit},
             "scenario": scenario_to_dict(self.best_run.scenario),
             "versions": package_versions(),
         }
