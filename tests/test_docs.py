@@ -78,3 +78,11 @@ def test_documented_defaults_are_the_schemas():
                  "objective.sample_period", "objective.t_end"):  # fmt: skip
         owner, _, name = path.rpartition(".")
         assert models[owner].model_fields[name].default is None, path
+
+
+def test_every_constraint_metric_is_documented():
+    from imptune.sim.metrics import METRIC_NAMES
+
+    text = DOC.read_text()
+    missing = [name for name in METRIC_NAMES if f"`{name}`" not in text]
+    assert not missing, f"docs/scenarios.md does not list the constraint metrics {missing}"

@@ -42,6 +42,13 @@ FLAG_NAMES = {
     "targets": "--targets",
     "checkpoint_every": "--checkpoint-every",
     "overwrite": "--overwrite",
+    # export and pareto (commands_gains.py)
+    "results": "--results",
+    "format": "--format",
+    "mass": "--mass",
+    "pop_size": "--pop",
+    "generations": "--generations",
+    "rule": "--pick",
 }
 
 COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Callable, str]] = {}
@@ -210,7 +217,7 @@ def _load_commands() -> None:
     """Import the modules that register further sub-commands."""
     import importlib
 
-    for mod in ("imptune.commands",):
+    for mod in ("imptune.commands", "imptune.commands_gains"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as err:

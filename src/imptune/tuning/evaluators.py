@@ -2,7 +2,10 @@
 
 Both return exactly the same numbers for the same batch: every rollout is a
 deterministic single-threaded computation, whichever thread or process
-runs it.
+runs it. A scenario with ``[[objective.constraints]]`` needs the metrics of
+every candidate, not only its objective: the evaluators then return an
+:class:`~imptune.optim.Evaluated` ``(objective, violation)`` computed by
+:func:`evaluate_metrics`, the one place that produces metrics for a batch.
 """
 
 from __future__ import annotations
@@ -10,16 +13,22 @@ from __future__ import annotations
 import asyncio
 import re
 import threading
-from typing import Any
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from imptune.errors import EvaluationError, InputError
+from imptune.optim import Evaluated
 from imptune.scenario.schema import Scenario
-from imptune.sim.rollout import default_workers, evaluate
+from imptune.sim.result import SimulationResult
+from imptune.sim.rollout import default_workers, evaluate, simulate
+from imptune.tuning.constraints import constraints_of, total_violation
 
 FloatArray = NDArray[np.float64]
+T = TypeVar("T")
 
 #: seconds to wait for a Dask scheduler to connect and answer before giving up
 CONNECT_TIMEOUT_S = 10.0
@@ -28,6 +37,69 @@ BATCH_TIMEOUT_S = 3600.0
 _ADDRESS = re.compile(
     r"^(?:(tcp|tls|ws|wss|inproc|ucx)://)?(\[[0-9a-fA-F:]+\]|[^\s:/\[\]]+):(\d{1,5})$"
 )
+
+
+def map_runs(
+    scenario: Scenario,
+    X: FloatArray,
+    summarise: Callable[[SimulationResult], T],
+    workers: int = 1,
+) -> list[T]:
+    """``summarise(simulate(scenario, g))`` for every gain vector ``g`` of ``X``, in order.
+
+    The runs go to a pool of ``workers`` threads (the compiled rollout releases the
+    GIL); only the summaries are kept, so a large batch does not hold every time
+    series in memory.
+    """
+    X = np.asarray(X, dtype=float)
+
+    def one(g: FloatArray) -> T:
+        return summarise(simulate(scenario, g))
+
+    if workers > 1 and len(X) > 1:
+        with ThreadPoolExecutor(max_workers=min(workers, len(X))) as pool:
+            return list(pool.map(one, X))
+    return [one(g) for g in X]
+
+
+def evaluate_metrics(
+    scenario: Scenario, X: FloatArray, workers: int = 1
+) -> tuple[FloatArray, list[dict[str, float]], NDArray[np.bool_]]:
+    """Objective, metrics and divergence flag of every gain vector of a batch.
+
+    Today this runs :func:`imptune.simulate` per gain vector on a thread pool
+    (:func:`map_runs`); it is the single seam to replace when the batch kernel
+    reports metrics itself.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    X : (N, 3) or (N, 9) gains
+    workers : threads
+
+    Returns
+    -------
+    objective : (N,)
+    metrics : N dicts, ``SimulationResult.metrics`` of each run
+    diverged : (N,) bool
+    """
+    runs = map_runs(scenario, X, lambda r: (r.objective, r.metrics, r.diverged), workers)
+    objective = np.array([r[0] for r in runs], dtype=float)
+    diverged = np.array([r[2] for r in runs], dtype=bool)
+    return objective, [r[1] for r in runs], diverged
+
+
+def evaluate_constrained(scenario: Scenario, X: FloatArray, workers: int = 1) -> Evaluated:
+    """Objectives and total normalised constraint violations of a batch."""
+    objective, metrics, diverged = evaluate_metrics(scenario, X, workers)
+    limits = constraints_of(scenario)
+    violation = np.array(
+        [
+            total_violation(limits, m, f, bool(d))
+            for m, f, d in zip(metrics, objective, diverged, strict=True)
+        ]
+    )
+    return Evaluated(objective, violation)
 
 
 def check_workers(workers: Any) -> None:
@@ -104,9 +176,14 @@ class LocalEvaluator:
     def __init__(self, scenario: Scenario, workers: int | None = None) -> None:
         self.scenario = scenario
         self.workers = default_workers() if workers is None else workers
+        self.constrained = bool(constraints_of(scenario))
         self.description = f"local, {self.workers} thread(s)"
+        if self.constrained:
+            self.description += ", constrained (metrics per run)"
 
-    def __call__(self, X: FloatArray) -> FloatArray:
+    def __call__(self, X: FloatArray) -> FloatArray | Evaluated:
+        if self.constrained:
+            return evaluate_constrained(self.scenario, X, self.workers)
         return np.asarray(evaluate(self.scenario, X, workers=self.workers))
 
     def close(self) -> None:
@@ -116,6 +193,12 @@ class LocalEvaluator:
 def _evaluate_chunk(scenario_json: str, X: FloatArray) -> FloatArray:
     """Run on a Dask worker: one thread per worker process, no oversubscription."""
     return np.asarray(evaluate(Scenario.model_validate_json(scenario_json), X, workers=1))
+
+
+def _evaluate_constrained_chunk(scenario_json: str, X: FloatArray) -> FloatArray:
+    """Run on a Dask worker: objectives and violations as a (2, n) array."""
+    e = evaluate_constrained(Scenario.model_validate_json(scenario_json), X, workers=1)
+    return np.vstack((e.f, e.violation))
 
 
 class DaskEvaluator:
@@ -142,6 +225,7 @@ class DaskEvaluator:
             raise InputError("dask", f"needs dask.distributed: {err}") from None
         self.scenario = scenario
         self.batch_timeout = batch_timeout
+        self.constrained = bool(constraints_of(scenario))
         self._json = scenario.model_dump_json()
         self._cluster: Any = None
         if address == "local":
@@ -167,15 +251,16 @@ class DaskEvaluator:
         info = self.client.sync(self.client.scheduler.identity, n_workers=-1, callback_timeout=60)
         return max(1, len(info.get("workers", {})))
 
-    def __call__(self, X: FloatArray) -> FloatArray:
+    def __call__(self, X: FloatArray) -> FloatArray | Evaluated:
         X = np.asarray(X, dtype=float)
         chunks = [c for c in np.array_split(X, min(len(X), self._n_workers())) if len(c)]
-        futures = self.client.map(_evaluate_chunk, [self._json] * len(chunks), chunks, pure=False)
+        task = _evaluate_constrained_chunk if self.constrained else _evaluate_chunk
+        futures = self.client.map(task, [self._json] * len(chunks), chunks, pure=False)
         from distributed import wait
 
         try:
             wait(futures, timeout=self.batch_timeout)
-            return np.concatenate(self.client.gather(futures))
+            parts = self.client.gather(futures)
         except TimeoutError:
             self.client.cancel(futures)
             raise EvaluationError(
@@ -186,6 +271,10 @@ class DaskEvaluator:
             raise EvaluationError(
                 f"dask: a batch of {len(X)} evaluations failed: {type(err).__name__}: {err}"
             ) from err
+        if self.constrained:  # each chunk is a (2, n) array: objectives, violations
+            both = np.concatenate(parts, axis=1)
+            return Evaluated(both[0], both[1])
+        return np.concatenate(parts)
 
     def close(self) -> None:
         self.client.close()
