@@ -14,8 +14,8 @@ from numpy.typing import NDArray
 from imptune.robot import lagrange_euler as le
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
-from imptune.vecmath import SINCOS_LIMIT
 from imptune.sim.plan import Prepared
+from imptune.vecmath import SINCOS_LIMIT
 
 FloatArray = NDArray[np.float64]
 
