@@ -60,7 +60,11 @@ def test_every_metric_on_a_hand_computed_series():
     assert m["max_force_error_n"] == 50.0
     assert m["iae_force_n_s"] == pytest.approx(110 * DT, rel=1e-12)
     # run_metrics gives every metric of METRIC_NAMES except the objective terms
-    assert set(m) == set(METRIC_NAMES) - {"objective", "objective_position", "objective_force"}
+    # the objective terms come from the kernel's weights, the effort metrics from
+    # effort_metrics (test below): every other metric is run_metrics'
+    effort = {"rms_joint_torque_nm", "max_joint_torque_nm", "max_joint_speed_rad_s"}
+    objective = {"objective", "objective_position", "objective_force"}
+    assert set(m) == set(METRIC_NAMES) - objective - effort
 
 
 def test_peaks_skip_the_loading_ramp_and_keep_the_first_maximum():
@@ -159,3 +163,16 @@ def test_metrics_never_raise_and_keep_their_bounds(rec):
         assert m["force_peak_min_n"] <= m["force_peak_max_n"]
     if not math.isnan(m["rms_force_error_n"]):
         assert m["rms_force_error_n"] <= m["max_force_error_n"] + 1e-9
+
+
+def test_effort_metrics_on_a_hand_computed_series():
+    """RMS of the torque norm, largest torque and speed magnitudes, by hand."""
+    from imptune.sim.metrics import effort_metrics
+
+    tau = np.array([[3.0, 4.0, 0.0], [0.0, -12.0, 5.0]])  # norms 5 and 13
+    qd = np.array([[0.5, -2.5, 1.0], [0.0, 0.0, 2.0]])
+    m = effort_metrics(tau, qd)
+    assert m["rms_joint_torque_nm"] == pytest.approx(math.sqrt((25 + 169) / 2), rel=1e-12)
+    assert m["max_joint_torque_nm"] == 12.0
+    assert m["max_joint_speed_rad_s"] == 2.5
+    assert effort_metrics(np.zeros((0, 3)), np.zeros((0, 3)))["max_joint_torque_nm"] == 0.0
