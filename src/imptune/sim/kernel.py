@@ -634,7 +634,7 @@ def run_block(
     steps = np.zeros(LANES, dtype=np.int64)
     rec = record if record is not None else empty_recording(plan.run.q0.shape[0])
     kernel = _BLOCKS[(plan.dynamics, plan.surface.model)]
-    announce_compile(kernel, "the simulation kernel", 20.0)
+    announce_compile(kernel, "the simulation kernel", 30.0)
     kernel(plan, block, active, record is not None, rec, objective, status, steps)
     return objective[:N], status[:N], steps[:N]
 
