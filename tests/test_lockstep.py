@@ -1,0 +1,49 @@
+"""The lockstep kernel: a rollout's result does not depend on its block, lane or thread."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import imptune
+from imptune import with_values
+from imptune.sim import kernel as Kn
+
+
+@pytest.fixture(scope="module")
+def short():
+    paper = imptune.paper_scenario()
+    return with_values(paper, {f"task.segments[{k}].duration": 0.3 for k in range(7)})
+
+
+def gains(n, seed=0):
+    g = np.random.default_rng(seed).uniform([0.0, 0.0, 0.0], [400.0, 60.0, 20.0], (n, 3))
+    g[5] = [1e5, 0.0, 0.0]  # diverges
+    return g
+
+
+def test_blocks_lanes_and_threads_do_not_change_a_result(short):
+    g = gains(37)  # 3 blocks, the last one partly idle
+    one, st1 = imptune.evaluate(short, g, workers=1, return_status=True)
+    two, st2 = imptune.evaluate(short, g, workers=2, return_status=True)
+    assert np.array_equal(one, two) and np.array_equal(st1, st2)
+    assert st1[5] != Kn.OK and np.sum(st1 == Kn.OK) > 10  # diverging lanes among live ones
+    order = np.random.default_rng(1).permutation(len(g))  # other lanes, other neighbours
+    assert np.array_equal(imptune.evaluate(short, g[order], workers=2), one[order])
+    for k in (0, 5, 36):  # a lane of its own block, recorded
+        assert imptune.simulate(short, g[k]).objective == one[k]
+
+
+def test_a_diverging_neighbour_leaves_the_others_alone(short):
+    g = gains(16)
+    calm = np.delete(g, 5, axis=0)
+    assert np.array_equal(
+        imptune.evaluate(short, g)[np.arange(16) != 5], imptune.evaluate(short, calm)
+    )
+
+
+def test_block_rejects_more_rows_than_lanes(short):
+    from imptune.sim.plan import prepare
+
+    with pytest.raises(ValueError, match="a block holds 1 to 16 rows"):
+        Kn.run_block(prepare(short).plan, np.ones((Kn.LANES + 1, 9)))
