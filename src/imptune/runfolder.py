@@ -188,11 +188,7 @@ class FolderLock:
                 try:
                     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except BlockingIOError:
-                    raise InputError(
-                        self.argument,
-                        f"{self.folder} is in use by {_holder_text(self._read(fd))}; wait for "
-                        "it to finish, or write to another folder",
-                    ) from None
+                    raise self._in_use(fd) from None
                 self.previous = self._read(fd)
             else:  # pragma: no cover - without flock: trust a live process id
                 info = self._read(fd)
@@ -224,6 +220,14 @@ class FolderLock:
             raise
         return self
 
+    def _in_use(self, fd: int) -> InputError:
+        """The refusal when another process holds the lock, naming it."""
+        return InputError(
+            self.argument,
+            f"{self.folder} is in use by {_holder_text(self._read(fd))}; wait for it to "
+            "finish, or write to another folder",
+        )
+
     def check_free(self) -> None:
         """Refuse now, naming the holder, if another process holds the lock (no writes)."""
         if fcntl is None or not self.path.is_file():
@@ -235,11 +239,7 @@ class FolderLock:
             try:
                 fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
             except BlockingIOError:
-                raise InputError(
-                    self.argument,
-                    f"{self.folder} is in use by {_holder_text(self._read(fd))}; wait for "
-                    "it to finish, or write to another folder",
-                ) from None
+                raise self._in_use(fd) from None
             fcntl.flock(fd, fcntl.LOCK_UN)
         finally:
             os.close(fd)
