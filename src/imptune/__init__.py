@@ -10,7 +10,6 @@ Tuning      : :func:`minimize` (any registered optimizer), :func:`available_opti
 """
 
 import imptune.numba_setup  # noqa: F401  (first: where kernels are cached)
-from imptune.optim import available_optimizers, make_optimizer, minimize
 from imptune.robot import RobotModel, inverse_kinematics, paper_robot, reachability, robot_preset
 from imptune.scenario import (
     Scenario,
@@ -22,9 +21,27 @@ from imptune.scenario import (
     with_values,
 )
 from imptune.sim import SimulationResult, evaluate, simulate
-from imptune.tuning import TuningSettings, tune
 
 __version__ = "0.1.0"
+
+# tuning pulls in scipy.optimize (about 0.3 s): imported on first use, not with imptune
+_LAZY = {
+    "available_optimizers": "imptune.optim",
+    "make_optimizer": "imptune.optim",
+    "minimize": "imptune.optim",
+    "TuningSettings": "imptune.tuning",
+    "tune": "imptune.tuning",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'imptune' has no attribute {name!r}")
 
 __all__ = [
     "RobotModel",
