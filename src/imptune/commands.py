@@ -147,7 +147,8 @@ def run_optimize(args: argparse.Namespace) -> int:
     print(f"force peaks {m['force_peak_max_n']:.2f} N / {m['force_peak_min_n']:.2f} N")
     _print_tradeoff(r)
     if not r.already_complete:
-        print(f"wrote {out}/results.json, history.npz, convergence.png and the best run's figures")
+        figures = "" if args.no_figures else ", convergence.png and the best run's figures"
+        print(f"wrote {out}/results.json, history.npz{figures}")
     return 0
 
 
