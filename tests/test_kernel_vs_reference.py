@@ -248,3 +248,24 @@ def test_virtual_trajectory_offset_uses_the_gain_along_the_normal(
     )
     np.testing.assert_allclose(r.x_reference[:, :2], r.x_desired[:, :2], rtol=0, atol=1e-15)
     np.testing.assert_array_equal(r.x_reference[~pressing], r.x_desired[~pressing])
+
+
+def test_virtual_trajectory_offset_on_a_tilted_plate_uses_n_K_n():
+    """Plate tilted about x (normal with a y part), per-axis gains all different:
+    the reference lies (F / k) + F / (n^T K n) below the path, along the normal."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "polishing-tilted-plate.toml"
+    base = imptune.load_scenario(path)
+    sc = with_values(base, {"task.force_method": "virtual-trajectory", "plate.friction": 0.0})
+    K = np.array([700.0, 300.0, 450.0])
+    r = imptune.simulate(sc, [*K, 50.0, 50.0, 50.0, 0.0, 0.0, 0.0])
+    n = np.array(sc.plate.normal)
+    assert abs(n[1]) > 0.1  # the y gain matters here
+    F = r.force_desired
+    pressing = F > 0
+    assert pressing.sum() > 10
+    offset = F[pressing] / sc.plate.stiffness + F[pressing] / float(n @ (K * n))
+    np.testing.assert_allclose(
+        (r.x_desired[pressing] - r.x_reference[pressing]) @ n, offset, rtol=1e-10
+    )
