@@ -1,10 +1,11 @@
 """The compiled closed loop: impedance controller + robot + plate, many rollouts in lockstep.
 
 One call advances a *block* of ``LANES`` rollouts (one gain vector each) of
-the same scenario step by step together. Every per-rollout quantity is an
-array whose last, contiguous axis is the lane, so the loops over lanes
-compile to SIMD code (AVX2 / AVX-512); rollouts that diverge or finish are
-masked out without stopping the others. :func:`run_block` is the one entry
+the same scenario step by step together. Every per-rollout quantity lives in
+one flat workspace, row ``r`` of lane ``l`` at ``r * LANES + l`` (rows fixed
+at compile time, :func:`layout`), so the loops over lanes compile to SIMD
+code (see docs/performance.md for what keeps them so); rollouts that diverge
+are masked out and parked without stopping the others. :func:`run_block` is the one entry
 point; ``simulate`` runs a block with one active lane and records it,
 ``evaluate`` runs blocks in threads (``imptune.sim.rollout``). The readable
 NumPy twin of the step is :mod:`imptune.sim.reference`; the tests hold the
