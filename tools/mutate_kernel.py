@@ -157,7 +157,7 @@ def check_table(root: Path, mutants=MUTANTS) -> list[str]:
 
 
 def copy_tree(dest: Path) -> None:
-    for part in ("src", "tests", "tools"):
+    for part in ("src", "tests", "tools", "examples"):
         shutil.copytree(
             ROOT / part, dest / part, ignore=shutil.ignore_patterns("__pycache__", "*.nb[ic]")
         )
