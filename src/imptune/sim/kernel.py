@@ -164,7 +164,10 @@ def empty_recording(n: int, steps: int = 0) -> Recording:
     )  # fmt: skip
 
 
-@njit(**{**JIT, "inline": "always"})
+_INLINE = {**JIT, "inline": "always"}
+
+
+@njit(**_INLINE)
 def dynamics_rows(n):
     """Row offsets of ``p, J, M, h, g`` in a dynamics block and its row count.
 
@@ -179,7 +182,7 @@ def dynamics_rows(n):
     return P0, J0, M0, H0, G0, G0 + n
 
 
-@njit(**{**JIT, "inline": "always"})
+@njit(**_INLINE)
 def layout(n):
     """Rows of the lane workspace (each ``LANES`` wide) and where its per-step area starts.
 
@@ -216,8 +219,6 @@ def layout(n):
     return (Q, QD, Y, YD, DYN, VEL, E, FI, FC, TAU, CH, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
             SIZE)  # fmt: skip
 
-
-_INLINE = {**JIT, "inline": "always"}
 
 
 @njit(**_INLINE)
