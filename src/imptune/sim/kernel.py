@@ -220,7 +220,6 @@ def layout(n):
             SIZE)  # fmt: skip
 
 
-
 @njit(**_INLINE)
 def _dynamics_closed_form(Kc, w, DYN, Y, YD, l):
     """``p, J, M, h, g`` of lane ``l`` from the RRR closed form (straight-line, SIMD-able)."""
