@@ -20,6 +20,8 @@ import tempfile
 from pathlib import Path
 
 import numba
+from numba.core import types
+from numba.extending import intrinsic
 
 _PACKAGE = Path(__file__).resolve().parent
 #: modules whose compiled code is cached (a change of any invalidates the cache)
@@ -89,6 +91,26 @@ JIT = {
     "error_model": "numpy",
     "fastmath": {"contract"},
 }
+
+
+@intrinsic
+def as_constant(typingctx, value):
+    """A literal-typed argument's value as a machine-code constant.
+
+    ``numba.literally`` specialises a function's *types* to an argument's
+    value, but the argument still arrives at run time; bound to this, the
+    optimiser sees the number itself, so branches on it fold and loops over it
+    unroll before vectorisation.
+    """
+    if not isinstance(value, types.Literal):
+        return None
+    ty = value.literal_type
+
+    def codegen(context, builder, signature, args):
+        return context.get_constant(ty, value.literal_value)
+
+    return ty(value), codegen
+
 
 _announced: set[str] = set()
 

@@ -11,6 +11,7 @@ from imptune.robot.model import RobotModel
 from imptune.robot.presets import robot_preset
 from imptune.scenario.loader import ScenarioError
 from imptune.scenario.schema import RobotSpec, Scenario
+from imptune.scenario.surfaces import depth_normal as surface_depth_normal
 
 
 def _rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
@@ -78,13 +79,21 @@ def reachable_waypoints(
     onto the workspace boundary, ``task.projection_margin`` inside.
     """
     pts = np.array(scenario.task.waypoints, dtype=float)
-    normal = np.array(scenario.plate.normal)
-    height = (pts - np.array(scenario.plate.point)) @ normal
+    plate = scenario.plate
+    try:
+        height = -surface_depth_normal(plate, pts)[0]
+    except ValueError as err:
+        raise ScenarioError(f"task.waypoints: {err}") from None
+    what = "plate" if plate.shape == "plane" else plate.shape
+    hint = (
+        "check plate.point and the sign of plate.normal, which points out of the plate"
+        if plate.shape == "plane"
+        else f"check surface.center and surface.radius of the {plate.shape}"
+    )
     for k in np.flatnonzero(height < -1e-6):  # 1 um: room for values typed with 6 decimals
         raise ScenarioError(
             f"task.waypoints[{k}] (point {k + 1}) {pts[k].tolist()}: {-height[k] * 1000:.1f} mm "
-            "inside the plate; waypoints must lie on or above it (check plate.point and the "
-            "sign of plate.normal, which points out of the plate)"
+            f"inside the {what}; waypoints must lie on or outside it ({hint})"
         )
     check = reachability(robot, pts)
     notes = []

@@ -163,6 +163,7 @@ def with_values(scenario: Scenario, values: dict[str, Any]) -> Scenario:
     """
     data = copy.deepcopy(scenario_to_dict(scenario))
     for key, value in values.items():
+        key = _canonical_path(key)
         try:
             _set_path(data, key, value)
         except (KeyError, IndexError, TypeError, AttributeError, ValueError):
@@ -170,10 +171,15 @@ def with_values(scenario: Scenario, values: dict[str, Any]) -> Scenario:
     return scenario_from_dict(data, "changed scenario")
 
 
+def _canonical_path(dotted: str) -> str:
+    """``surface.*`` is the same table as ``plate.*`` (saved files write ``plate``)."""
+    return "plate" + dotted[len("surface") :] if dotted.split(".")[0] == "surface" else dotted
+
+
 def get_value(scenario: Scenario, dotted: str) -> Any:
     """The value at a dotted path (``None`` for an unset optional field)."""
     node: Any = scenario.model_dump(mode="json")
-    for key in dotted.replace("]", "").replace("[", ".").split("."):
+    for key in _canonical_path(dotted).replace("]", "").replace("[", ".").split("."):
         try:
             node = node[int(key)] if key.isdigit() else node[key]
         except (KeyError, IndexError, TypeError):

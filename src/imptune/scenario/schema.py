@@ -11,7 +11,14 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AliasChoices,
+    BaseModel,
+    ConfigDict,
+    Field,
+    field_validator,
+    model_validator,
+)
 
 from imptune.gains import layout_for
 
@@ -71,11 +78,35 @@ class RobotSpec(_Spec):
         return self
 
 
-class PlateSpec(_Spec):
-    """A plane the end point can press on, with compliant contact."""
+def _unit(v: list[float]) -> list[float]:
+    norm = math.sqrt(sum(c * c for c in v))
+    if norm < 1e-12:
+        raise ValueError("must be a non-zero vector")
+    if abs(norm - 1.0) <= 1e-15:
+        # already unit (to rounding): dividing again would change the last
+        # bits, and a saved scenario would not load as the same scenario
+        return list(v)
+    return [c / norm for c in v]
 
-    point: Vec3 = [0.0, 0.0, 0.25]  # a point on the plane [m]
-    normal: Vec3 = [0.0, 0.0, 1.0]  # outward normal (normalised on load)
+
+class PlateSpec(_Spec):
+    """The surface the end point presses on (a plane by default), with compliant contact.
+
+    In a file the table is ``[surface]`` or, as before, ``[plate]``.
+    """
+
+    #: plane (``point``, ``normal``), sphere (``center``, ``radius``) or cylinder
+    #: (``center`` on its axis, ``axis``, ``radius``); spheres and cylinders are
+    #: pushed on from outside
+    shape: Literal["plane", "sphere", "cylinder"] = "plane"
+    point: Vec3 = [0.0, 0.0, 0.25]  # plane: a point on it [m]
+    normal: Vec3 = [0.0, 0.0, 1.0]  # plane: outward normal (normalised on load)
+    center: Vec3 | None = None  # sphere: centre; cylinder: a point on its axis [m]
+    radius: PositiveFloat | None = None  # sphere, cylinder [m]
+    axis: Vec3 = [1.0, 0.0, 0.0]  # cylinder: axis direction (normalised on load)
+    #: where the real surface is, relative to the one the task was planned for:
+    #: this far along the outward normal (> 0: it stands out, contact comes early) [m]
+    true_offset: float = 0.0
     model: Literal["kelvin-voigt", "hunt-crossley"] = "kelvin-voigt"
     stiffness: PositiveFloat = 1.0e5  # [N/m] (Hunt-Crossley: [N/m^exponent])
     #: Kelvin-Voigt: damping [N s/m]; Hunt-Crossley: damping factor [s/m] in
@@ -94,17 +125,23 @@ class PlateSpec(_Spec):
             return self.damping
         return 600.0 if self.model == "kelvin-voigt" else 1.0
 
-    @field_validator("normal")
+    @field_validator("normal", "axis")
     @classmethod
-    def _unit_normal(cls, v: list[float]) -> list[float]:
-        norm = math.sqrt(sum(c * c for c in v))
-        if norm < 1e-12:
-            raise ValueError("must be a non-zero vector")
-        if abs(norm - 1.0) <= 1e-15:
-            # already unit (to rounding): dividing again would change the last
-            # bits, and a saved scenario would not load as the same scenario
-            return list(v)
-        return [c / norm for c in v]
+    def _unit_vector(cls, v: list[float]) -> list[float]:
+        return _unit(v)
+
+    @model_validator(mode="after")
+    def _shape_fields(self) -> PlateSpec:
+        curved = self.shape in ("sphere", "cylinder")
+        for name in ("center", "radius"):
+            given = getattr(self, name) is not None
+            if curved and not given:
+                raise ValueError(f"{name}: needed for shape = '{self.shape}'")
+            if not curved and given:
+                raise ValueError(f"{name}: only for shape = 'sphere' or 'cylinder'")
+        if curved and self.radius + self.true_offset <= 0.0:
+            raise ValueError("true_offset: the real radius (radius + true_offset) must be > 0")
+        return self
 
 
 class SegmentSpec(_Spec):
@@ -271,12 +308,21 @@ class Scenario(_Spec):
     name: str = "scenario"
     description: str = ""
     robot: RobotSpec
-    plate: PlateSpec = PlateSpec()
+    plate: PlateSpec = Field(
+        default=PlateSpec(), validation_alias=AliasChoices("plate", "surface")
+    )
     task: TaskSpec
     controller: ControllerSpec = ControllerSpec()
     simulation: SimulationSpec = SimulationSpec()
     objective: ObjectiveSpec = ObjectiveSpec()
     tuning: TuningSpec = TuningSpec()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_surface_table(cls, data: object) -> object:
+        if isinstance(data, dict) and "plate" in data and "surface" in data:
+            raise ValueError("surface: [surface] and [plate] are the same table; give one")
+        return data
 
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:

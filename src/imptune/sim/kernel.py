@@ -45,9 +45,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import literally, njit
+from numba import literally, njit, types
 
-from imptune.numba_setup import JIT, announce_compile
+from imptune.numba_setup import JIT, announce_compile, as_constant
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot import kernels as K
 from imptune.sim import laws
@@ -62,6 +62,7 @@ STATUS_TEXT = {
 }
 FF_DESIRED, FF_MEASURED, FF_GRAVITY, FF_NONE = 0, 1, 2, 3
 KELVIN_VOIGT, HUNT_CROSSLEY = laws.KELVIN_VOIGT, laws.HUNT_CROSSLEY
+PLANE, SPHERE, CYLINDER = laws.PLANE, laws.SPHERE, laws.CYLINDER
 SEMI_IMPLICIT_EULER, RK4 = 0, 1
 CLOSED_FORM, GENERIC = 0, 1
 
@@ -96,13 +97,18 @@ class TaskData(NamedTuple):
     f_des: np.ndarray  # (S,) desired normal force in the objective [N]
     vt_force: np.ndarray  # (S,) force the virtual trajectory is planned for [N]
     vt_deflection: np.ndarray  # (S,) plate deflection at that force [m]
+    n_d: np.ndarray  # (S, 3) outward surface normal at the desired point (planned surface)
 
 
 class SurfaceData(NamedTuple):
-    """The plate: a plane ``n . x = offset`` with its contact law."""
+    """The true surface (:func:`imptune.sim.laws.surface_contact`) with its contact law."""
 
-    normal: np.ndarray  # (3,) unit, pointing out of the plate
-    offset: float  # n . point [m]
+    shape: int  # PLANE, SPHERE or CYLINDER
+    normal: np.ndarray  # (3,) plane: unit, pointing out of the surface
+    offset: float  # plane: n . point [m]
+    center: np.ndarray  # (3,) sphere: centre; cylinder: a point on the axis [m]
+    axis: np.ndarray  # (3,) cylinder: unit axis
+    radius: float  # sphere, cylinder [m]
     model: int  # KELVIN_VOIGT or HUNT_CROSSLEY
     stiffness: float
     damping: float
@@ -153,6 +159,7 @@ class Recording(NamedTuple):
     x: np.ndarray  # (S, 3)
     xr: np.ndarray  # (S, 3) reference the controller tracked
     f_contact: np.ndarray  # (S, 3) plate force on the robot [N]
+    f_normal: np.ndarray  # (S,) its part along the surface normal at the contact [N]
     f_int: np.ndarray  # (S, 3) eq. 12/16 interaction force [N]
     tau: np.ndarray  # (S, n) actuator torque [N m]
 
@@ -160,7 +167,7 @@ class Recording(NamedTuple):
 def empty_recording(n: int, steps: int = 0) -> Recording:
     return Recording(
         np.zeros((steps, n)), np.zeros((steps, n)), np.zeros((steps, 3)), np.zeros((steps, 3)),
-        np.zeros((steps, 3)), np.zeros((steps, 3)), np.zeros((steps, n)),
+        np.zeros((steps, 3)), np.zeros(steps), np.zeros((steps, 3)), np.zeros((steps, n)),
     )  # fmt: skip
 
 
@@ -333,7 +340,7 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
 
 
 @njit(**_INLINE)
-def _accelerate(n, model, surf, w, l, v0, v1, v2):
+def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
     """Plate force on lane ``l`` and its joint accelerations ``qdd``; False if M is singular.
 
     ``qdd = M^-1 (tau - h + J^T f)`` by a Cholesky solve; a pivot below 1e-12
@@ -341,9 +348,10 @@ def _accelerate(n, model, surf, w, l, v0, v1, v2):
     """
     (_, _, _, _, DYN, _, _, _, FC, TAU, CH, QDD, _, _, _, _, _, _, _, _) = layout(n)
     _, J0, M0, H0, _, _ = dynamics_rows(n)
-    nx, ny, nz, offset, k, c, expo, mu, v_eps = surf
-    depth = offset - (nx * w[DYN * LANES + l] + ny * w[(DYN + 1) * LANES + l]
-                      + nz * w[(DYN + 2) * LANES + l])  # fmt: skip
+    geometry, k, c, expo, mu, v_eps = surf
+    depth, nx, ny, nz = laws.surface_contact(
+        shape, geometry, w[DYN * LANES + l], w[(DYN + 1) * LANES + l], w[(DYN + 2) * LANES + l]
+    )
     vn = nx * v0 + ny * v1 + nz * v2
     fn = laws.normal_force(model, k, c, expo, depth, -vn)
     t0 = v0 - vn * nx
@@ -390,7 +398,7 @@ def _accelerate(n, model, surf, w, l, v0, v1, v2):
 
 
 @njit(**_INLINE)
-def _stage(kind, model, n, control, plan, w, gains, Kc, step, scratch):
+def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
     With ``control`` (stage 0) the controller acts (eqs. 12, 15, 16) and
@@ -401,11 +409,15 @@ def _stage(kind, model, n, control, plan, w, gains, Kc, step, scratch):
     (_, _, Y, YD, DYN, VEL, _, _, FC, _, _, _, _, _, DX, _, OBJ, OK_, ALIVE, _) = layout(n)
     J0 = dynamics_rows(n)[1]
     s = step
-    normal = (surface.normal[0], surface.normal[1], surface.normal[2])
-    surf = (
-        normal[0], normal[1], normal[2], surface.offset, surface.stiffness, surface.damping,
-        surface.exponent, surface.friction, surface.friction_speed,
+    # the planned surface's normal at the desired point: the virtual trajectory aims along it
+    normal = (task.n_d[s, 0], task.n_d[s, 1], task.n_d[s, 2])
+    geometry = (
+        surface.normal[0], surface.normal[1], surface.normal[2], surface.offset,
+        surface.center[0], surface.center[1], surface.center[2],
+        surface.axis[0], surface.axis[1], surface.axis[2], surface.radius,
     )  # fmt: skip
+    surf = (geometry, surface.stiffness, surface.damping, surface.exponent, surface.friction,
+            surface.friction_speed)  # fmt: skip
     xd = (task.x_d[s, 0], task.x_d[s, 1], task.x_d[s, 2])
     vd = (task.xd_d[s, 0], task.xd_d[s, 1], task.xd_d[s, 2])
     ff = (task.f_ff[s, 0], task.f_ff[s, 1], task.f_ff[s, 2])
@@ -439,7 +451,7 @@ def _stage(kind, model, n, control, plan, w, gains, Kc, step, scratch):
         v0 = w[VEL * LANES + l]
         v1 = w[(VEL + 1) * LANES + l]
         v2 = w[(VEL + 2) * LANES + l]
-        good = _accelerate(n, model, surf, w, l, v0, v1, v2)
+        good = _accelerate(n, model, shape, surf, w, l, v0, v1, v2)
         if control:
             d0 = xd[0] - w[DYN * LANES + l]
             d1 = xd[1] - w[(DYN + 1) * LANES + l]
@@ -457,12 +469,13 @@ def _stage(kind, model, n, control, plan, w, gains, Kc, step, scratch):
 
 
 @njit(**JIT)
-def _lockstep(kind, model, n, plan, gains, active, record, rec, objective, status, steps):
+def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps):
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
 
-    ``kind`` (CLOSED_FORM or GENERIC) and the contact ``model`` are
-    compile-time constants (``literally``), so each entry point compiles only
-    its own dynamics and contact law, and the loop over lanes, which holds the
+    ``kind`` (CLOSED_FORM or GENERIC), the contact ``model`` and the surface
+    ``shape`` are compile-time constants (``literally``), so each
+    specialisation compiles only its own dynamics, contact law and surface,
+    and the loop over lanes, which holds the
     whole step, compiles to SIMD code on the closed-form path with a
     Kelvin-Voigt plate (Hunt-Crossley's power is a libm call, which keeps its
     loop scalar). See :func:`run_block`.
@@ -471,8 +484,13 @@ def _lockstep(kind, model, n, plan, gains, active, record, rec, objective, statu
     inlines by copying IR, and the nested copies of the closed form cost
     about half of the first compile (30 s -> 16 s) for no speed.
     """
-    literally(kind)
-    literally(model)
+    # constants from here on: branches on them fold, joint loops unroll
+    kind, model, shape, n = (
+        as_constant(kind),
+        as_constant(model),
+        as_constant(shape),
+        as_constant(n),
+    )
     task, run = plan.task, plan.run
     S = task.x_d.shape[0]
     dt = run.dt
@@ -512,7 +530,7 @@ def _lockstep(kind, model, n, plan, gains, active, record, rec, objective, statu
                     w[(YD + i) * LANES + l] = (
                         w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
                     )
-            _stage(kind, model, n, stage == 0, plan, w, gains, Kc, s, scratch)
+            _stage(kind, model, shape, n, stage == 0, plan, w, gains, Kc, s, scratch)
             for i in range(n):
                 for l in range(LANES):
                     w[(KQ + stage * n + i) * LANES + l] = w[(YD + i) * LANES + l]
@@ -527,6 +545,7 @@ def _lockstep(kind, model, n, plan, gains, active, record, rec, objective, statu
                     rec.xr[s, r] = w[(E + r) * LANES] + w[(DYN + r) * LANES]
                     rec.f_contact[s, r] = w[(FC + r) * LANES]
                     rec.f_int[s, r] = w[(FI + r) * LANES]
+                rec.f_normal[s] = w[(FC + 3) * LANES]
         ended = False
         for l in range(LANES):
             code = OK
@@ -578,37 +597,40 @@ def _lockstep(kind, model, n, plan, gains, active, record, rec, objective, statu
             objective[l] = run.penalty * (2.0 - steps[l] / S)
 
 
-# entry points, one per (dynamics, contact model): only those a run uses compile
+# the one entry point: each (dynamics, contact model, surface shape) it is called
+# with compiles (and is cached) on first use, and only that one
 @njit(**JIT)
-def _block_closed_form_kv(plan, gains, active, record, rec, objective, status, steps):
-    _lockstep(CLOSED_FORM, KELVIN_VOIGT, 3, plan, gains, active, record, rec, objective, status,
-              steps)  # fmt: skip
+def _block(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps):
+    # the joint count ``n`` is a constant too: the joint loops unroll, and only
+    # then does the lane loop vectorise
+    literally(kind)
+    literally(model)
+    literally(shape)
+    literally(n)
+    _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps)
 
 
-@njit(**JIT)
-def _block_closed_form_hc(plan, gains, active, record, rec, objective, status, steps):
-    _lockstep(CLOSED_FORM, HUNT_CROSSLEY, 3, plan, gains, active, record, rec, objective, status,
-              steps)  # fmt: skip
+#: the compiled specialisation of ``_block`` for each (kind, model, shape, n)
+_SPECIALISED: dict[tuple[int, int, int, int], object] = {}
 
 
-@njit(**JIT)
-def _block_generic_kv(plan, gains, active, record, rec, objective, status, steps):
-    _lockstep(GENERIC, KELVIN_VOIGT, plan.run.q0.shape[0], plan, gains, active, record, rec,
-              objective, status, steps)  # fmt: skip
+def _call_block(key: tuple[int, int, int, int], args: tuple) -> None:
+    """``_block(*key, *args)`` without Numba's literal dispatch after the first call.
 
-
-@njit(**JIT)
-def _block_generic_hc(plan, gains, active, record, rec, objective, status, steps):
-    _lockstep(GENERIC, HUNT_CROSSLEY, plan.run.q0.shape[0], plan, gains, active, record, rec,
-              objective, status, steps)  # fmt: skip
-
-
-_BLOCKS = {
-    (CLOSED_FORM, KELVIN_VOIGT): _block_closed_form_kv,
-    (CLOSED_FORM, HUNT_CROSSLEY): _block_closed_form_hc,
-    (GENERIC, KELVIN_VOIGT): _block_generic_kv,
-    (GENERIC, HUNT_CROSSLEY): _block_generic_hc,
-}
+    A call whose arguments must be literal goes through the dispatcher's slow
+    path every time (about 6 ms here, a fifth of a block's run); once the
+    specialisation exists, its machine code is called directly.
+    """
+    direct = _SPECIALISED.get(key)
+    if direct is not None:
+        direct(*key, *args)
+        return
+    announce_compile(_block, "the simulation kernel", 16.0)
+    _block(*key, *args)  # compiles, or loads from the cache, this specialisation
+    wanted = tuple(types.literal(v) for v in key)
+    found = [sig for sig in _block.signatures if tuple(sig[:4]) == wanted]
+    if len(found) == 1:
+        _SPECIALISED[key] = _block.get_overload(found[0])
 
 
 def run_block(
@@ -641,9 +663,8 @@ def run_block(
     status = np.zeros(LANES, dtype=np.int64)
     steps = np.zeros(LANES, dtype=np.int64)
     rec = record if record is not None else empty_recording(plan.run.q0.shape[0])
-    kernel = _BLOCKS[(plan.dynamics, plan.surface.model)]
-    announce_compile(kernel, "the simulation kernel", 30.0)
-    kernel(plan, block, active, record is not None, rec, objective, status, steps)
+    key = (plan.dynamics, plan.surface.model, plan.surface.shape, plan.run.q0.shape[0])
+    _call_block(key, (plan, block, active, record is not None, rec, objective, status, steps))
     return objective[:N], status[:N], steps[:N]
 
 

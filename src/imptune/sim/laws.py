@@ -16,6 +16,8 @@ from numba import njit
 from imptune.numba_setup import JIT
 
 KELVIN_VOIGT, HUNT_CROSSLEY = 0, 1
+#: surface shapes (:func:`surface_contact`)
+PLANE, SPHERE, CYLINDER = 0, 1, 2
 #: Penetration [m] below which the plate does not push. A task that starts on
 #: the surface has a depth of +-1e-16 m from rounding alone, and Kelvin-Voigt
 #: damping turns that sign into a force step of ``c * rate``; 1 pm is far
@@ -23,6 +25,39 @@ KELVIN_VOIGT, HUNT_CROSSLEY = 0, 1
 CONTACT_DEPTH_TOL = 1e-12
 
 _INLINE = {**JIT, "inline": "always"}
+
+
+@njit(**_INLINE)
+def surface_contact(shape, geometry, p0, p1, p2):
+    """Penetration depth [m] and outward unit normal of the surface at the end point.
+
+    ``geometry`` is ``(nx, ny, nz, offset, cx, cy, cz, ax, ay, az, radius)``:
+
+    - PLANE ``n . x = offset``: depth ``offset - n . p``, normal ``n``;
+    - SPHERE of centre ``c``: the closest surface point lies along ``p - c``,
+      depth ``radius - |p - c|``, normal ``(p - c) / |p - c|``;
+    - CYLINDER of axis ``c + s a`` (``a`` unit): the same with ``p - c``
+      less its part along ``a``.
+
+    Exact for all three (the closest point of a sphere or cylinder is on the
+    radial line). Sphere and cylinder are pushed on from outside. ``shape``
+    is a compile-time constant in the kernel, so only one branch is compiled.
+    """
+    nx, ny, nz, offset, cx, cy, cz, ax, ay, az, radius = geometry
+    if shape == PLANE:
+        return offset - (nx * p0 + ny * p1 + nz * p2), nx, ny, nz
+    r0 = p0 - cx
+    r1 = p1 - cy
+    r2 = p2 - cz
+    if shape == CYLINDER:
+        along = r0 * ax + r1 * ay + r2 * az
+        r0 = r0 - along * ax
+        r1 = r1 - along * ay
+        r2 = r2 - along * az
+    # abs() lets the compiler use the SIMD square root (a sum of squares is >= 0)
+    rho = math.sqrt(abs(r0 * r0 + r1 * r1 + r2 * r2))
+    inv = 1.0 / rho if rho > 0.0 else 0.0
+    return radius - rho, r0 * inv, r1 * inv, r2 * inv
 
 
 @njit(**_INLINE)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -11,9 +12,10 @@ from numpy.typing import NDArray
 from imptune.gains import to_axes
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot.model import RobotModel
+from imptune.scenario import surfaces
 from imptune.scenario.build import build_robot, reachable_waypoints
 from imptune.scenario.loader import ScenarioError
-from imptune.scenario.schema import Scenario
+from imptune.scenario.schema import PlateSpec, Scenario
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
 from imptune.sim.joint_path import joint_path, path_torques
@@ -28,6 +30,7 @@ _FF = {
     "none": Kn.FF_NONE,
 }
 _CONTACT = {"kelvin-voigt": Kn.KELVIN_VOIGT, "hunt-crossley": Kn.HUNT_CROSSLEY}
+_SHAPE = {"plane": Kn.PLANE, "sphere": Kn.SPHERE, "cylinder": Kn.CYLINDER}
 _INTEGRATOR = {"semi-implicit-euler": Kn.SEMI_IMPLICIT_EULER, "rk4": Kn.RK4}
 
 
@@ -62,7 +65,7 @@ def contact_stiffness_notes(scenario: Scenario, robot: RobotModel, q0: FloatArra
     ``c dt / m < 2``, and the note fires at half of either limit.
     """
     plate, dt = scenario.plate, scenario.simulation.dt
-    n = np.array(plate.normal)
+    n = _desired_normals(plate, robot.fk(q0)[None, :])[0]  # at the start pose
     J = robot.jacobian(q0)
     try:
         m = 1.0 / float(n @ J @ np.linalg.solve(robot.mass_matrix(q0), J.T @ n))
@@ -94,6 +97,28 @@ def plate_deflections(plate: object, force: FloatArray) -> FloatArray:
     return np.array([values[f] for f in force], dtype=float)
 
 
+def true_surface(spec: PlateSpec) -> Kn.SurfaceData:
+    """The kernel's surface: the planned one moved ``true_offset`` along its normal."""
+    f64 = np.ascontiguousarray
+    d = float(spec.true_offset)
+    normal = np.asarray(spec.normal, dtype=float)
+    curved = spec.shape != "plane"
+    return Kn.SurfaceData(
+        shape=_SHAPE[spec.shape],
+        normal=f64(normal),
+        offset=float(normal @ np.asarray(spec.point)) + (0.0 if curved else d),
+        center=f64(spec.center if curved else np.zeros(3), dtype=float),
+        axis=f64(spec.axis, dtype=float),
+        radius=float(spec.radius) + d if curved else 0.0,
+        model=_CONTACT[spec.model],
+        stiffness=float(spec.stiffness),
+        damping=float(spec.damping_value),
+        exponent=float(spec.exponent),
+        friction=float(spec.friction),
+        friction_speed=float(spec.friction_velocity),
+    )
+
+
 def closed_form_constants(robot: Kn.RobotData) -> FloatArray | None:
     """The robot's RRR closed-form coefficients, or None if it has no closed form."""
     if not CF.applies.py_func(robot.dh):
@@ -119,20 +144,21 @@ def _prepare(scenario: Scenario) -> Prepared:
     durations = np.array([s.duration for s in segs])
     task = scenario.task
     path = sample_path(waypoints, durations, task.profile, sim.dt, task.final_hold)
+    seg = np.minimum(path.segment, len(segs) - 1)
+    moving = path.segment < len(segs)
+    contact = np.array([s.contact for s in segs])[seg] & moving
+    path = _onto_surface(scenario.plate, path, contact, sim.dt)
     try:
         q_d, qd_d, qdd_d = joint_path(robot, path.x, path.xd, path.xdd, sim.dt, task.elbow)
     except ValueError as err:
         raise ScenarioError(str(err)) from None
     tau_d = path_torques(robot, q_d, qd_d, qdd_d)
 
-    seg = np.minimum(path.segment, len(segs) - 1)
-    moving = path.segment < len(segs)
-    contact = np.array([s.contact for s in segs])[seg] & moving
     force = np.array([s.force for s in segs])[seg] * contact
     counts = np.array([s.counts_force for s in segs])[seg] & moving
-    normal = np.array(scenario.plate.normal)
+    n_d = _desired_normals(scenario.plate, path.x)
     use_ff = c.force_feedforward and scenario.task.force_method == "feedforward"
-    f_ff = -(force * use_ff)[:, None] * normal[None, :]
+    f_ff = -(force * use_ff)[:, None] * n_d
     vt_force = force * (scenario.task.force_method == "virtual-trajectory")
 
     o = scenario.objective
@@ -162,14 +188,9 @@ def _prepare(scenario: Scenario) -> Prepared:
             x_d=f64(path.x), xd_d=f64(path.xd), qdd_d=f64(qdd_d), tau_d=f64(tau_d),
             f_ff=f64(f_ff), f_des=f64(force.astype(float)),
             vt_force=f64(vt_force.astype(float)),
-            vt_deflection=f64(plate_deflections(plate, vt_force)),
+            vt_deflection=f64(plate_deflections(plate, vt_force)), n_d=f64(n_d),
         ),
-        surface=Kn.SurfaceData(
-            normal=f64(normal), offset=float(normal @ np.array(plate.point)),
-            model=_CONTACT[plate.model], stiffness=float(plate.stiffness),
-            damping=float(plate.damping_value), exponent=float(plate.exponent),
-            friction=float(plate.friction), friction_speed=float(plate.friction_velocity),
-        ),
+        surface=true_surface(plate),
         controller=Kn.ControllerData(feedforward=_FF[c.feedforward], torque_limit=f64(limits)),
         objective=Kn.ObjectiveData(
             w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float))
@@ -184,6 +205,37 @@ def _prepare(scenario: Scenario) -> Prepared:
     )  # fmt: skip
     notes = notes + contact_stiffness_notes(scenario, robot, q_d[0])
     return Prepared(scenario, robot, waypoints, path, q_d, plan, notes, contact)
+
+
+def _onto_surface(
+    plate: PlateSpec, path: SampledPath, contact: np.ndarray, dt: float
+) -> SampledPath:
+    """The path with its contact steps laid onto a curved surface (planes: unchanged).
+
+    Between waypoints the path is a straight chord, which would cut into a
+    sphere or cylinder; in contact the task is to follow the surface.
+    """
+    if plate.shape == "plane" or not contact.any():
+        return path
+    try:
+        xs, vs, acc = surfaces.project(
+            plate, path.x[contact], path.xd[contact], path.xdd[contact], dt
+        )
+    except ValueError as err:
+        raise ScenarioError(f"task.waypoints: {err}") from None
+    x, xd, xdd = path.x.copy(), path.xd.copy(), path.xdd.copy()
+    x[contact], xd[contact], xdd[contact] = xs, vs, acc
+    return dataclasses.replace(path, x=x, xd=xd, xdd=xdd)
+
+
+def _desired_normals(plate: PlateSpec, x: np.ndarray) -> np.ndarray:
+    """Outward normal of the planned surface at each desired point (S, 3)."""
+    if plate.shape == "plane":
+        return np.tile(np.asarray(plate.normal, dtype=float), (len(x), 1))
+    try:
+        return surfaces.depth_normal(plate, x)[1]
+    except ValueError as err:
+        raise ScenarioError(f"task.waypoints: {err}") from None
 
 
 @lru_cache(maxsize=16)

@@ -20,12 +20,23 @@ from imptune.vecmath import SINCOS_LIMIT
 FloatArray = NDArray[np.float64]
 
 
+def surface_depth_normal(surface: Kn.SurfaceData, p: FloatArray) -> tuple[float, FloatArray]:
+    """Penetration depth [m] of the end point ``p`` and the outward normal there."""
+    if surface.shape == Kn.PLANE:
+        return surface.offset - surface.normal @ p, surface.normal
+    r = p - surface.center
+    if surface.shape == Kn.CYLINDER:
+        r = r - (r @ surface.axis) * surface.axis  # radial part: the closest point lies along it
+    rho = np.linalg.norm(r)
+    return surface.radius - rho, (r / rho if rho > 0.0 else np.zeros(3))
+
+
 def plate_force(surface: Kn.SurfaceData, p: FloatArray, v: FloatArray) -> float:
-    """Normal force of the plate on the end point [N]; zero out of contact, never pulling."""
-    depth = surface.offset - surface.normal @ p
+    """Normal force of the surface on the end point [N]; zero out of contact, never pulling."""
+    depth, normal = surface_depth_normal(surface, p)
     if depth <= laws.CONTACT_DEPTH_TOL:  # see there: rounding must not decide contact
         return 0.0
-    rate = -surface.normal @ v
+    rate = -normal @ v
     if surface.model == Kn.KELVIN_VOIGT:
         f = surface.stiffness * depth + surface.damping * rate
     else:
@@ -33,11 +44,13 @@ def plate_force(surface: Kn.SurfaceData, p: FloatArray, v: FloatArray) -> float:
     return max(f, 0.0)
 
 
-def plate_friction(surface: Kn.SurfaceData, v: FloatArray, fn: float) -> FloatArray:
+def plate_friction(
+    surface: Kn.SurfaceData, normal: FloatArray, v: FloatArray, fn: float
+) -> FloatArray:
     """Coulomb friction against the tangential velocity, smoothed below ``friction_speed``."""
     if surface.friction == 0.0 or fn == 0.0:
         return np.zeros(3)
-    v_t = v - (surface.normal @ v) * surface.normal
+    v_t = v - (normal @ v) * normal
     return -surface.friction * fn * v_t / np.sqrt(v_t @ v_t + surface.friction_speed**2)
 
 
@@ -60,7 +73,6 @@ def reference_rollout(
     robot = prepared.robot
     S = task.x_d.shape[0] if n_steps is None else n_steps
     Kp, Bd, Ki = gains[0:3], gains[3:6], gains[6:9]
-    kn = surface.normal @ (Kp * surface.normal)
     q, qd = run.q0.copy(), run.qd0.copy()
     integral = np.zeros(3)
     out = {k: [] for k in ("q", "qd", "x", "f_contact", "tau")}
@@ -76,7 +88,8 @@ def reference_rollout(
     def accelerate(q, qd, tau, p, J, v):
         M, h, g = le.lagrange_euler_terms(robot, q, qd)
         fn = plate_force(surface, p, v)
-        f_plate = fn * surface.normal + plate_friction(surface, v, fn)
+        normal = surface_depth_normal(surface, p)[1]
+        f_plate = fn * normal + plate_friction(surface, normal, v, fn)
         rhs = tau - h - g + J.T @ f_plate
         return np.linalg.solve(M, rhs), fn, f_plate
 
@@ -84,12 +97,14 @@ def reference_rollout(
         p, J, v = sense(q, qd)
         offset = 0.0
         force = task.vt_force[s]
+        n_d = task.n_d[s]  # the planned surface's normal at the desired point
+        kn = n_d @ (Kp * n_d)
         if force > 0.0:
             depth = (force / surface.stiffness) ** (
                 1.0 if surface.model == Kn.KELVIN_VOIGT else 1.0 / surface.exponent
             )
             offset = depth + (force / kn if kn > 0 else 0.0)
-        e = task.x_d[s] - offset * surface.normal - p
+        e = task.x_d[s] - offset * n_d - p
         F = Kp * e + Bd * (task.xd_d[s] - v) + Ki * integral + task.f_ff[s]  # eqs. 12 and 16
         if ctrl.feedforward == Kn.FF_DESIRED:
             tau_id = task.tau_d[s]

@@ -46,9 +46,9 @@ def _result(
     prepared: Prepared, g: FloatArray, rec: Kn.Recording, objective: float, status: int, steps: int
 ) -> SimulationResult:
     path, sc = prepared.path, prepared.scenario
-    task, obj, surface = prepared.plan.task, prepared.plan.objective, prepared.plan.surface
+    task, obj = prepared.plan.task, prepared.plan.objective
     k = steps
-    normal = rec.f_contact[:k] @ surface.normal
+    normal = rec.f_normal[:k]
     segs = sc.task.segments
     seg = np.minimum(path.segment[:k], len(segs) - 1)
     moving = path.segment[:k] < len(segs)
