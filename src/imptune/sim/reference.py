@@ -8,6 +8,8 @@ millisecond per step) and exists to check the kernel and to document it.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -41,30 +43,38 @@ def plate_friction(surface: Kn.SurfaceData, v: FloatArray, fn: float) -> FloatAr
     return -surface.friction * fn * v_t / np.sqrt(v_t @ v_t + surface.friction_speed**2)
 
 
-def reference_rollout(
-    prepared: Prepared, gains: FloatArray, n_steps: int | None = None
-) -> dict[str, FloatArray | float | int]:
-    """Simulate ``n_steps`` (default: all) with per-axis ``gains`` (9,).
+class Step(NamedTuple):
+    """One step of the closed loop: the next state and what the step saw on its way."""
 
-    Returns the objective, the status code and the recorded series
-    (``q, qd, x, f_contact, tau``) with one row per step.
+    q: FloatArray  # (n,) joint angles after the step [rad]
+    qd: FloatArray  # (n,) joint speeds after the step [rad/s]
+    integral: FloatArray  # (3,) integral of the task-path error after the step [m s]
+    p: FloatArray  # (3,) end point at the start of the step [m]
+    f_plate: FloatArray  # (3,) plate force on the end point at the start [N]
+    fn: float  # its normal part [N]
+    tau: FloatArray  # (n,) actuator torque held over the step [N m]
+
+
+def reference_step(
+    prepared: Prepared,
+    gains: FloatArray,
+    s: int,
+    q: FloatArray,
+    qd: FloatArray,
+    integral: FloatArray,
+) -> Step:
+    """Step ``s`` of the closed loop from the state ``(q, qd, integral)``.
+
+    The state is everything the step carries: the control torque is computed
+    from it at the start of the step and held over it, so nothing else
+    passes from one step to the next. :mod:`imptune.sim.stability`
+    differentiates this map.
     """
     plan = prepared.plan
-    task, surface, ctrl, obj, run = (
-        plan.task,
-        plan.surface,
-        plan.controller,
-        plan.objective,
-        plan.run,
-    )
+    task, surface, ctrl, run = plan.task, plan.surface, plan.controller, plan.run
     robot = prepared.robot
-    S = task.x_d.shape[0] if n_steps is None else n_steps
     Kp, Bd, Ki = gains[0:3], gains[3:6], gains[6:9]
     kn = surface.normal @ (Kp * surface.normal)
-    q, qd = run.q0.copy(), run.qd0.copy()
-    integral = np.zeros(3)
-    out = {k: [] for k in ("q", "qd", "x", "f_contact", "tau")}
-    objective, status = 0.0, Kn.OK
 
     def sense(q, qd):
         T = le.world_transforms(robot, q)
@@ -80,47 +90,65 @@ def reference_rollout(
         rhs = tau - h - g + J.T @ f_plate
         return np.linalg.solve(M, rhs), fn, f_plate
 
+    p, J, v = sense(q, qd)
+    offset = 0.0
+    force = task.vt_force[s]
+    if force > 0.0:
+        # the plan's deflection at that force (sim.laws.plate_deflection), as the kernel reads it
+        offset = task.vt_deflection[s] + (force / kn if kn > 0 else 0.0)
+    e = task.x_d[s] - offset * surface.normal - p
+    F = Kp * e + Bd * (task.xd_d[s] - v) + Ki * integral + task.f_ff[s]  # eqs. 12 and 16
+    if ctrl.feedforward == Kn.FF_DESIRED:
+        tau_id = task.tau_d[s]
+    elif ctrl.feedforward == Kn.FF_MEASURED:
+        M, h, g = le.lagrange_euler_terms(robot, q, qd)
+        tau_id = M @ task.qdd_d[s] + h + g
+    elif ctrl.feedforward == Kn.FF_GRAVITY:
+        tau_id = le.lagrange_euler_terms(robot, q, np.zeros_like(q))[2]
+    else:
+        tau_id = np.zeros_like(q)
+    tau = np.clip(tau_id + J.T @ F, -ctrl.torque_limit, ctrl.torque_limit)  # eq. 15 + Fig. 2
+    qdd, fn, f_plate = accelerate(q, qd, tau, p, J, v)
+    if run.integrator == Kn.SEMI_IMPLICIT_EULER:
+        qd1 = qd + run.dt * qdd
+        q1 = q + run.dt * qd1
+    else:
+        kq, kv = [qd], [qdd]
+        for a in (0.5 * run.dt, 0.5 * run.dt, run.dt):
+            qa, qda = q + a * kq[-1], qd + a * kv[-1]
+            pa, Ja, va = sense(qa, qda)
+            kq.append(qda)
+            kv.append(accelerate(qa, qda, tau, pa, Ja, va)[0])
+        q1 = q + run.dt / 6 * (kq[0] + 2 * kq[1] + 2 * kq[2] + kq[3])
+        qd1 = qd + run.dt / 6 * (kv[0] + 2 * kv[1] + 2 * kv[2] + kv[3])
+    integral1 = integral + run.dt * (task.x_d[s] - p)  # task-path error, see kernel
+    return Step(q1, qd1, integral1, p, f_plate, float(fn), tau)
+
+
+def reference_rollout(
+    prepared: Prepared, gains: FloatArray, n_steps: int | None = None
+) -> dict[str, FloatArray | float | int]:
+    """Simulate ``n_steps`` (default: all) with per-axis ``gains`` (9,).
+
+    Returns the objective, the status code and the recorded series
+    (``q, qd, x, f_contact, tau``) with one row per step.
+    """
+    plan = prepared.plan
+    task, obj, run = plan.task, plan.objective, plan.run
+    S = task.x_d.shape[0] if n_steps is None else n_steps
+    q, qd = run.q0.copy(), run.qd0.copy()
+    integral = np.zeros(3)
+    out = {k: [] for k in ("q", "qd", "x", "f_contact", "tau")}
+    objective, status = 0.0, Kn.OK
     for s in range(S):
-        p, J, v = sense(q, qd)
-        offset = 0.0
-        force = task.vt_force[s]
-        if force > 0.0:
-            depth = (force / surface.stiffness) ** (
-                1.0 if surface.model == Kn.KELVIN_VOIGT else 1.0 / surface.exponent
-            )
-            offset = depth + (force / kn if kn > 0 else 0.0)
-        e = task.x_d[s] - offset * surface.normal - p
-        F = Kp * e + Bd * (task.xd_d[s] - v) + Ki * integral + task.f_ff[s]  # eqs. 12 and 16
-        if ctrl.feedforward == Kn.FF_DESIRED:
-            tau_id = task.tau_d[s]
-        elif ctrl.feedforward == Kn.FF_MEASURED:
-            M, h, g = le.lagrange_euler_terms(robot, q, qd)
-            tau_id = M @ task.qdd_d[s] + h + g
-        elif ctrl.feedforward == Kn.FF_GRAVITY:
-            tau_id = le.lagrange_euler_terms(robot, q, np.zeros_like(q))[2]
-        else:
-            tau_id = np.zeros_like(q)
-        tau = np.clip(tau_id + J.T @ F, -ctrl.torque_limit, ctrl.torque_limit)  # eq. 15 + Fig. 2
-        qdd, fn, f_plate = accelerate(q, qd, tau, p, J, v)
+        step = reference_step(prepared, gains, s, q, qd, integral)
         objective += (
-            obj.w_pos[s] * np.sum((task.x_d[s] - p) ** 2)
-            + obj.w_force[s] * (fn - task.f_des[s]) ** 2
+            obj.w_pos[s] * np.sum((task.x_d[s] - step.p) ** 2)
+            + obj.w_force[s] * (step.fn - task.f_des[s]) ** 2
         )
-        for key, val in zip(out, (q, qd, p, f_plate, tau)):
+        for key, val in zip(out, (q, qd, step.p, step.f_plate, step.tau)):
             out[key].append(np.array(val))
-        if run.integrator == Kn.SEMI_IMPLICIT_EULER:
-            qd = qd + run.dt * qdd
-            q = q + run.dt * qd
-        else:
-            kq, kv = [qd], [qdd]
-            for a in (0.5 * run.dt, 0.5 * run.dt, run.dt):
-                q1, qd1 = q + a * kq[-1], qd + a * kv[-1]
-                p1, J1, v1 = sense(q1, qd1)
-                kq.append(qd1)
-                kv.append(accelerate(q1, qd1, tau, p1, J1, v1)[0])
-            q = q + run.dt / 6 * (kq[0] + 2 * kq[1] + 2 * kq[2] + kq[3])
-            qd = qd + run.dt / 6 * (kv[0] + 2 * kv[1] + 2 * kv[2] + kv[3])
-        integral = integral + run.dt * (task.x_d[s] - p)  # task-path error, see kernel
+        q, qd, integral = step.q, step.qd, step.integral
         finite = np.all(np.isfinite(q)) and np.all(np.isfinite(qd))
         if not finite or np.abs(q).max() >= SINCOS_LIMIT:  # as the kernel: see vecmath
             status = Kn.NON_FINITE
