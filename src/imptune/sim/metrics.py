@@ -29,6 +29,11 @@ METRIC_NAMES = (
     "max_joint_speed_rad_s",
 )
 
+#: Figures of the linearised loop (:mod:`imptune.sim.stability`), computed only when a
+#: limit or a report asks for them: ``1 - spectral radius`` at the contact operating
+#: points, and the largest stable plate stiffness over the scenario's.
+STABILITY_METRICS = ("stability_margin", "stable_stiffness_ratio")
+
 
 def effort_metrics(tau: FloatArray, qd: FloatArray) -> dict[str, float]:
     """Actuator effort and joint speed of a run (one row per completed step).
