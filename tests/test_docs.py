@@ -81,8 +81,8 @@ def test_documented_defaults_are_the_schemas():
 
 
 def test_every_constraint_metric_is_documented():
-    from imptune.sim.metrics import METRIC_NAMES
+    from imptune.sim.metrics import METRIC_NAMES, STABILITY_METRICS
 
     text = DOC.read_text()
-    missing = [name for name in METRIC_NAMES if f"`{name}`" not in text]
+    missing = [name for name in METRIC_NAMES + STABILITY_METRICS if f"`{name}`" not in text]
     assert not missing, f"docs/scenarios.md does not list the constraint metrics {missing}"

@@ -201,3 +201,115 @@ def test_certificate_is_plain_data():
     assert math.isnan(d["max_stable_plate_stiffness"])
     assert "rho" in cert.table()
     assert cert.metrics["stability_margin"] == pytest.approx(1.0 - cert.spectral_radius)
+
+
+# ------------------------------------------------------------------ the margin as a limit
+def near_limit_wall(constraints):
+    """The 1-DOF wall at k = 3.87e6 N/m: semi-implicit Euler keeps it stable only while
+    ``2 (B + c) dt / m + (K + k) dt^2 / m < 4``, i.e. ``B + K / 2000 < 25`` here."""
+    sc = with_values(wall("semi-implicit-euler", 1e-3), {"plate.stiffness": 3.87e6})
+    return with_values(sc, {"objective.constraints": constraints})
+
+
+def closed_form_ratio(K_: float, B_: float) -> float:
+    dt = 1e-3
+    return ((4.0 - 2.0 * (B_ + PLATE_C) * dt / M_EFF) * M_EFF / dt**2 - K_) / 3.87e6
+
+
+def test_stability_metrics_are_computed_only_when_a_limit_names_them():
+    from imptune.tuning.evaluators import evaluate_constrained, evaluate_metrics
+
+    X = np.array([[100.0, 10.0, 0.0], [100.0, 45.0, 0.0]])
+    plain = near_limit_wall([{"metric": "rms_position_error_m", "max": 1.0}])
+    _, metrics, _ = evaluate_metrics(plain, X)
+    assert "stable_stiffness_ratio" not in metrics[0]
+    limited = near_limit_wall([{"metric": "stable_stiffness_ratio", "min": 1.0}])
+    _, metrics, _ = evaluate_metrics(limited, X)
+    for (k, b, _), m in zip(X, metrics, strict=True):
+        assert m["stable_stiffness_ratio"] == pytest.approx(closed_form_ratio(k, b), rel=2e-3)
+    violation = evaluate_constrained(limited, X).violation
+    assert violation[0] == 0.0 < violation[1]  # B = 10 meets the limit, B = 45 does not
+
+
+def test_constrained_tuning_keeps_the_loop_stable_on_the_stiff_plate(tmp_path):
+    from imptune.tuning import TuningSettings, tune
+
+    sc = near_limit_wall([{"metric": "stable_stiffness_ratio", "min": 1.0}])
+    res = tune(
+        sc,
+        TuningSettings.from_scenario(sc, optimizer="random", evals=24, seed=1),
+        out_dir=tmp_path,
+        progress=False,
+        figures=False,
+        certificate=True,
+    )
+    assert res.feasible
+    k, b, _ = res.x
+    assert b + k / 2000.0 < 25.0 * (1 + 1e-3)  # the closed-form stability boundary
+    import json
+
+    data = json.loads((tmp_path / "results.json").read_text())
+    [row] = data["constraints"]
+    assert row["value"] == pytest.approx(closed_form_ratio(k, b), rel=2e-3)
+    assert data["stability"]["stable"] is True
+    assert data["stability"]["stable_stiffness_ratio"] == pytest.approx(row["value"], rel=2e-3)
+
+
+def test_a_stability_limit_reads_from_the_scenario_and_unknown_names_are_refused():
+    from imptune.scenario import ScenarioError
+
+    sc = near_limit_wall([{"metric": "stability_margin", "min": 0.0}])
+    assert sc.objective.constraints[0].metric == "stability_margin"
+    with pytest.raises(ScenarioError, match="stable_stiffness_ratio"):
+        near_limit_wall([{"metric": "stiffness_ratio", "min": 1.0}])
+
+
+# ------------------------------------------------------------------ command line
+def test_cli_prints_the_certificate_from_gains_or_a_run_folder(tmp_path, capsys):
+    from imptune.cli import main
+    from imptune.scenario import save_scenario
+    from imptune.scenario.loader import scenario_to_dict
+
+    path = tmp_path / "wall.toml"
+    save_scenario(wall("semi-implicit-euler", 1e-3), path)
+    out = tmp_path / "cert.json"
+    assert main(["stability", "-s", str(path), "--gains", "300,20,0", "--points", "1",
+                 "--out", str(out)]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "largest stable plate stiffness 3.8" in text  # 3.8797e6, the closed form
+    import json
+
+    saved = json.loads(out.read_text())
+    assert saved["max_stable_plate_stiffness"] == pytest.approx(3.8797e6, rel=2e-3)
+    run = tmp_path / "run"
+    run.mkdir()
+    results = {"best_gains": [300.0, 20.0, 0.0],
+               "scenario": scenario_to_dict(near_limit_wall([]))}  # fmt: skip
+    (run / "results.json").write_text(json.dumps(results))
+    assert main(["stability", "--from", str(run), "--points", "1"]) == 0
+    assert "k = 3.87e+06" in capsys.readouterr().out
+    # gains beyond the boundary: the certificate says so and the command fails
+    assert main(["stability", "-s", str(path), "-g", "300,20,0", "--points", "1",
+                 "--no-limit"]) == 0  # fmt: skip
+    capsys.readouterr()
+    stiff = tmp_path / "stiff.toml"
+    save_scenario(near_limit_wall([]), stiff)
+    assert main(["stability", "-s", str(stiff), "-g", "300,45,0", "--no-limit"]) == 1
+    assert "UNSTABLE" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--points", "0"], "error: --points: must be >= 1"),
+        (["--from", "nowhere"], "error: --from: no such file nowhere (give a run folder"),
+        (["--from", ".", "--gains", "1,2,3"], "error: give --from RUN or --gains K,B,I"),
+        (["--gains", "1,2"], "error: --gains"),
+    ],
+)
+def test_cli_errors_name_the_flag(argv, message, capsys, tmp_path, monkeypatch):
+    from imptune.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["stability", *argv]) == 2
+    assert capsys.readouterr().err.startswith(message)

@@ -7,6 +7,8 @@ Scenarios   : :func:`load_scenario`, :func:`paper_scenario`, :func:`with_values`
 Simulation  : :func:`simulate`, :func:`evaluate`, :class:`SimulationResult`
 Tuning      : :func:`minimize` (any registered optimizer), :func:`available_optimizers`,
               :func:`tune` (a scenario's gains, with checkpoints and Dask)
+Stability   : :func:`stability` (the sampled loop linearised at the contact points),
+              :class:`StabilityCertificate`
 """
 
 import imptune.numba_setup  # noqa: F401  (first: where kernels are cached)
@@ -31,6 +33,8 @@ _LAZY = {
     "minimize": "imptune.optim",
     "TuningSettings": "imptune.tuning",
     "tune": "imptune.tuning",
+    "stability": "imptune.sim.stability",
+    "StabilityCertificate": "imptune.sim.stability",
 }
 
 
@@ -48,6 +52,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "SimulationResult",
+    "StabilityCertificate",
     "TuningSettings",
     "__version__",
     "available_optimizers",
@@ -63,6 +68,7 @@ __all__ = [
     "robot_preset",
     "save_scenario",
     "simulate",
+    "stability",
     "tune",
     "with_values",
 ]

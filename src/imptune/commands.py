@@ -68,6 +68,12 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
     _run_folder_args(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true", help="no PNG figures (saves ~2 s)")
+    p.add_argument(
+        "--certificate",
+        action="store_true",
+        help="also linearise the loop at the best gains: spectral radius and largest stable "
+        "plate stiffness, into results.json (about 1 s on the paper scenario)",
+    )
     _scale_args(p)
 
 
@@ -128,6 +134,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         figures=not args.no_figures,
         checkpoint_every=args.checkpoint_every,
+        certificate=args.certificate,
     )
     if r.already_complete:
         print(
@@ -146,6 +153,13 @@ def run_optimize(args: argparse.Namespace) -> int:
     m = r.best_run.metrics
     print(f"force peaks {m['force_peak_max_n']:.2f} N / {m['force_peak_min_n']:.2f} N")
     _print_tradeoff(r)
+    if r.stability is not None:
+        c = r.stability
+        print(
+            f"stability  spectral radius {c.spectral_radius:.7f} at {len(c.points)} contact "
+            f"point(s) ({'stable' if c.stable else 'UNSTABLE'}); largest stable plate "
+            f"stiffness {c.max_stable_plate_stiffness:.4g} ({c.stable_stiffness_ratio:.4g} x)"
+        )
     if not r.already_complete:
         figures = "" if args.no_figures else ", convergence.png and the best run's figures"
         print(f"wrote {out}/results.json, history.npz{figures}")

@@ -156,3 +156,87 @@ register(
     _pareto_args,
     run_pareto,
 )
+
+
+# -- stability -------------------------------------------------------------------------
+def _stability_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario",
+        "-s",
+        help="scenario TOML file or bundled name (default: the one in --from, else paper)",
+    )
+    p.add_argument("--gains", "-g", help="k,b,i or 9 per-axis values (default: the scenario's)")
+    p.add_argument(
+        "--from",
+        "--results",
+        "-r",
+        dest="results",
+        metavar="RUN",
+        help="an imptune optimize run folder or its results.json: its best gains and scenario",
+    )
+    p.add_argument(
+        "--points", type=int, default=3, help="operating points per contact segment (default 3)"
+    )
+    p.add_argument(
+        "--no-limit",
+        action="store_true",
+        help="skip the search for the largest stable plate stiffness",
+    )
+    p.add_argument("--out", "-o", help="also write the certificate as JSON to this file")
+
+
+def _read_results(text: str, flag: str) -> tuple[object, object, Path]:
+    """Best gains and scenario of an optimize run folder or its ``results.json``."""
+    from imptune.export import gains_from_results
+    from imptune.scenario.loader import scenario_from_dict
+
+    path = Path(text)
+    if path.is_dir():
+        path = path / "results.json"
+    if not path.is_file():
+        raise ValueError(f"{flag}: no such file {path} (give a run folder or its results.json)")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{flag}: {path} is not valid JSON ({err})") from None
+    gains, scenario_dict = gains_from_results(data)
+    return gains, scenario_from_dict(scenario_dict, f"{path}: scenario"), path
+
+
+def run_stability(args: argparse.Namespace) -> int:
+    from imptune import jsonio
+    from imptune.sim.stability import stability
+
+    args.flag_names = {"per_segment": "--points", "results": "--from"}
+    if args.results is not None and args.gains is not None:
+        raise ValueError("give --from RUN or --gains K,B,I, not both")
+    gains, scenario = None, None
+    if args.results is not None:
+        gains, scenario, path = _read_results(args.results, "--from")
+        print(f"best gains of {path}")
+    if args.scenario is not None:
+        scenario = read_scenario(args.scenario)
+    if scenario is None:
+        scenario = read_scenario("paper")
+    if args.gains is not None:
+        gains = parse_gains(args.gains)
+    cert = stability(scenario, gains, per_segment=args.points, stiffness_limit=not args.no_limit)
+    print(cert.table())
+    print(f"({cert.elapsed_s:.1f} s)")
+    if args.out:
+        from imptune.runfolder import write_text
+
+        out = Path(args.out)
+        if out.is_dir():
+            raise ValueError(f"--out: {out} is a folder; give the file to write")
+        write_text(out, jsonio.dumps(cert.to_dict(), indent=2))
+        print(f"wrote {out}")
+    return 0 if cert.stable else 1
+
+
+register(
+    "stability",
+    "linearise the sampled loop at the contact points: spectral radius, modes, stiffness limit",
+    _stability_args,
+    run_stability,
+)

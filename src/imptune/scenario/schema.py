@@ -195,10 +195,11 @@ class ConstraintSpec(_Spec):
     @field_validator("metric")
     @classmethod
     def _known_metric(cls, v: str) -> str:
-        from imptune.sim.metrics import METRIC_NAMES
+        from imptune.sim.metrics import METRIC_NAMES, STABILITY_METRICS
 
-        if v not in METRIC_NAMES:
-            raise ValueError(f"unknown metric {v!r}; allowed: {', '.join(METRIC_NAMES)}")
+        allowed = METRIC_NAMES + STABILITY_METRICS
+        if v not in allowed:
+            raise ValueError(f"unknown metric {v!r}; allowed: {', '.join(allowed)}")
         return v
 
     @model_validator(mode="after")

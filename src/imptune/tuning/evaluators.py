@@ -25,6 +25,7 @@ from imptune.optim import Evaluated
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import default_workers, evaluate, simulate
+from imptune.sim.stability import requested, stability_metrics
 from imptune.tuning.constraints import constraints_of, total_violation
 
 FloatArray = NDArray[np.float64]
@@ -80,10 +81,17 @@ def evaluate_metrics(
     Returns
     -------
     objective : (N,)
-    metrics : N dicts, ``SimulationResult.metrics`` of each run
+    metrics : N dicts, ``SimulationResult.metrics`` of each run, with the stability
+        metrics (:mod:`imptune.sim.stability`) a limit of the scenario names
     diverged : (N,) bool
     """
-    runs = map_runs(scenario, X, lambda r: (r.objective, r.metrics, r.diverged), workers)
+    # the stability metrics cost a linearisation per run: only when a limit names them
+    wanted = requested([c.metric for c in constraints_of(scenario)])
+
+    def summarise(r: SimulationResult) -> tuple[float, dict[str, float], bool]:
+        return r.objective, {**r.metrics, **stability_metrics(r, wanted)}, r.diverged
+
+    runs = map_runs(scenario, X, summarise, workers)
     objective = np.array([r[0] for r in runs], dtype=float)
     diverged = np.array([r[2] for r in runs], dtype=bool)
     return objective, [r[1] for r in runs], diverged

@@ -28,6 +28,7 @@ from imptune.scenario.loader import scenario_to_dict
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
 from imptune.sim.rollout import simulate
+from imptune.sim.stability import StabilityCertificate, add_requested_metrics, stability
 from imptune.tuning import folder as F
 from imptune.tuning.constraints import constraint_report, constraints_of
 from imptune.tuning.evaluators import check_dask_address, check_workers, make_evaluator
@@ -172,6 +173,8 @@ class TuningResult:
     already_complete: bool = False
     #: the run at the scenario's ``controller.gains`` (the starting point of reports)
     start_run: SimulationResult | None = None
+    #: the stability certificate of the best gains, when asked for (``certificate``)
+    stability: StabilityCertificate | None = None
 
     @property
     def feasible(self) -> bool:
@@ -218,6 +221,7 @@ class TuningResult:
             # is in history.npz beside this file
             "history": {"file": HISTORY, "nfev": h.nfev, "nit": h.nit},
             "scenario": scenario_to_dict(self.best_run.scenario),
+            "stability": None if self.stability is None else self.stability.to_dict(),
             "versions": package_versions(),
         }
 
@@ -225,7 +229,11 @@ class TuningResult:
 def _start_run(scenario: Scenario, n_gains: int) -> SimulationResult | None:
     """The run at the scenario's gains, when they have the tuned layout (3 or 9)."""
     gains = scenario.controller.gains
-    return simulate(scenario, gains) if len(gains) == n_gains else None
+    if len(gains) != n_gains:
+        return None
+    return add_requested_metrics(
+        simulate(scenario, gains), [c.metric for c in constraints_of(scenario)]
+    )
 
 
 def saved_run(out: str | Path) -> tuple[Scenario, TuningSettings]:
@@ -283,6 +291,7 @@ def tune(
     checkpoint_every: float = CHECKPOINT_EVERY_S,
     stop_after: int | None = None,
     evaluator: Any = None,
+    certificate: bool = False,
 ) -> TuningResult:
     """Minimise eq. 17 over the gains with the chosen optimizer.
 
@@ -305,6 +314,9 @@ def tune(
     stop_after : stop after that many iterations (for tests of resuming).
     evaluator : a batch evaluator ``f = evaluator(X)`` with ``close()`` and
         ``description``, instead of the local or Dask one.
+    certificate : also linearise the loop at the best gains
+        (:func:`imptune.sim.stability.stability`, one operating point per contact
+        segment; about 1 s on the paper scenario) into ``results.json``.
 
     Raises
     ------
@@ -360,7 +372,7 @@ def tune(
         return _run(
             scenario, settings, out, checkpoint, point, run_evaluator, description,
             progress=progress, figures=figures, checkpoint_every=checkpoint_every,
-            stop_after=stop_after, complete=complete,
+            stop_after=stop_after, complete=complete, certificate=certificate,
         )  # fmt: skip
     finally:
         if made is not None:
@@ -394,7 +406,7 @@ def check_run_folder(
 
 def _run(
     scenario, settings, out, checkpoint, point, evaluator, description, *,
-    progress, figures, checkpoint_every, stop_after, complete,
+    progress, figures, checkpoint_every, stop_after, complete, certificate=False,
 ) -> TuningResult:  # fmt: skip
     bound = F.binding(settings, scenario)
     total = settings.iterations if settings.iterations is not None else settings.evals
@@ -452,11 +464,17 @@ def _run(
     if point is not None and point.message is not None and point.finished_budget:
         res.message = point.message  # the stop message of the run that reached its budget
     best = simulate(scenario, res.x)
+    limits = [c.metric for c in constraints_of(scenario)]
+    add_requested_metrics(best, limits)  # a limit on a stability metric is reported too
     result = TuningResult(
         np.asarray(res.x), float(res.fun), res, best, settings, elapsed, description, out,
         already_complete=complete,
     )  # fmt: skip
     result.start_run = _start_run(scenario, len(res.x))
+    if certificate:
+        result.stability = stability(
+            scenario, res.x, per_segment=1, check_steps=False, result=best
+        )
     if out is not None and not complete:
         _write_outputs(result, out, bound, figures)
     elif out is not None:
