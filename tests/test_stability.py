@@ -313,3 +313,15 @@ def test_cli_errors_name_the_flag(argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["stability", *argv]) == 2
     assert capsys.readouterr().err.startswith(message)
+
+
+def test_the_kernels_step_differentiates_like_the_reference():
+    """backend="kernel" (what the constraint metrics use) is the same map to rounding."""
+    ref = stability(press(), per_segment=2, check_steps=False)
+    fast = stability(press(), per_segment=2, check_steps=False, backend="kernel")
+    for a, b in zip(ref.points, fast.points, strict=True):
+        assert a.spectral_radius == pytest.approx(b.spectral_radius, abs=1e-12)
+        assert a.max_stable_stiffness == pytest.approx(b.max_stable_stiffness, rel=2e-3)
+        za = np.sort_complex(np.array([m.z for m in a.modes]))
+        zb = np.sort_complex(np.array([m.z for m in b.modes]))
+        np.testing.assert_allclose(za, zb, rtol=0, atol=1e-8)

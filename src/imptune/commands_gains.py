@@ -175,7 +175,14 @@ def _stability_args(p: argparse.ArgumentParser) -> None:
         help="an imptune optimize run folder or its results.json: its best gains and scenario",
     )
     p.add_argument(
-        "--points", type=int, default=3, help="operating points per contact segment (default 3)"
+        "--points", type=int, default=5, help="operating points per contact segment (default 5)"
+    )
+    p.add_argument(
+        "--backend",
+        choices=("reference", "kernel"),
+        default="reference",
+        help="step to differentiate: the readable NumPy reference (default) or the compiled "
+        "kernel (the same step to rounding, about 30 times faster)",
     )
     p.add_argument(
         "--no-limit",
@@ -220,7 +227,13 @@ def run_stability(args: argparse.Namespace) -> int:
         scenario = read_scenario("paper")
     if args.gains is not None:
         gains = parse_gains(args.gains)
-    cert = stability(scenario, gains, per_segment=args.points, stiffness_limit=not args.no_limit)
+    cert = stability(
+        scenario,
+        gains,
+        per_segment=args.points,
+        stiffness_limit=not args.no_limit,
+        backend=args.backend,
+    )
     print(cert.table())
     print(f"({cert.elapsed_s:.1f} s)")
     if args.out:
@@ -229,6 +242,7 @@ def run_stability(args: argparse.Namespace) -> int:
         out = Path(args.out)
         if out.is_dir():
             raise ValueError(f"--out: {out} is a folder; give the file to write")
+        out.parent.mkdir(parents=True, exist_ok=True)
         write_text(out, jsonio.dumps(cert.to_dict(), indent=2))
         print(f"wrote {out}")
     return 0 if cert.stable else 1

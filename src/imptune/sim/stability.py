@@ -10,10 +10,14 @@ bookkeeping sum with eigenvalue 1 that feeds back into nothing). The control
 torque is computed from that state at the start of each step and held over
 it, so there is no other state.
 
-At a few *operating points* on the contact segments (states of a simulated
-run of the scenario, where the end point presses on the plate) the Jacobian
+At a few *operating points* on each contact segment (states of a simulated
+run of the scenario where the end point presses with at least half the
+target force, spread from the first such step to the last) the Jacobian
 ``A = d x_{k+1} / d x_k`` is taken by central finite differences, with a
-step-size check (the same Jacobian at a quarter of the step). Its
+step-size check (the same Jacobian at a quarter of the step). The compiled
+kernel's step can stand in for the reference (``backend="kernel"``): the same
+step to rounding, about 30 times faster, which is what the constraint metrics
+use. Its
 eigenvalues ``z`` give the spectral radius ``max |z|`` (the loop is
 locally stable when it is below 1) and, through ``s = log(z) / dt``, the
 natural frequency ``|s|`` and damping ratio ``-Re(s) / |s|`` of each mode.
@@ -29,8 +33,8 @@ exactly affine in that slope (the plate force enters the acceleration
 linearly and is evaluated once, at the start of the step), so two Jacobians
 give it at any stiffness; RK4 re-evaluates the plate at its stages and is
 differentiated afresh at every trial stiffness. The limit is bracketed by
-factors of 4 and bisected geometrically; the Jacobian is then taken
-directly just below and just above it as a check.
+factors of 4 and bisected geometrically; at the point with the lowest limit
+the Jacobian is then taken afresh just below and just above it as a check.
 """
 
 from __future__ import annotations
@@ -260,15 +264,17 @@ class StabilityCertificate:
             f"c = {self.plate_damping:.6g} (held fixed in the stiffness search)",
             f"state: {', '.join(self.state)}",
             "",
-            f"{'t [s]':>8} {'f_n [N]':>8} {'rho':>10} {'slowest wn':>11} {'zeta':>7} "
-            f"{'fastest wn':>11} {'zeta':>7} {'k_max':>11}",
+            f"{'t [s]':>8} {'f_n [N]':>8} {'rho':>10} | {'dominant':>9} {'zeta':>6} | "
+            f"{'slowest':>9} {'zeta':>6} | {'fastest':>9} {'zeta':>6} | {'k_max':>10}",
+            f"{'':>8} {'':>8} {'max |z|':>10} | {'wn [rad/s]':>16} | {'wn [rad/s]':>16} | "
+            f"{'wn [rad/s]':>16} | {'[N/m]':>10}",
         ]
         for p in self.points:
-            s, f = p.slowest, p.fastest
+            d, s, f = p.dominant, p.slowest, p.fastest
             lines.append(
-                f"{p.point.t:8.3f} {p.point.normal_force:8.2f} {p.spectral_radius:10.7f} "
-                f"{s.wn:11.4g} {s.zeta:7.3f} {f.wn:11.4g} {f.zeta:7.3f} "
-                f"{p.max_stable_stiffness:11.4g}"
+                f"{p.point.t:8.3f} {p.point.normal_force:8.2f} {p.spectral_radius:10.7f} | "
+                f"{d.wn:9.4g} {d.zeta:6.3f} | {s.wn:9.4g} {s.zeta:6.3f} | "
+                f"{f.wn:9.4g} {f.zeta:6.3f} | {p.max_stable_stiffness:10.4g}"
             )
         verdict = "stable" if self.stable else "UNSTABLE"
         lines += [
@@ -295,13 +301,15 @@ def integral_series(result: SimulationResult) -> FloatArray:
 
 
 def operating_points(
-    prepared: Prepared, result: SimulationResult, per_segment: int = 3
+    prepared: Prepared, result: SimulationResult, per_segment: int = 5
 ) -> list[OperatingPoint]:
     """``per_segment`` states on each contact segment where the end point presses.
 
-    Taken at evenly spaced fractions (for 3: 1/4, 1/2, 3/4) of the steps of
-    the segment in contact, so the loading transient at its start and the
-    corner at its end are left out.
+    A state presses when its plate force is at least half the segment's
+    target (any force for a target of 0). The points are spread evenly over
+    those steps, the first and the last included (for 1: the middle one):
+    the arm's apparent mass, and with it the stiffness limit, changes along
+    the segment and is often smallest at an end of it.
     """
     segs = prepared.scenario.task.segments
     segment = prepared.path.segment[: result.steps]
@@ -310,11 +318,16 @@ def operating_points(
     for j, seg in enumerate(segs):
         if not seg.contact:
             continue
-        pressing = np.flatnonzero((segment == j) & (result.normal_force > 0.0))
+        floor = 0.5 * seg.force if seg.force > 0 else 0.0
+        f = result.normal_force
+        pressing = np.flatnonzero((segment == j) & (f > 0.0) & (f >= floor))
         if pressing.size == 0:
             continue
-        for frac in (np.arange(per_segment) + 1.0) / (per_segment + 1.0):
-            s = int(pressing[min(int(frac * pressing.size), pressing.size - 1)])
+        if per_segment == 1:
+            picks = [pressing[pressing.size // 2]]
+        else:
+            picks = pressing[np.round(np.linspace(0, pressing.size - 1, per_segment)).astype(int)]
+        for s in dict.fromkeys(int(k) for k in picks):
             points.append(
                 OperatingPoint(
                     step=s,
@@ -323,32 +336,89 @@ def operating_points(
                     q=result.q[s].copy(),
                     qd=result.qd[s].copy(),
                     integral=integral[s].copy(),
-                    normal_force=float(result.normal_force[s]),
+                    normal_force=float(f[s]),
                 )
             )
     return points
 
 
 # -- the one-step map and its Jacobian -------------------------------------------------------
+def _kernel_step(prepared: Prepared, gains: FloatArray, s: int) -> Callable:
+    """Step ``s`` by the compiled kernel, from any state: ``(q, qd, integral) -> next``.
+
+    The kernel starts every run at rest integral-free from ``run.q0, qd0``: a
+    plan of the two steps ``s, s+1`` starting at the given ``q, qd`` and with
+    ``Ki * integral`` added to the force feed-forward (where eq. 16 adds it
+    too) is that step; the recording's second row is the state after it.
+    About 30 times faster than the reference; the same step to rounding.
+    """
+    plan = prepared.plan
+    task, obj = plan.task, plan.objective
+    n = prepared.robot.n_joints
+    rows = slice(s, s + 2) if s + 1 < task.x_d.shape[0] else slice(s, s + 1)
+
+    def cut(a: FloatArray) -> FloatArray:
+        return np.ascontiguousarray(a[rows])
+
+    short = task._replace(**{k: cut(getattr(task, k)) for k in task._fields})
+    objective = obj._replace(w_pos=cut(obj.w_pos), w_force=cut(obj.w_force))
+    ki, dt, x_d = gains[6:9], plan.run.dt, task.x_d[s]
+    steps = short.x_d.shape[0]
+
+    def step(q: FloatArray, qd: FloatArray, integral: FloatArray) -> tuple:
+        f_ff = short.f_ff.copy()
+        f_ff[0] += ki * integral
+        one = plan._replace(
+            task=short._replace(f_ff=f_ff),
+            objective=objective,
+            run=plan.run._replace(q0=np.array(q, dtype=float), qd0=np.array(qd, dtype=float)),
+        )
+        rec = Kn.empty_recording(n, steps)
+        g = gains.copy()
+        g[6:9] = 0.0  # the integral acts through f_ff above
+        Kn.run_block(one, g[None, :], rec)
+        if steps == 2:
+            q1, qd1 = rec.q[1].copy(), rec.qd[1].copy()
+        else:  # the task's last step: nothing records the state after it; use the reference
+            st = reference_step(prepared, gains, s, q, qd, integral)
+            q1, qd1 = st.q, st.qd
+        p = rec.x[0]
+        fn = float(rec.f_contact[0] @ plan.surface.normal)
+        return q1, qd1, integral + dt * (x_d - p), fn, rec.tau[0].copy()
+
+    return step
+
+
 def _state_map(
-    prepared: Prepared, gains: FloatArray, point: OperatingPoint, axes: Sequence[int]
+    prepared: Prepared,
+    gains: FloatArray,
+    point: OperatingPoint,
+    axes: Sequence[int],
+    backend: str = "reference",
 ) -> tuple[Callable[[FloatArray], tuple[FloatArray, tuple]], FloatArray]:
     """``x -> (x_next, kinks)`` of step ``point.step`` and the point's state ``x``.
 
-    ``kinks`` says on which side of each kink of the step the state lies
-    (in contact or not, which torques are clipped): a finite difference
-    across one is not a derivative.
+    ``backend`` is ``"reference"`` (:func:`imptune.sim.reference.reference_step`)
+    or ``"kernel"`` (the compiled step, :func:`_kernel_step`). ``kinks`` says on
+    which side of each kink of the step the state lies (in contact or not,
+    which torques are clipped): a finite difference across one is not a
+    derivative.
     """
     n = point.q.shape[0]
     base = point.integral.copy()
     limit = prepared.plan.controller.torque_limit
+    kernel_step = _kernel_step(prepared, gains, point.step) if backend == "kernel" else None
 
     def fun(x: FloatArray) -> tuple[FloatArray, tuple]:
         integral = base.copy()
         integral[list(axes)] = x[2 * n :]
-        st = reference_step(prepared, gains, point.step, x[:n], x[n : 2 * n], integral)
-        nxt = np.concatenate([st.q, st.qd, st.integral[list(axes)]])
-        return nxt, (st.fn > 0.0, tuple(np.abs(st.tau) >= limit))
+        if kernel_step is None:
+            st = reference_step(prepared, gains, point.step, x[:n], x[n : 2 * n], integral)
+            q1, qd1, integral1, fn, tau = st.q, st.qd, st.integral, st.fn, st.tau
+        else:
+            q1, qd1, integral1, fn, tau = kernel_step(x[:n], x[n : 2 * n], integral)
+        nxt = np.concatenate([q1, qd1, integral1[list(axes)]])
+        return nxt, (fn > 0.0, tuple(np.abs(tau) >= limit))
 
     x0 = np.concatenate([point.q, point.qd, base[list(axes)]])
     return fun, x0
@@ -450,16 +520,16 @@ def _max_stable_stiffness(
     point: OperatingPoint,
     axes: Sequence[int],
     A0: FloatArray,
-) -> tuple[float, tuple[float, float] | None]:
-    """Largest plate stiffness with spectral radius <= 1 at ``point`` (see module doc)."""
+    backend: str,
+) -> tuple[float, float]:
+    """Largest plate stiffness with spectral radius <= 1 at ``point``, and the first
+    unstable one the search met (see the module doc); ``(0, 0)`` if none is stable,
+    ``(inf, inf)`` if none is unstable within :data:`STIFFNESS_SPAN`."""
     s = prepared.plan.surface
     k0 = float(s.stiffness)
-    n = point.q.shape[0]
 
     def direct(k: float) -> FloatArray:
-        prep, _ = _stiffened(prepared, point, k)
-        fun, x0 = _state_map(prep, gains, point, axes)
-        return one_step_jacobian(fun, x0, _steps(prep, point, n, len(axes)))[0]
+        return _jacobian_at(prepared, gains, point, axes, k, backend)
 
     if prepared.plan.run.integrator == Kn.SEMI_IMPLICIT_EULER:
         _, u0 = _stiffened(prepared, point, k0)
@@ -482,28 +552,43 @@ def _max_stable_stiffness(
         while not stable(lo):
             lo /= 4.0
             if lo < k0 / STIFFNESS_SPAN:
-                return 0.0, None
+                return 0.0, 0.0
         hi = 4.0 * lo
     else:
         hi = 4.0 * lo
         while stable(hi):
             lo, hi = hi, 4.0 * hi
             if hi > k0 * STIFFNESS_SPAN:
-                return math.inf, None
+                return math.inf, math.inf
     while hi / lo > 1.0 + STIFFNESS_RTOL:
         mid = math.sqrt(lo * hi)
         lo, hi = (mid, hi) if stable(mid) else (lo, mid)
-    return lo, (_radius(direct(lo)), _radius(direct(hi)))
+    return lo, hi
+
+
+def _jacobian_at(
+    prepared: Prepared,
+    gains: FloatArray,
+    point: OperatingPoint,
+    axes: Sequence[int],
+    k: float,
+    backend: str,
+) -> FloatArray:
+    """The one-step Jacobian at ``point`` on a plate of stiffness ``k`` (operating point held)."""
+    prep, _ = _stiffened(prepared, point, k)
+    fun, x0 = _state_map(prep, gains, point, axes, backend)
+    return one_step_jacobian(fun, x0, _steps(prep, point, point.q.shape[0], len(axes)))[0]
 
 
 # -- the certificate -------------------------------------------------------------------------
 def stability(
     scenario: Scenario | str,
     gains: ArrayLike | None = None,
-    per_segment: int = 3,
+    per_segment: int = 5,
     stiffness_limit: bool = True,
     check_steps: bool = True,
     result: SimulationResult | None = None,
+    backend: str = "reference",
 ) -> StabilityCertificate:
     """Linearise the sampled closed loop at the task's contact operating points.
 
@@ -516,6 +601,9 @@ def stability(
     check_steps : repeat each Jacobian at a quarter of the step (``fd_change``)
     result : a run of ``scenario`` with ``gains`` to take the points from
         (default: simulated here)
+    backend : the step differentiated: ``"reference"`` (the readable NumPy step,
+        :func:`imptune.sim.reference.reference_step`) or ``"kernel"`` (the
+        compiled one, the same step to rounding and about 30 times faster)
 
     Returns
     -------
@@ -530,6 +618,8 @@ def stability(
         raise InputError("per_segment", f"must be an integer >= 1, got {per_segment!r}")
     if per_segment < 1:
         raise InputError("per_segment", f"must be >= 1, got {per_segment}")
+    if backend not in ("reference", "kernel"):
+        raise InputError("backend", f"must be 'reference' or 'kernel', got {backend!r}")
     g = gains_to_axes(scenario.controller.gains if gains is None else gains)
     if g.shape[0] != 1:
         raise InputError("gains", f"one gain vector, got {g.shape[0]}")
@@ -545,9 +635,9 @@ def stability(
     state = [f"q{j + 1}" for j in range(n)] + [f"qd{j + 1}" for j in range(n)]
     state += [f"integral_{'xyz'[a]}" for a in axes]
     dt = prepared.plan.run.dt
-    certs = []
+    certs, brackets = [], []
     for point in operating_points(prepared, result, per_segment):
-        fun, x0 = _state_map(prepared, g, point, axes)
+        fun, x0 = _state_map(prepared, g, point, axes, backend)
         h = _steps(prepared, point, n, len(axes))
         A, smooth = one_step_jacobian(fun, x0, h)
         change = math.nan
@@ -556,9 +646,9 @@ def stability(
             change = float(np.max(np.abs(A - A4)))
             smooth = smooth and smooth4
         eig = np.linalg.eigvals(A)
-        k_max, check = math.nan, None
+        k_max, k_over = math.nan, math.nan
         if stiffness_limit:
-            k_max, check = _max_stable_stiffness(prepared, g, point, axes, A)
+            k_max, k_over = _max_stable_stiffness(prepared, g, point, axes, A, backend)
         certs.append(
             PointCertificate(
                 point=point,
@@ -566,10 +656,21 @@ def stability(
                 modes=modes_of(eig, dt),
                 fd_change=change,
                 max_stable_stiffness=k_max,
-                limit_check=check,
+                limit_check=None,
                 smooth=smooth,
             )
         )
+        brackets.append(k_over)
+    # the limiting point: its bracket checked by Jacobians taken afresh at both ends
+    finite = [i for i, c in enumerate(certs) if 0.0 < c.max_stable_stiffness < math.inf]
+    if stiffness_limit and finite:
+        i = min(finite, key=lambda i: certs[i].max_stable_stiffness)
+        c = certs[i]
+        check = tuple(
+            _radius(_jacobian_at(prepared, g, c.point, axes, k, backend))
+            for k in (c.max_stable_stiffness, brackets[i])
+        )
+        certs[i] = dataclasses.replace(c, limit_check=check)
     if not certs:
         notes.append("no contact operating point: the run never pressed on the plate")
     if any(not c.smooth for c in certs):
@@ -577,6 +678,15 @@ def stability(
             "at some points the difference stencil crossed a kink (contact or a torque "
             "limit): their Jacobian is not a derivative"
         )
+    for c in certs:
+        if c.max_stable_stiffness == 0.0:
+            d = c.dominant
+            notes.append(
+                f"at t = {c.point.t:.3f} s the loop is unstable at every plate stiffness down "
+                f"to 1/{STIFFNESS_SPAN:.0e} of the plate's (k_max 0): its growing mode "
+                f"(|z| = {d.magnitude:.7f}, wn = {d.wn:.4g} rad/s, zeta = {d.zeta:.3g}) is "
+                "the controller's, not the contact's"
+            )
     if any(abs(c.dominant.magnitude - 1.0) <= NEUTRAL_TOL for c in certs):
         notes.append(
             f"a mode with |z| = 1 (within {NEUTRAL_TOL:g}): a direction without "
@@ -604,8 +714,11 @@ def stability_metrics(
     """The stability metrics ``names`` of a run's gains (computed only when asked).
 
     The spectral radius alone (``stability_margin``) costs a Jacobian per
-    operating point; ``stable_stiffness_ratio`` adds the stiffness search.
-    One point per contact segment, no step-size check.
+    operating point; ``stable_stiffness_ratio`` adds one more (the stiffness
+    search of semi-implicit Euler; RK4's differentiates at every trial). Five
+    points per contact segment, the compiled step (``backend="kernel"``), no
+    step-size check: about the cost of the simulation itself on the paper
+    scenario.
     """
     names = [n for n in names if n in STABILITY_METRICS]
     if not names:
@@ -615,10 +728,10 @@ def stability_metrics(
     cert = stability(
         result.scenario,
         result.gains,
-        per_segment=1,
         stiffness_limit="stable_stiffness_ratio" in names,
         check_steps=False,
         result=result,
+        backend="kernel",
     )
     return {n: cert.metrics[n] for n in names}
 

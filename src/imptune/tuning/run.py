@@ -315,8 +315,8 @@ def tune(
     evaluator : a batch evaluator ``f = evaluator(X)`` with ``close()`` and
         ``description``, instead of the local or Dask one.
     certificate : also linearise the loop at the best gains
-        (:func:`imptune.sim.stability.stability`, one operating point per contact
-        segment; about 1 s on the paper scenario) into ``results.json``.
+        (:func:`imptune.sim.stability.stability` on the compiled step, five
+        operating points per contact segment) into ``results.json``.
 
     Raises
     ------
@@ -473,7 +473,7 @@ def _run(
     result.start_run = _start_run(scenario, len(res.x))
     if certificate:
         result.stability = stability(
-            scenario, res.x, per_segment=1, check_steps=False, result=best
+            scenario, res.x, check_steps=False, result=best, backend="kernel"
         )
     if out is not None and not complete:
         _write_outputs(result, out, bound, figures)
