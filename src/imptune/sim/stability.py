@@ -16,11 +16,11 @@ target force, spread from the first such step to the last) the Jacobian
 ``A = d x_{k+1} / d x_k`` is taken by central finite differences, with a
 step-size check (the same Jacobian at a quarter of the step). The compiled
 kernel's step can stand in for the reference (``backend="kernel"``): the same
-step to rounding, about 30 times faster, which is what the constraint metrics
-use. Its
-eigenvalues ``z`` give the spectral radius ``max |z|`` (the loop is
-locally stable when it is below 1) and, through ``s = log(z) / dt``, the
-natural frequency ``|s|`` and damping ratio ``-Re(s) / |s|`` of each mode.
+step to rounding and about 50 times faster per Jacobian; the constraint
+metrics use it. The Jacobian's eigenvalues ``z`` give the spectral radius
+``max |z|`` (the loop is locally stable when it is below 1) and, through
+``s = log(z) / dt``, the natural frequency ``|s|`` and damping ratio
+``-Re(s) / |s|`` of each mode.
 
 The largest stable plate stiffness is found at each operating point with
 the operating point held: the same pose, speeds and integral, the same
@@ -350,7 +350,7 @@ def _kernel_step(prepared: Prepared, gains: FloatArray, s: int) -> Callable:
     plan of the two steps ``s, s+1`` starting at the given ``q, qd`` and with
     ``Ki * integral`` added to the force feed-forward (where eq. 16 adds it
     too) is that step; the recording's second row is the state after it.
-    About 30 times faster than the reference; the same step to rounding.
+    About 50 times faster than the reference; the same step to rounding.
     """
     plan = prepared.plan
     task, obj = plan.task, plan.objective
@@ -376,10 +376,11 @@ def _kernel_step(prepared: Prepared, gains: FloatArray, s: int) -> Callable:
         rec = Kn.empty_recording(n, steps)
         g = gains.copy()
         g[6:9] = 0.0  # the integral acts through f_ff above
-        Kn.run_block(one, g[None, :], rec)
-        if steps == 2:
+        _, _, done = Kn.run_block(one, g[None, :], rec)
+        if steps == 2 and done[0] == 2:
             q1, qd1 = rec.q[1].copy(), rec.qd[1].copy()
-        else:  # the task's last step: nothing records the state after it; use the reference
+        else:  # the task's last step, or one that tripped a limit: nothing recorded the
+            # state after it; the reference computes it
             st = reference_step(prepared, gains, s, q, qd, integral)
             q1, qd1 = st.q, st.qd
         p = rec.x[0]
