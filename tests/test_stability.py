@@ -127,6 +127,24 @@ def test_one_dof_stiffness_limit_under_rk4_matches_the_exact_map():
     assert k_max * dt**2 / M_EFF > 2.0  # RK4 reaches further than w dt = 2 would
 
 
+def test_one_dof_hunt_crossley_limit_is_the_closed_form_in_the_local_slope():
+    """Hunt-Crossley ``f = k d^p (1 + c d')``: linearised, a spring of slope
+    ``p f / d`` and a damper of ``f c``; with the static force held, the slope
+    at stiffness ``k'`` is ``p k'^(1/p) f^((p-1)/p)``, put into ``a + 2b < 4``."""
+    dt, p, c = 1e-3, 1.5, 0.2
+    sc = with_values(
+        wall("semi-implicit-euler", dt),
+        {"plate.model": "hunt-crossley", "plate.stiffness": 1e7, "plate.exponent": p,
+         "plate.damping": c},
+    )  # fmt: skip
+    cert = stability(sc, [K, B, 0.0], per_segment=1)
+    f = cert.points[0].point.normal_force
+    b = (B + f * c) * dt / M_EFF
+    slope_max = (4.0 - 2.0 * b) * M_EFF / dt**2 - K
+    k_max = (slope_max / (p * f ** ((p - 1.0) / p))) ** p
+    assert cert.max_stable_plate_stiffness == pytest.approx(k_max, rel=5e-3)
+
+
 def test_modes_read_log_z_over_dt():
     dt = 0.01
     s = complex(-2.0, 6.0)  # wn = sqrt(40), zeta = 2 / sqrt(40)

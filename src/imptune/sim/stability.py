@@ -431,7 +431,8 @@ def _steps(prepared: Prepared, point: OperatingPoint, n: int, n_int: int) -> Flo
     surface = prepared.plan.surface
     depth = _depth(prepared, point)
     if depth > 0:
-        reach = max(1e-3, _arm_reach(prepared))
+        # |dp| <= |J|_2 |dq|: the largest end-point motion per radian at this pose
+        reach = max(1e-3, float(np.linalg.norm(prepared.robot.jacobian(point.q), 2)))
         hq = min(hq, FD_DEPTH_FRACTION * depth / reach)
         # speed steps change the contact rate by J dqd; keep the force change small too
         if surface.damping > 0 and surface.model == Kn.KELVIN_VOIGT:
@@ -440,22 +441,12 @@ def _steps(prepared: Prepared, point: OperatingPoint, n: int, n_int: int) -> Flo
 
 
 def _end_point(prepared: Prepared, q: FloatArray) -> FloatArray:
-    from imptune.robot import lagrange_euler as le
-
-    return le.end_point_le(prepared.robot, q)
+    return prepared.robot.fk(q)
 
 
 def _depth(prepared: Prepared, point: OperatingPoint) -> float:
     s = prepared.plan.surface
     return float(s.offset - s.normal @ _end_point(prepared, point.q))
-
-
-def _arm_reach(prepared: Prepared) -> float:
-    """An upper bound of |dp/dq| [m/rad]: the sum of the link lengths and offsets."""
-    dh = prepared.robot.dh
-    return float(
-        np.sum(np.abs(dh[:, 0])) + np.sum(np.abs(dh[:, 2])) + np.linalg.norm(prepared.robot.tool)
-    )
 
 
 def one_step_jacobian(
@@ -502,13 +493,7 @@ def _stiffened(prepared: Prepared, point: OperatingPoint, k: float) -> tuple[Pre
         static = s.stiffness * depth0**s.exponent
         depth = (static / k) ** (1.0 / s.exponent)
         # the rate at the point, as the step sees it
-        from imptune.robot import lagrange_euler as le
-
-        T = le.world_transforms(prepared.robot, point.q)
-        J = np.column_stack(
-            [np.cross(T[j][:3, 2], p - T[j][:3, 3]) for j in range(point.q.shape[0])]
-        )
-        rate = -float(s.normal @ (J @ point.qd))
+        rate = -float(s.normal @ (prepared.robot.jacobian(point.q) @ point.qd))
         slope = s.exponent * k * depth ** (s.exponent - 1.0) * (1.0 + s.damping * rate)
     surface = s._replace(stiffness=float(k), offset=float(s.normal @ p + depth))
     plan = prepared.plan._replace(surface=surface)
