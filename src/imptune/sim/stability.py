@@ -277,6 +277,8 @@ class StabilityCertificate:
                 f"{f.wn:9.4g} {f.zeta:6.3f} | {p.max_stable_stiffness:10.4g}"
             )
         verdict = "stable" if self.stable else "UNSTABLE"
+        if not self.points:
+            verdict = "no certificate: no contact operating point"
         lines += [
             "",
             f"spectral radius {self.spectral_radius:.7f} ({verdict}; "
