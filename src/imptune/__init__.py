@@ -47,6 +47,7 @@ def __getattr__(name: str) -> object:
         return value
     raise AttributeError(f"module 'imptune' has no attribute {name!r}")
 
+
 __all__ = [
     "RobotModel",
     "Scenario",
