@@ -182,7 +182,7 @@ def _stability_args(p: argparse.ArgumentParser) -> None:
         choices=("reference", "kernel"),
         default="reference",
         help="step to differentiate: the readable NumPy reference (default) or the compiled "
-        "kernel (the same step to rounding, about 30 times faster)",
+        "kernel (the same step to rounding, about 10 times faster end to end)",
     )
     p.add_argument(
         "--no-limit",
