@@ -677,8 +677,9 @@ def stability(
             )
     if any(abs(c.dominant.magnitude - 1.0) <= NEUTRAL_TOL for c in certs):
         notes.append(
-            f"a mode with |z| = 1 (within {NEUTRAL_TOL:g}): a direction without "
-            "stiffness, neutrally stable"
+            f"the dominant mode has |z| within {NEUTRAL_TOL:g} of 1 (a rate below "
+            f"{NEUTRAL_TOL / dt:.3g} 1/s): a direction without stiffness, or an integral "
+            "pressing on a stiff plate; counted as (neutrally) stable"
         )
     plate = scenario.plate
     return StabilityCertificate(
