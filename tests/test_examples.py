@@ -26,4 +26,4 @@ def test_example_runs_and_holds_its_force(path):
 
 
 def test_examples_exist():
-    assert {p.stem for p in EXAMPLES} >= {"polishing-tilted-plate", "puma560-press"}
+    assert {p.stem for p in EXAMPLES} >= {"polishing-tilted-plate", "puma560-press", "polishing-dome"}

@@ -232,11 +232,14 @@ class ConstraintSpec(_Spec):
     @field_validator("metric")
     @classmethod
     def _known_metric(cls, v: str) -> str:
-        from imptune.sim.metrics import METRIC_NAMES, STABILITY_METRICS
+        from imptune.sim.metrics import METRIC_NAMES, STABILITY_METRICS, is_metric
 
-        allowed = METRIC_NAMES + STABILITY_METRICS
-        if v not in allowed:
-            raise ValueError(f"unknown metric {v!r}; allowed: {', '.join(allowed)}")
+        if not is_metric(v):
+            allowed = ", ".join(METRIC_NAMES + STABILITY_METRICS)
+            raise ValueError(
+                f"unknown metric {v!r}; allowed: {allowed} (the contact transients also per "
+                "contact segment k as <name>_seg<k>, e.g. settling_time_s_seg1)"
+            )
         return v
 
     @model_validator(mode="after")

@@ -5,9 +5,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from imptune.sim.transients import TRANSIENT_METRICS
+
 FloatArray = NDArray[np.float64]
 
-#: Every figure a run reports (``SimulationResult.metrics`` keys), plus ``objective``.
+#: Every figure a run reports (``SimulationResult.metrics`` keys), plus ``objective``;
+#: the contact transients (:mod:`imptune.sim.transients`) also per segment, ``<name>_seg<k>``.
 METRIC_NAMES = (
     "objective",
     "objective_position",
@@ -27,12 +30,21 @@ METRIC_NAMES = (
     "rms_joint_torque_nm",
     "max_joint_torque_nm",
     "max_joint_speed_rad_s",
+    *TRANSIENT_METRICS,
 )
 
 #: Figures of the linearised loop (:mod:`imptune.sim.stability`), computed only when a
 #: limit or a report asks for them: ``1 - spectral radius`` at the contact operating
 #: points, and the largest stable plate stiffness over the scenario's.
 STABILITY_METRICS = ("stability_margin", "stable_stiffness_ratio")
+
+
+def is_metric(name: str) -> bool:
+    """A name a limit or a calibration target may use."""
+    if name in METRIC_NAMES or name in STABILITY_METRICS:
+        return True
+    base, sep, k = name.rpartition("_seg")
+    return bool(sep) and base in TRANSIENT_METRICS and k.isdigit() and int(k) >= 1
 
 
 def effort_metrics(tau: FloatArray, qd: FloatArray) -> dict[str, float]:

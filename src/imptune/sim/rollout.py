@@ -14,6 +14,7 @@ from imptune.sim import kernel as Kn
 from imptune.sim.metrics import run_metrics
 from imptune.sim.plan import Prepared, gains_to_axes, prepare
 from imptune.sim.result import SimulationResult
+from imptune.sim.transients import transient_metrics
 
 FloatArray = NDArray[np.float64]
 
@@ -62,6 +63,17 @@ def _result(
         prepared.contact_steps[:k],
         counted,
         prepared.plan.run.dt,
+    )
+    metrics.update(
+        transient_metrics(
+            path.t[:k],
+            normal,
+            path.segment[:k],
+            [s.force for s in segs],
+            [s.contact for s in segs],
+            [s.duration for s in segs],
+            prepared.plan.run.dt,
+        )
     )
     metrics["objective_position"] = float(
         np.sum(obj.w_pos[:k] * np.sum((path.x[:k] - rec.x[:k]) ** 2, axis=1))
