@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from imptune.sim.metrics import METRIC_NAMES, run_metrics
+from imptune.sim.transients import TRANSIENT_METRICS
 
 DT = 0.1
 
@@ -61,10 +62,11 @@ def test_every_metric_on_a_hand_computed_series():
     assert m["iae_force_n_s"] == pytest.approx(110 * DT, rel=1e-12)
     # run_metrics gives every metric of METRIC_NAMES except the objective terms
     # the objective terms come from the kernel's weights, the effort metrics from
-    # effort_metrics (test below): every other metric is run_metrics'
+    # effort_metrics (test below), the transients from sim.transients
+    # (test_transients.py): every other metric is run_metrics'
     effort = {"rms_joint_torque_nm", "max_joint_torque_nm", "max_joint_speed_rad_s"}
     objective = {"objective", "objective_position", "objective_force"}
-    assert set(m) == set(METRIC_NAMES) - objective - effort
+    assert set(m) == set(METRIC_NAMES) - objective - effort - set(TRANSIENT_METRICS)
 
 
 def test_peaks_skip_the_loading_ramp_and_keep_the_first_maximum():
