@@ -63,7 +63,13 @@ class SimulationResult:
             f"status    {self.status}" + (" (DIVERGED)" if self.diverged else ""),
             f"objective {self.objective:.6g}",
         ]
-        lines += [f"  {key:28s} {val:.6g}" for key, val in self.metrics.items()]
+        # per-segment transients (``<name>_seg<k>``) stay in summary.json and .metrics
+        lines += [
+            f"  {key:28s} {val:.6g}" for key, val in self.metrics.items() if "_seg" not in key
+        ]
+        n_seg = sum("_seg" in key for key in self.metrics)
+        if n_seg:
+            lines.append(f"  (and {n_seg} per-segment contact transients: summary.json)")
         return "\n".join(lines)
 
     def to_csv(self, path: str | Path) -> Path:
