@@ -40,3 +40,39 @@ def rod(
     P = np.outer(u, u)
     inertia = transverse * (np.eye(3) - P) + axial * P
     return com, inertia
+
+
+def add_point_mass(
+    mass: float,
+    com: NDArray[np.float64],
+    inertia: NDArray[np.float64],
+    point_mass: float,
+    point: NDArray[np.float64],
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """A body with a point mass ``point_mass`` at ``point`` rigidly attached.
+
+    Everything in one frame: ``com`` and ``point`` [m], ``inertia`` about ``com``
+    [kg m^2]. The new inertia is about the new centre of mass (parallel axes).
+
+    Returns
+    -------
+    mass : [kg]
+    com : (3,) [m]
+    inertia : (3, 3) [kg m^2]
+    """
+    total = mass + point_mass
+    if total == 0.0:
+        return 0.0, np.array(com, dtype=float), np.array(inertia, dtype=float)
+    com = np.asarray(com, dtype=float)
+    point = np.asarray(point, dtype=float)
+    new_com = (mass * com + point_mass * point) / total
+
+    def shift(m: float, r: NDArray[np.float64]) -> NDArray[np.float64]:
+        return m * (float(r @ r) * np.eye(3) - np.outer(r, r))
+
+    new_inertia = (
+        np.asarray(inertia, dtype=float)
+        + shift(mass, com - new_com)
+        + shift(point_mass, point - new_com)
+    )
+    return total, new_com, new_inertia

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from imptune.robot.bodies import rod
+from imptune.robot.bodies import add_point_mass, rod
 from imptune.robot.inverse_kinematics import project_to_workspace, reachability
 from imptune.robot.model import RobotModel
 from imptune.robot.presets import robot_preset
@@ -29,7 +29,19 @@ def _rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
 
 
 def build_robot(spec: RobotSpec) -> RobotModel:
-    """The robot model a scenario describes (preset or explicit links)."""
+    """The robot model a scenario describes (preset or explicit links), payload included."""
+    robot = _build_arm(spec)
+    if spec.payload_mass == 0.0:
+        return robot
+    # the payload sits at the tool point, which is in the last link's frame
+    mass, com, inertia = robot.mass.copy(), robot.com.copy(), robot.inertia.copy()
+    mass[-1], com[-1], inertia[-1] = add_point_mass(
+        mass[-1], com[-1], inertia[-1], spec.payload_mass, robot.tool
+    )
+    return robot.with_changes(mass=mass, com=com, inertia=inertia)
+
+
+def _build_arm(spec: RobotSpec) -> RobotModel:
     base = np.eye(4)
     base[:3, :3] = _rpy(*np.radians(spec.base_rpy_deg))
     base[:3, 3] = spec.base_position

@@ -61,6 +61,9 @@ class RobotSpec(_Spec):
     base_position: Vec3 = [0.0, 0.0, 0.0]  # [m]
     base_rpy_deg: Vec3 = [0.0, 0.0, 0.0]
     tool: Vec3 = [0.0, 0.0, 0.0]  # end point in the last D-H frame [m]
+    #: a point mass carried at the tool point, part of the last link [kg]; it
+    #: moves the last link's mass, centre of mass and inertia (parallel axes)
+    payload_mass: NonNegFloat = 0.0
 
     @model_validator(mode="after")
     def _preset_or_links(self) -> RobotSpec:
@@ -267,6 +270,109 @@ class TuningSpec(_Spec):
         return self
 
 
+class Distribution(_Spec):
+    """One uncertain quantity: exactly one of ``log_uniform``, ``uniform``, ``normal``.
+
+    ``log_uniform = [lo, hi]`` (``0 < lo < hi``): the logarithm is uniform;
+    ``uniform = [lo, hi]`` (``lo < hi``); ``normal = [mean, sd]`` (``sd > 0``).
+    Values are drawn by the inverse CDF of a uniform number in (0, 1), so one
+    stream of uniforms (see :mod:`imptune.scenario.uncertainty`) serves every law.
+    """
+
+    log_uniform: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
+    uniform: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
+    normal: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
+
+    @model_validator(mode="after")
+    def _one_law(self) -> Distribution:
+        given = [k for k in ("log_uniform", "uniform", "normal") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                "give exactly one of log_uniform = [lo, hi], uniform = [lo, hi] or "
+                f"normal = [mean, sd]; got {given or 'none'}"
+            )
+        a, b = getattr(self, given[0])
+        if given[0] == "log_uniform" and not 0 < a < b:
+            raise ValueError(f"log_uniform = [{a:g}, {b:g}]: needs 0 < lo < hi")
+        if given[0] == "uniform" and not a < b:
+            raise ValueError(f"uniform = [{a:g}, {b:g}]: needs lo < hi")
+        if given[0] == "normal" and not b > 0:
+            raise ValueError(f"normal = [{a:g}, {b:g}]: needs sd > 0")
+        return self
+
+    @property
+    def law(self) -> str:
+        return next(
+            k for k in ("log_uniform", "uniform", "normal") if getattr(self, k) is not None
+        )
+
+    @property
+    def parameters(self) -> tuple[float, float]:
+        a, b = getattr(self, self.law)
+        return float(a), float(b)
+
+    @property
+    def lowest(self) -> float:
+        """The smallest value the law can draw (-inf for a normal)."""
+        return -math.inf if self.law == "normal" else self.parameters[0]
+
+
+class PlateUncertainty(_Spec):
+    """What is not known about the plate; each field a :class:`Distribution` or absent."""
+
+    stiffness: Distribution | None = None  # [N/m] (Hunt-Crossley: [N/m^exponent])
+    damping: Distribution | None = None  # [N s/m] (Hunt-Crossley: [s/m])
+    #: shift of the plane along its normal [m] (positive: out of the plate, towards the robot)
+    offset: Distribution | None = None
+    #: tilts of the normal about the world x and y axes through plate.point [deg]
+    tilt_x_deg: Distribution | None = None
+    tilt_y_deg: Distribution | None = None
+    friction: Distribution | None = None  # Coulomb coefficient [-]
+
+
+#: keys the issue names that the kernel cannot model yet, with the reason given to the user
+UNSUPPORTED_UNCERTAINTY = {
+    "force_noise": "the controller of eq. 12 has no force feedback, so force-sensor noise would "
+    "only blur the scored force, not change the closed loop",
+    "pose_noise": "noise on the measured pose needs a measured-state path in the compiled kernel",
+    "delay": "a measurement delay needs a buffer of past states in the compiled kernel",
+}
+
+
+class UncertaintySpec(_Spec):
+    """An uncertainty set: K sampled worlds and how their objectives are combined.
+
+    The worlds are drawn once from ``seed`` (common random numbers): every gain
+    vector of a run is scored in the same K worlds.
+    """
+
+    plate: PlateUncertainty = PlateUncertainty()
+    payload_mass: Distribution | None = None  # [kg], added at the tool point
+    samples: Annotated[int, Field(ge=1, le=4096)] = 16
+    #: how the K objectives become one: mean, worst (max) or CVaR (mean of the worst
+    #: ``cvar_alpha`` fraction of worlds)
+    reduce: Literal["mean", "worst", "cvar"] = "mean"
+    cvar_alpha: Annotated[float, Field(gt=0, le=1)] = 0.25
+    seed: Annotated[int, Field(ge=0)] = 0
+    #: how the worlds are spread: a scrambled Latin hypercube or independent draws
+    sampling: Literal["latin-hypercube", "random"] = "latin-hypercube"
+    #: 'every-world': each limit must hold in every world (the worst violation ranks);
+    #: 'reduced': each limit applies to the metric reduced over the worlds like the objective
+    constraints: Literal["every-world", "reduced"] = "every-world"
+
+    @property
+    def parameters(self) -> list[tuple[str, Distribution]]:
+        """The uncertain quantities as (dotted name, law), in a fixed order."""
+        out = [
+            (f"plate.{k}", getattr(self.plate, k))
+            for k in PlateUncertainty.model_fields
+            if getattr(self.plate, k) is not None
+        ]
+        if self.payload_mass is not None:
+            out.append(("payload_mass", self.payload_mass))
+        return out
+
+
 class Scenario(_Spec):
     name: str = "scenario"
     description: str = ""
@@ -277,6 +383,18 @@ class Scenario(_Spec):
     simulation: SimulationSpec = SimulationSpec()
     objective: ObjectiveSpec = ObjectiveSpec()
     tuning: TuningSpec = TuningSpec()
+    #: the unknowns of the plant; None: a nominal (certain) scenario
+    uncertainty: UncertaintySpec | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _unsupported_uncertainty(cls, data: object) -> object:
+        table = data.get("uncertainty") if isinstance(data, dict) else None
+        if isinstance(table, dict):
+            for key, why in UNSUPPORTED_UNCERTAINTY.items():
+                if key in table:
+                    raise ValueError(f"uncertainty.{key}: not supported yet: {why}")
+        return data
 
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:
@@ -316,7 +434,44 @@ class Scenario(_Spec):
                     "controller.torque_limits: needs one value per joint "
                     f"({len(self.robot.links)})"
                 )
+        self._uncertainty_checks()
         return self
+
+    def _uncertainty_checks(self) -> None:
+        u = self.uncertainty
+        if u is None:
+            return
+        if not u.parameters:
+            raise ValueError(
+                "uncertainty: names no uncertain quantity (give e.g. "
+                "plate.stiffness = { log_uniform = [1e3, 1e6] })"
+            )
+        # laws that could draw an impossible value are refused here, not in world 7 of a run
+        for name, field, low in (
+            ("plate.stiffness", u.plate.stiffness, 0.0),
+            ("plate.damping", u.plate.damping, 0.0),
+            ("plate.friction", u.plate.friction, 0.0),
+            ("payload_mass", u.payload_mass, 0.0),
+        ):
+            if field is None:
+                continue
+            strict = name == "plate.stiffness"
+            if field.lowest < low or (strict and field.lowest <= low):
+                raise ValueError(
+                    f"uncertainty.{name}: {field.law} = {list(field.parameters)} can draw "
+                    f"values {'<=' if strict else '<'} {low:g}; use log_uniform or a "
+                    f"uniform range {'above' if strict else 'from'} {low:g}"
+                )
+        for name, field in (
+            ("tilt_x_deg", u.plate.tilt_x_deg),
+            ("tilt_y_deg", u.plate.tilt_y_deg),
+        ):
+            if (
+                field is not None
+                and field.law != "normal"
+                and max(map(abs, field.parameters)) >= 89
+            ):
+                raise ValueError(f"uncertainty.plate.{name}: tilts must stay within +-89 deg")
 
     @property
     def duration(self) -> float:

@@ -13,7 +13,7 @@ from imptune.robot import closed_form_rrr as CF
 from imptune.robot.model import RobotModel
 from imptune.scenario.build import build_robot, reachable_waypoints
 from imptune.scenario.loader import ScenarioError
-from imptune.scenario.schema import Scenario
+from imptune.scenario.schema import PlateSpec, Scenario
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
 from imptune.sim.joint_path import joint_path, path_torques
@@ -107,6 +107,25 @@ def closed_form_constants(robot: Kn.RobotData) -> FloatArray | None:
     return K
 
 
+def _robot_data(robot: RobotModel) -> Kn.RobotData:
+    f64 = np.ascontiguousarray
+    return Kn.RobotData(
+        dh=robot.packed_dh, base_R=f64(robot.base_R), base_p=f64(robot.base_p),
+        mass=f64(robot.mass), com=f64(robot.com), inertia=f64(robot.inertia),
+        armature=f64(robot.armature), gravity=f64(robot.gravity_vector), tool=f64(robot.tool),
+    )  # fmt: skip
+
+
+def _surface_data(plate: PlateSpec) -> Kn.SurfaceData:
+    normal = np.array(plate.normal)
+    return Kn.SurfaceData(
+        normal=np.ascontiguousarray(normal), offset=float(normal @ np.array(plate.point)),
+        model=_CONTACT[plate.model], stiffness=float(plate.stiffness),
+        damping=float(plate.damping_value), exponent=float(plate.exponent),
+        friction=float(plate.friction), friction_speed=float(plate.friction_velocity),
+    )  # fmt: skip
+
+
 def _prepare(scenario: Scenario) -> Prepared:
     robot = build_robot(scenario.robot)
     n = robot.n_joints
@@ -150,11 +169,7 @@ def _prepare(scenario: Scenario) -> Prepared:
     limits = np.full(n, np.inf) if c.torque_limits is None else np.array(c.torque_limits)
     f64 = np.ascontiguousarray
     plate = scenario.plate
-    robot_data = Kn.RobotData(
-        dh=robot.packed_dh, base_R=f64(robot.base_R), base_p=f64(robot.base_p),
-        mass=f64(robot.mass), com=f64(robot.com), inertia=f64(robot.inertia),
-        armature=f64(robot.armature), gravity=f64(robot.gravity_vector), tool=f64(robot.tool),
-    )  # fmt: skip
+    robot_data = _robot_data(robot)
     table = closed_form_constants(robot_data)
     plan = Kn.KernelPlan(
         robot=robot_data,
@@ -164,12 +179,7 @@ def _prepare(scenario: Scenario) -> Prepared:
             vt_force=f64(vt_force.astype(float)),
             vt_deflection=f64(plate_deflections(plate, vt_force)),
         ),
-        surface=Kn.SurfaceData(
-            normal=f64(normal), offset=float(normal @ np.array(plate.point)),
-            model=_CONTACT[plate.model], stiffness=float(plate.stiffness),
-            damping=float(plate.damping_value), exponent=float(plate.exponent),
-            friction=float(plate.friction), friction_speed=float(plate.friction_velocity),
-        ),
+        surface=_surface_data(plate),
         controller=Kn.ControllerData(feedforward=_FF[c.feedforward], torque_limit=f64(limits)),
         objective=Kn.ObjectiveData(
             w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float))
@@ -194,3 +204,57 @@ def _prepare_cached(key: str) -> Prepared:
 def prepare(scenario: Scenario) -> Prepared:
     """Prepared form of a scenario (cached: optimisers call this every batch)."""
     return _prepare_cached(scenario.model_dump_json())
+
+
+#: sections a world may change: the plant (plate, payload); the rest is the controller's
+_PLANT = {"plate", "uncertainty", "name", "description"}
+
+
+def prepare_world(nominal: Scenario, world: Scenario) -> Prepared:
+    """The nominal scenario's controller and task acting on the plant of ``world``.
+
+    The controller plans with what it knows, the nominal scenario: the path, the
+    inverse-dynamics feed-forward, the eq. 16 force direction and the virtual
+    trajectory's deflection all come from ``nominal``. The plant simulated is
+    ``world``'s: its plate (stiffness, damping, position, normal, friction) and
+    its robot's masses (``robot.payload_mass``). Everything else must be equal.
+
+    Raises
+    ------
+    ValueError
+        when ``world`` differs from ``nominal`` outside the plant.
+    """
+    return _prepare_world_cached(nominal.model_dump_json(), world.model_dump_json())
+
+
+def _controller_part(scenario: Scenario) -> dict:
+    data = scenario.model_dump(mode="json", exclude=_PLANT)
+    data["robot"].pop("payload_mass")
+    return data
+
+
+@lru_cache(maxsize=64)
+def _prepare_world_cached(nominal_json: str, world_json: str) -> Prepared:
+    nominal = Scenario.model_validate_json(nominal_json)
+    world = Scenario.model_validate_json(world_json)
+    ours, theirs = _controller_part(nominal), _controller_part(world)
+    differ = sorted(k for k in ours if ours[k] != theirs[k])
+    if differ:
+        raise ValueError(
+            f"world: differs from the nominal scenario in {', '.join(differ)}; a world may "
+            "change only the plant (plate and robot.payload_mass)"
+        )
+    base = prepare(nominal)
+    robot = build_robot(world.robot)
+    robot_data = _robot_data(robot)
+    table = closed_form_constants(robot_data)
+    plan = base.plan._replace(
+        robot=robot_data,
+        surface=_surface_data(world.plate),
+        closed_form=table if table is not None else np.zeros(0),
+        dynamics=Kn.CLOSED_FORM if table is not None else Kn.GENERIC,
+    )
+    notes = [n for n in base.notes if not n.startswith("plate contact is stiff")]
+    notes += contact_stiffness_notes(world, robot, base.q_d[0])
+    return Prepared(world, robot, base.waypoints, base.path, base.q_d, plan, notes,
+                    base.contact_steps)  # fmt: skip
