@@ -4,7 +4,8 @@ Public API
 ----------
 Robots      : :func:`paper_robot`, :func:`robot_preset`, :class:`RobotModel`
 Scenarios   : :func:`load_scenario`, :func:`paper_scenario`, :func:`with_values`
-Simulation  : :func:`simulate`, :func:`evaluate`, :class:`SimulationResult`
+Simulation  : :func:`simulate`, :func:`evaluate`, :func:`evaluate_worlds` (many scenarios
+              by many gains), :class:`SimulationResult`
 Tuning      : :func:`minimize` (any registered optimizer), :func:`available_optimizers`,
               :func:`tune` (a scenario's gains, with checkpoints and Dask)
 """
@@ -20,7 +21,7 @@ from imptune.scenario import (
     save_scenario,
     with_values,
 )
-from imptune.sim import SimulationResult, evaluate, simulate
+from imptune.sim import SimulationResult, evaluate, evaluate_worlds, simulate
 
 __version__ = "0.1.0"
 
@@ -43,6 +44,7 @@ def __getattr__(name: str) -> object:
         return value
     raise AttributeError(f"module 'imptune' has no attribute {name!r}")
 
+
 __all__ = [
     "RobotModel",
     "Scenario",
@@ -53,6 +55,7 @@ __all__ = [
     "available_optimizers",
     "bundled_scenario",
     "evaluate",
+    "evaluate_worlds",
     "inverse_kinematics",
     "load_scenario",
     "make_optimizer",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -12,7 +13,7 @@ from imptune.scenario.loader import as_scenario
 from imptune.scenario.schema import Scenario
 from imptune.sim import kernel as Kn
 from imptune.sim.metrics import run_metrics
-from imptune.sim.plan import Prepared, gains_to_axes, prepare
+from imptune.sim.plan import Prepared, gains_to_axes, prepare, prepare_world
 from imptune.sim.result import SimulationResult
 
 FloatArray = NDArray[np.float64]
@@ -34,8 +35,11 @@ def simulate(scenario: Scenario | str, gains: ArrayLike | None = None) -> Simula
     up to that step, and carries the finite penalty objective.
     """
     scenario = as_scenario(scenario)
-    prepared = prepare(scenario)
-    g = _resolve_gains(scenario, gains)
+    return simulate_prepared(prepare(scenario), _resolve_gains(scenario, gains))
+
+
+def simulate_prepared(prepared: Prepared, g: FloatArray) -> SimulationResult:
+    """Simulate a prepared plan (:func:`prepare` or :func:`prepare_world`) with 9 gains."""
     n, S = prepared.robot.n_joints, prepared.n_steps
     rec = Kn.empty_recording(n, S)
     objective, status, steps = Kn.rollout(prepared.plan, g, True, rec)
@@ -103,6 +107,88 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def _check_workers(workers: object) -> int:
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers):
+        raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
+    w = default_workers() if workers is None else int(workers)
+    if w < 1:
+        raise ValueError(f"workers: must be >= 1, got {workers}")
+    return w
+
+
+def evaluate_prepared(
+    plans: Sequence[Prepared], gains: ArrayLike, workers: int | None = None
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Objectives and status of every (plan, gain vector) pair, in one thread pool.
+
+    The work is split into tasks of one plan by one block of ``LANES`` gain
+    vectors; every task goes to the same pool, so K worlds cost one batch.
+
+    Returns
+    -------
+    objective : (S, N) for S plans and N gain vectors
+    status : (S, N) kernel status codes
+    """
+    g = gains_to_axes(gains)
+    w = _check_workers(workers)
+    S, N = len(plans), g.shape[0]
+    obj = np.zeros((S, N))
+    status = np.zeros((S, N), dtype=np.int64)
+    steps = np.zeros((S, N), dtype=np.int64)
+    tasks = [(s, a, min(a + Kn.LANES, N)) for s in range(S) for a in range(0, N, Kn.LANES)]
+
+    def run(task: tuple[int, int, int]) -> None:
+        s, a, b = task
+        obj[s, a:b], status[s, a:b], steps[s, a:b] = Kn.run_block(plans[s].plan, g[a:b])
+
+    w = min(w, max(len(tasks), 1))
+    if w == 1:
+        for task in tasks:
+            run(task)
+    else:
+        # the kernel releases the GIL; lanes and plans are independent, so the result
+        # does not depend on how tasks are shared between threads
+        with ThreadPoolExecutor(max_workers=w) as pool:
+            list(pool.map(run, tasks))
+    return obj, status
+
+
+def evaluate_worlds(
+    scenarios: Sequence[Scenario | str],
+    gains: ArrayLike,
+    workers: int | None = None,
+    return_status: bool = False,
+    plan_from: Scenario | str | None = None,
+) -> FloatArray | tuple[FloatArray, NDArray[np.int64]]:
+    """Objectives of many scenarios by many gain vectors in one batched call.
+
+    Parameters
+    ----------
+    scenarios : S scenarios (or TOML paths / bundled names)
+    gains : (N, 3) or (N, 9) gains, the same for every scenario
+    workers : threads to use (default: all cores)
+    return_status : also return the (S, N) kernel status codes
+    plan_from : None: each scenario is run as :func:`evaluate` runs it (its own
+        controller knows its plant). A scenario: the controller plans from it
+        and each of ``scenarios`` is only the plant it acts on (plate, payload),
+        see :func:`imptune.sim.plan.prepare_world`; this is how the worlds of an
+        ``[uncertainty]`` set are scored.
+
+    Returns
+    -------
+    objective : (S, N); row ``s`` equals ``evaluate(scenarios[s], gains)`` when
+        ``plan_from`` is None
+    """
+    worlds = [as_scenario(s) for s in scenarios]
+    if plan_from is None:
+        plans = [prepare(s) for s in worlds]
+    else:
+        nominal = as_scenario(plan_from)
+        plans = [prepare_world(nominal, s) for s in worlds]
+    obj, status = evaluate_prepared(plans, gains, workers)
+    return (obj, status) if return_status else obj
+
+
 def evaluate(
     scenario: Scenario | str,
     gains: ArrayLike,
@@ -123,32 +209,5 @@ def evaluate(
     -------
     objective : (N,) equal, value for value, to ``simulate(scenario, g).objective``
     """
-    prepared = prepare(as_scenario(scenario))
-    g = gains_to_axes(gains)
-    N = g.shape[0]
-    obj = np.zeros(N)
-    status = np.zeros(N, dtype=np.int64)
-    steps = np.zeros(N, dtype=np.int64)
-    if workers is not None and (isinstance(workers, bool) or int(workers) != workers):
-        raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
-    w = default_workers() if workers is None else int(workers)
-    if w < 1:
-        raise ValueError(f"workers: must be >= 1, got {workers}")
-    if N == 0:
-        return (obj, status) if return_status else obj
-    blocks = [(a, min(a + Kn.LANES, N)) for a in range(0, N, Kn.LANES)]
-
-    def run(block: tuple[int, int]) -> None:
-        a, b = block
-        obj[a:b], status[a:b], steps[a:b] = Kn.run_block(prepared.plan, g[a:b])
-
-    w = min(w, len(blocks))
-    if w == 1:
-        for block in blocks:
-            run(block)
-    else:
-        # the kernel releases the GIL; lanes are independent, so the result does
-        # not depend on how blocks are shared between threads
-        with ThreadPoolExecutor(max_workers=w) as pool:
-            list(pool.map(run, blocks))
-    return (obj, status) if return_status else obj
+    obj, status = evaluate_prepared([prepare(as_scenario(scenario))], gains, workers)
+    return (obj[0], status[0]) if return_status else obj[0]
