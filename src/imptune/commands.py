@@ -152,13 +152,41 @@ def run_optimize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_robust(r) -> None:
+    """The robust objective's spread over the sampled worlds and their feasibility."""
+    rb = r.robust
+    how = f"CVaR {rb['cvar_alpha']:g}" if rb["reduce"] == "cvar" else rb["reduce"]
+    sp = rb["spread"]
+    print(
+        f"robust     {how} over {rb['samples']} worlds (seed {rb['seed']}): "
+        f"{rb['objective']:.6g}; "
+        f"worlds min {sp['min']:.6g}, median {sp['median']:.6g}, max {sp['max']:.6g}"
+    )
+    if r.constraints:
+        print(
+            f"worlds     {rb['feasible_worlds']} of {rb['samples']} meet every limit "
+            f"(limits: {rb['constraints_mode']})"
+        )
+    worst = max(w["metrics"].get("rms_position_error_m", float("nan")) for w in rb["worlds"])
+    print(f"worlds     worst RMS position error {worst * 1000:.1f} mm")
+
+
 def _print_tradeoff(r) -> None:
     """Position error beside the claimed improvement, the limits, and the warnings."""
     from imptune.tuning.constraints import format_constraint_rows
     from imptune.tuning.tradeoff import position_text
 
     line = f"best       {position_text(r.best_run.metrics)}"
-    if r.start_run is not None:
+    if r.robust is not None:
+        _print_robust(r)
+        line += "  (nominal plate)"
+        if r.start_run is not None and r.robust_start:
+            gain = 100.0 * (1.0 - r.fun / r.robust_start)
+            line += f"  (robust objective {gain:+.1f} % better than the scenario's gains)"
+        print(line)
+        if r.start_run is not None:
+            print(f"start      {position_text(r.start_run.metrics)}  (nominal plate)")
+    elif r.start_run is not None:
         s = r.start_run
         gain = 100.0 * (1.0 - r.fun / s.objective) if s.objective else float("nan")
         line += f"  (objective {gain:+.1f} % better than the scenario's gains)"

@@ -170,18 +170,36 @@ def probe_scheduler(address: str, timeout: float | None = None) -> dict[str, Any
     return info
 
 
+def _robust_text(scenario: Scenario) -> str:
+    u = scenario.uncertainty
+    if u is None:
+        return ""
+    how = f"cvar_{u.cvar_alpha:g}" if u.reduce == "cvar" else u.reduce
+    return f", robust ({how} over {u.samples} worlds)"
+
+
 class LocalEvaluator:
-    """Evaluate batches in this process on ``workers`` threads (default: all cores)."""
+    """Evaluate batches in this process on ``workers`` threads (default: all cores).
+
+    A scenario with ``[uncertainty]`` is scored by its robust objective over the
+    sampled worlds (:func:`imptune.tuning.robust.evaluate_robust`).
+    """
 
     def __init__(self, scenario: Scenario, workers: int | None = None) -> None:
         self.scenario = scenario
         self.workers = default_workers() if workers is None else workers
         self.constrained = bool(constraints_of(scenario))
+        self.robust = scenario.uncertainty is not None
         self.description = f"local, {self.workers} thread(s)"
         if self.constrained:
             self.description += ", constrained (metrics per run)"
+        self.description += _robust_text(scenario)
 
     def __call__(self, X: FloatArray) -> FloatArray | Evaluated:
+        if self.robust:
+            from imptune.tuning.robust import evaluate_robust
+
+            return evaluate_robust(self.scenario, X, self.workers)
         if self.constrained:
             return evaluate_constrained(self.scenario, X, self.workers)
         return np.asarray(evaluate(self.scenario, X, workers=self.workers))
@@ -193,6 +211,16 @@ class LocalEvaluator:
 def _evaluate_chunk(scenario_json: str, X: FloatArray) -> FloatArray:
     """Run on a Dask worker: one thread per worker process, no oversubscription."""
     return np.asarray(evaluate(Scenario.model_validate_json(scenario_json), X, workers=1))
+
+
+def _evaluate_robust_chunk(scenario_json: str, X: FloatArray) -> FloatArray:
+    """Run on a Dask worker: robust objectives and violations as a (2, n) array."""
+    from imptune.tuning.robust import evaluate_robust
+
+    e = evaluate_robust(Scenario.model_validate_json(scenario_json), X, workers=1)
+    if isinstance(e, Evaluated):
+        return np.vstack((e.f, e.violation))
+    return np.vstack((e, np.zeros_like(e)))
 
 
 def _evaluate_constrained_chunk(scenario_json: str, X: FloatArray) -> FloatArray:
@@ -226,6 +254,7 @@ class DaskEvaluator:
         self.scenario = scenario
         self.batch_timeout = batch_timeout
         self.constrained = bool(constraints_of(scenario))
+        self.robust = scenario.uncertainty is not None
         self._json = scenario.model_dump_json()
         self._cluster: Any = None
         if address == "local":
@@ -244,7 +273,7 @@ class DaskEvaluator:
                 raise InputError(
                     "dask", f"cannot reach the scheduler at {address}: {err}"
                 ) from None
-        self.description = f"dask at {self.client.scheduler.address}"
+        self.description = f"dask at {self.client.scheduler.address}" + _robust_text(scenario)
 
     def _n_workers(self) -> int:
         # a bounded wait: an unanswered request ends in a TimeoutError
@@ -255,6 +284,8 @@ class DaskEvaluator:
         X = np.asarray(X, dtype=float)
         chunks = [c for c in np.array_split(X, min(len(X), self._n_workers())) if len(c)]
         task = _evaluate_constrained_chunk if self.constrained else _evaluate_chunk
+        if self.robust:  # each worker draws the same worlds from the scenario's seed
+            task = _evaluate_robust_chunk
         futures = self.client.map(task, [self._json] * len(chunks), chunks, pure=False)
         from distributed import wait
 
@@ -271,9 +302,9 @@ class DaskEvaluator:
             raise EvaluationError(
                 f"dask: a batch of {len(X)} evaluations failed: {type(err).__name__}: {err}"
             ) from err
-        if self.constrained:  # each chunk is a (2, n) array: objectives, violations
+        if self.constrained or self.robust:  # (2, n) chunks: objectives, violations
             both = np.concatenate(parts, axis=1)
-            return Evaluated(both[0], both[1])
+            return Evaluated(both[0], both[1]) if self.constrained else both[0]
         return np.concatenate(parts)
 
     def close(self) -> None:

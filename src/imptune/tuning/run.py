@@ -172,15 +172,31 @@ class TuningResult:
     already_complete: bool = False
     #: the run at the scenario's ``controller.gains`` (the starting point of reports)
     start_run: SimulationResult | None = None
+    #: with ``[uncertainty]``: the best gains world by world
+    #: (:func:`imptune.tuning.robust.robust_report`); ``best_run`` is the nominal plate
+    robust: dict[str, Any] | None = None
+    #: with ``[uncertainty]``: the starting gains' robust objective
+    robust_start: float | None = None
 
     @property
     def feasible(self) -> bool:
-        """Whether the best gains meet every ``[[objective.constraints]]`` limit."""
+        """Whether the best gains meet every ``[[objective.constraints]]`` limit.
+
+        With ``[uncertainty]``: in every sampled world, or on the reduced metrics,
+        as ``uncertainty.constraints`` says.
+        """
+        if self.robust is not None:
+            return bool(self.robust["feasible"])
         return all(row["satisfied"] for row in self.constraints)
 
     @property
     def constraints(self) -> list[dict[str, Any]]:
-        """Each limit of the scenario with its achieved value at the best gains."""
+        """Each limit of the scenario with its achieved value at the best gains.
+
+        With ``[uncertainty]``: the robust rows (worst world, or reduced metric).
+        """
+        if self.robust is not None:
+            return list(self.robust["constraints"])
         b = self.best_run
         return constraint_report(constraints_of(b.scenario), b.metrics, b.objective, b.diverged)
 
@@ -207,6 +223,11 @@ class TuningResult:
                 "metrics": start.metrics,
             },
             "metrics": self.best_run.metrics,
+            # with [uncertainty]: objective and limits world by world; "metrics" above
+            # is the nominal plate's
+            "robust": None
+            if self.robust is None
+            else {**self.robust, "start_objective": self.robust_start},
             "nfev": int(self.optimize.nfev),
             "nit": int(self.optimize.nit),
             "success": bool(self.optimize.success),
@@ -457,6 +478,12 @@ def _run(
         already_complete=complete,
     )  # fmt: skip
     result.start_run = _start_run(scenario, len(res.x))
+    if scenario.uncertainty is not None:
+        from imptune.tuning.robust import robust_objective, robust_report
+
+        result.robust = robust_report(scenario, res.x)
+        if result.start_run is not None:
+            result.robust_start = robust_objective(scenario, scenario.controller.gains)
     if out is not None and not complete:
         _write_outputs(result, out, bound, figures)
     elif out is not None:
