@@ -63,6 +63,7 @@ def test_documented_defaults_are_the_schemas():
         "task": S.TaskSpec, "task.segments[i]": S.SegmentSpec,
         "controller": S.ControllerSpec, "simulation": S.SimulationSpec,
         "objective": S.ObjectiveSpec, "tuning": S.TuningSpec,
+        "uncertainty": S.UncertaintySpec, "uncertainty.plate": S.PlateUncertainty,
     }  # fmt: skip
     documented = documented_defaults()
     assert len(documented) > 40
