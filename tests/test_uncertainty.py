@@ -216,6 +216,16 @@ def test_every_world_constraints_rank_by_the_worst_world(quick):
         assert r["feasible"] == (e.violation[n] == 0.0)
         assert r["feasible_worlds"] == sum(w["feasible"] for w in r["worlds"])
         assert e.f[n] == pytest.approx(r["objective"], rel=1e-12)
+        # each limit's row is its worst world: the largest position error of all,
+        # unless a world diverged (it meets no limit, and is the worst)
+        pos = max(w["metrics"]["rms_position_error_m"] for w in r["worlds"])
+        if any(w["diverged"] for w in r["worlds"]):
+            assert r["constraints"][0]["violation"] == math.inf
+        else:
+            assert r["constraints"][0]["value"] == pos
+        assert r["constraints"][0]["worlds_met"] == sum(
+            w["metrics"]["rms_position_error_m"] <= 0.05 for w in r["worlds"]
+        )
     # the reduced mode is weaker than every-world: the mean metric meets more limits
     mean = _with_uncertainty(quick, {**STIFF, "reduce": "mean", "constraints": "reduced"}, LIMITS)
     em = evaluate_robust(mean, GAINS, workers=2)

@@ -232,6 +232,13 @@ def evaluate_robust(scenario: Scenario, X: FloatArray, workers: int = 1) -> Floa
     return Evaluated(reduce_over_worlds(F, spec.reduce, spec.cvar_alpha), violation)
 
 
+def _margin(c: ConstraintSpec, value: float) -> float:
+    """Distance to the nearest stated limit, positive inside (nan for an undefined metric)."""
+    margins = [c.max - value] if c.max is not None else []
+    margins += [value - c.min] if c.min is not None else []
+    return min(margins) if not math.isnan(value) else math.nan
+
+
 def robust_objective(scenario: Scenario, gains: ArrayLike, workers: int = 1) -> float:
     """The robust objective of one gain vector (the worlds in one batched kernel call)."""
     spec = scenario.uncertainty
@@ -266,13 +273,13 @@ def robust_report(scenario: Scenario, gains: ArrayLike, workers: int = 1) -> dic
         if spec.constraints == "reduced":
             value, margin, v = _reduced_limit(c, values, spec)
             v = math.inf if np.any(d) else v
-        else:  # the worst world for this limit
+        else:  # the world closest to (or furthest beyond) this limit
             one = [total_violation([c], mm, float(ff), bool(dd)) for mm, ff, dd in zip(m, f, d)]
-            k = int(np.argmax(one))
-            value = float(values[k])
-            margins = [c.max - value] if c.max is not None else []
-            margins += [value - c.min] if c.min is not None else []
-            margin, v = (min(margins) if not math.isnan(value) else math.nan), float(one[k])
+            margins = np.array([_margin(c, x) for x in values])
+            k = int(np.argmin(np.where(np.isnan(margins), -np.inf, margins)))
+            if max(one) > 0.0:
+                k = int(np.argmax(one))
+            value, margin, v = float(values[k]), float(margins[k]), float(one[k])
         rows.append(
             {
                 "metric": c.metric,
