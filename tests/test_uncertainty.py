@@ -353,3 +353,32 @@ def test_cli_optimize_writes_per_world_results(quick, tmp_path, capsys):
     assert all("worlds_met" in c for c in data["constraints"])
     ks = [w["values"]["plate.stiffness"] for w in rb["worlds"]]
     assert ks == [r["plate.stiffness"] for r in world_table(sc)]
+
+
+def test_corners_are_extra_worlds_for_the_limits_only(quick):
+    table = {
+        "plate": {"stiffness": {"log_uniform": [2e3, 2e5]}, "damping": {"uniform": [300, 900]}},
+        "samples": 3,
+        "reduce": "mean",
+        "corners": True,
+    }
+    sc = _with_uncertainty(quick, table, LIMITS)
+    ws = world_set(sc)
+    assert ws.n_sampled == 3 and len(ws.worlds) == 3 + 4
+    corners = {(w.plate.stiffness, w.plate.damping) for w in ws.worlds[3:]}
+    assert corners == {(2e3, 300.0), (2e5, 300.0), (2e3, 900.0), (2e5, 900.0)}
+    e = evaluate_robust(sc, GAINS, workers=2)
+    F = imptune.evaluate_worlds(ws.worlds, GAINS, plan_from=sc, workers=1)
+    # the objective is the sampled worlds' mean; the violation sees the corners too
+    np.testing.assert_allclose(e.f, F[:3].mean(axis=0), rtol=1e-12)
+    r = robust_report(sc, GAINS[0])
+    assert r["corners"] == 4 and [w["corner"] for w in r["worlds"]] == [False] * 3 + [True] * 4
+    assert e.violation[0] == pytest.approx(max(w["violation"] for w in r["worlds"]))
+    for bad, match in (
+        ({**table, "plate": {"offset": {"normal": [0, 0.001]}}}, "needs bounded laws"),
+        ({**table, "constraints": "reduced"}, "needs uncertainty.constraints = 'every-world'"),
+    ):
+        with pytest.raises(ScenarioError, match=r"uncertainty\.corners: " + match):
+            _with_uncertainty(quick, bad, LIMITS)
+    with pytest.raises(ScenarioError, match=r"uncertainty\.corners: .*no \[\[objective"):
+        _with_uncertainty(quick, table)

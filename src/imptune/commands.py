@@ -163,9 +163,10 @@ def _print_robust(r) -> None:
         f"worlds min {sp['min']:.6g}, median {sp['median']:.6g}, max {sp['max']:.6g}"
     )
     if r.constraints:
+        corners = f", {rb['corners']} of them corners of the laws' bounds" if rb["corners"] else ""
         print(
-            f"worlds     {rb['feasible_worlds']} of {rb['samples']} meet every limit "
-            f"(limits: {rb['constraints_mode']})"
+            f"worlds     {rb['feasible_worlds']} of {rb['samples'] + rb['corners']} meet every "
+            f"limit (limits: {rb['constraints_mode']}{corners})"
         )
     worst = max(w["metrics"].get("rms_position_error_m", float("nan")) for w in rb["worlds"])
     print(f"worlds     worst RMS position error {worst * 1000:.1f} mm")

@@ -359,6 +359,9 @@ class UncertaintySpec(_Spec):
     #: 'every-world': each limit must hold in every world (the worst violation ranks);
     #: 'reduced': each limit applies to the metric reduced over the worlds like the objective
     constraints: Literal["every-world", "reduced"] = "every-world"
+    #: also require every limit at the 2^d corners of the box of the laws' bounds
+    #: (extra worlds for the limits only; the objective stays over the sampled worlds)
+    corners: bool = False
 
     @property
     def parameters(self) -> list[tuple[str, Distribution]]:
@@ -462,6 +465,8 @@ class Scenario(_Spec):
                     f"values {'<=' if strict else '<'} {low:g}; use log_uniform or a "
                     f"uniform range {'above' if strict else 'from'} {low:g}"
                 )
+        if u.corners:
+            self._corner_checks(u)
         for name, field in (
             ("tilt_x_deg", u.plate.tilt_x_deg),
             ("tilt_y_deg", u.plate.tilt_y_deg),
@@ -472,6 +477,26 @@ class Scenario(_Spec):
                 and max(map(abs, field.parameters)) >= 89
             ):
                 raise ValueError(f"uncertainty.plate.{name}: tilts must stay within +-89 deg")
+
+    def _corner_checks(self, u: UncertaintySpec) -> None:
+        unbounded = [name for name, law in u.parameters if law.law == "normal"]
+        if unbounded:
+            raise ValueError(
+                f"uncertainty.corners: needs bounded laws (uniform or log_uniform); "
+                f"{', '.join(unbounded)} is normal"
+            )
+        if len(u.parameters) > 6:
+            raise ValueError(
+                f"uncertainty.corners: {len(u.parameters)} uncertain quantities have "
+                f"2^{len(u.parameters)} corners; at most 6 quantities (64 corners)"
+            )
+        if u.constraints != "every-world":
+            raise ValueError("uncertainty.corners: needs uncertainty.constraints = 'every-world'")
+        if not self.objective.constraints:
+            raise ValueError(
+                "uncertainty.corners: the corners only check limits, and the scenario has "
+                "no [[objective.constraints]]"
+            )
 
     @property
     def duration(self) -> float:

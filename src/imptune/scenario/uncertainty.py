@@ -26,7 +26,14 @@ from scipy.special import ndtri
 
 from imptune.scenario.schema import Distribution, Scenario, UncertaintySpec
 
-__all__ = ["draw_values", "inverse_cdf", "unit_samples", "world_scenarios", "world_table"]
+__all__ = [
+    "corner_table",
+    "draw_values",
+    "inverse_cdf",
+    "unit_samples",
+    "world_scenarios",
+    "world_table",
+]
 
 FloatArray = NDArray[np.float64]
 #: uniforms are kept this far from 0 and 1 so a normal law never maps to +-inf
@@ -116,6 +123,26 @@ def world_table(scenario: Scenario) -> list[dict[str, float]]:
     return [dict(zip(names, map(float, row), strict=True)) for row in values]
 
 
+def corner_table(scenario: Scenario) -> list[dict[str, float]]:
+    """With ``uncertainty.corners``: one dict per corner of the box of the laws' bounds.
+
+    Corner ``j`` takes the upper bound of quantity ``i`` where bit ``i`` of ``j`` is
+    set, else its lower bound (2^d corners for d quantities).
+    """
+    spec = scenario.uncertainty
+    if spec is None or not spec.corners:
+        return []
+    laws = spec.parameters
+    return [
+        {name: law.parameters[(j >> i) & 1] for i, (name, law) in enumerate(laws)}
+        for j in range(2 ** len(laws))
+    ]
+
+
 def world_scenarios(scenario: Scenario) -> list[Scenario]:
-    """The K world scenarios of ``scenario.uncertainty`` (empty when it has none)."""
-    return [apply_world(scenario, row, k) for k, row in enumerate(world_table(scenario))]
+    """The K sampled worlds of ``scenario.uncertainty``, then its corners (if asked for).
+
+    Empty when the scenario has no uncertainty.
+    """
+    rows = world_table(scenario) + corner_table(scenario)
+    return [apply_world(scenario, row, k) for k, row in enumerate(rows)]

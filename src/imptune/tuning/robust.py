@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from imptune.optim import Evaluated
 from imptune.scenario.schema import ConstraintSpec, Scenario, UncertaintySpec
-from imptune.scenario.uncertainty import world_scenarios, world_table
+from imptune.scenario.uncertainty import corner_table, world_scenarios, world_table
 from imptune.sim.plan import Prepared, prepare_world
 from imptune.sim.rollout import evaluate_prepared, simulate_prepared
 from imptune.tuning.constraints import (
@@ -148,12 +148,18 @@ def robust_violation(
 
 @dataclass(frozen=True, eq=False)
 class WorldSet:
-    """The K worlds of a scenario's uncertainty set, each prepared once."""
+    """The worlds of a scenario's uncertainty set, each prepared once.
+
+    The first ``n_sampled`` (K) are the sampled worlds, which the objective
+    reduces; any after them are the corners (``uncertainty.corners``), which
+    only the limits see.
+    """
 
     nominal: Scenario
     worlds: list[Scenario]
     values: list[dict[str, float]]
     plans: list[Prepared]
+    n_sampled: int
 
     @property
     def spec(self) -> UncertaintySpec:
@@ -173,7 +179,8 @@ def _world_set(key: str) -> WorldSet:
     nominal = Scenario.model_validate_json(key)
     worlds = world_scenarios(nominal)
     plans = [prepare_world(nominal, w) for w in worlds]
-    return WorldSet(nominal, worlds, world_table(nominal), plans)
+    sampled = world_table(nominal)
+    return WorldSet(nominal, worlds, sampled + corner_table(nominal), plans, len(sampled))
 
 
 def _world_runs(plans: Sequence[Prepared], X: FloatArray, workers: int) -> list[list[Any]]:
@@ -219,8 +226,9 @@ def evaluate_robust(scenario: Scenario, X: FloatArray, workers: int = 1) -> Floa
     assert spec is not None
     ws = world_set(scenario)
     X = np.asarray(X, dtype=float)
+    K = ws.n_sampled
     if not constraints_of(scenario):
-        F, _ = evaluate_prepared(ws.plans, X, workers)
+        F, _ = evaluate_prepared(ws.plans[:K], X, workers)
         return reduce_over_worlds(F, spec.reduce, spec.cvar_alpha)
     F, metrics, diverged = evaluate_world_metrics(scenario, X, workers)
     violation = np.array(
@@ -229,7 +237,7 @@ def evaluate_robust(scenario: Scenario, X: FloatArray, workers: int = 1) -> Floa
             for n in range(X.shape[0])
         ]
     )
-    return Evaluated(reduce_over_worlds(F, spec.reduce, spec.cvar_alpha), violation)
+    return Evaluated(reduce_over_worlds(F[:K], spec.reduce, spec.cvar_alpha), violation)
 
 
 def _margin(c: ConstraintSpec, value: float) -> float:
@@ -244,7 +252,8 @@ def robust_objective(scenario: Scenario, gains: ArrayLike, workers: int = 1) -> 
     spec = scenario.uncertainty
     assert spec is not None
     g = np.asarray(gains, dtype=float).reshape(1, -1)
-    F, _ = evaluate_prepared(world_set(scenario).plans, g, workers)
+    ws = world_set(scenario)
+    F, _ = evaluate_prepared(ws.plans[: ws.n_sampled], g, workers)
     return float(reduce_over_worlds(F[:, 0], spec.reduce, spec.cvar_alpha))
 
 
@@ -252,12 +261,14 @@ def robust_report(scenario: Scenario, gains: ArrayLike, workers: int = 1) -> dic
     """The robust objective of one gain vector, world by world, with its limits.
 
     Returns a JSON-ready dict: ``reduce``, ``cvar_alpha``, ``samples``, ``seed``,
-    ``constraints_mode``, ``objective`` (reduced), ``spread`` (min, median, mean,
-    max, std of the world objectives), ``feasible`` (in the run's constraint mode),
-    ``feasible_worlds`` (how many worlds meet every limit), ``constraints`` (one row
-    per limit: in ``reduced`` mode the reduced metric, in ``every-world`` mode its
-    worst world) and ``worlds`` (per world: drawn values, objective, metrics,
-    ``violation``, ``feasible``, ``diverged``).
+    ``constraints_mode``, ``corners`` (how many corner worlds follow the sampled
+    ones), ``objective`` (reduced over the sampled worlds), ``spread`` (min,
+    median, mean, max, std of the sampled worlds' objectives), ``feasible`` (in the
+    run's constraint mode), ``feasible_worlds`` (how many worlds, corners included,
+    meet every limit), ``constraints`` (one row per limit: in ``reduced`` mode the
+    reduced metric, in ``every-world`` mode its worst world) and ``worlds`` (per
+    world: drawn values, ``corner``, objective, metrics, ``violation``,
+    ``feasible``, ``diverged``).
     """
     spec = scenario.uncertainty
     assert spec is not None
@@ -266,6 +277,7 @@ def robust_report(scenario: Scenario, gains: ArrayLike, workers: int = 1) -> dic
     F, metrics, diverged = evaluate_world_metrics(scenario, g, workers)
     f, m, d = F[:, 0], [row[0] for row in metrics], diverged[:, 0]
     violation, per_world = robust_violation(scenario, m, f, d)
+    sampled = f[: ws.n_sampled]
     limits = constraints_of(scenario)
     rows = []
     for c in limits:
@@ -304,13 +316,14 @@ def robust_report(scenario: Scenario, gains: ArrayLike, workers: int = 1) -> dic
         "seed": spec.seed,
         "sampling": spec.sampling,
         "constraints_mode": spec.constraints,
-        "objective": float(reduce_over_worlds(f, spec.reduce, spec.cvar_alpha)),
-        "spread": {
-            "min": float(np.min(f)),
-            "median": float(np.median(f)),
-            "mean": float(np.mean(f)),
-            "max": float(np.max(f)),
-            "std": float(np.std(f)),
+        "corners": len(f) - ws.n_sampled,
+        "objective": float(reduce_over_worlds(sampled, spec.reduce, spec.cvar_alpha)),
+        "spread": {  # of the sampled worlds' objectives
+            "min": float(np.min(sampled)),
+            "median": float(np.median(sampled)),
+            "mean": float(np.mean(sampled)),
+            "max": float(np.max(sampled)),
+            "std": float(np.std(sampled)),
         },
         "feasible": bool(violation == 0.0),
         "violation": float(violation),
@@ -319,6 +332,7 @@ def robust_report(scenario: Scenario, gains: ArrayLike, workers: int = 1) -> dic
         "worlds": [
             {
                 "values": ws.values[k],
+                "corner": k >= ws.n_sampled,
                 "objective": float(f[k]),
                 "violation": float(per_world[k]),
                 "feasible": bool(per_world[k] == 0.0),
