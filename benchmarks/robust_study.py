@@ -43,9 +43,9 @@ def held_out_plates(scenario: imptune.Scenario) -> list[dict[str, float]]:
     plates = [{"plate.stiffness": float(k), "plate.damping": c_nom} for k in grid]
     plates += [{"plate.stiffness": lo / 3, "plate.damping": c_nom}]  # softer than the range
     plates += [{"plate.stiffness": hi * 3, "plate.damping": c_nom}]  # stiffer than the range
-    if u.plate.damping is not None:
+    if u.plate.damping is not None:  # the damping's ends, at held-out stiffnesses (not corners)
         c_lo, c_hi = u.plate.damping.parameters
-        plates += [{"plate.stiffness": float(k), "plate.damping": c} for k in (lo, hi)
+        plates += [{"plate.stiffness": float(k), "plate.damping": c} for k in (grid[0], grid[-2])
                    for c in (c_lo, c_hi)]  # fmt: skip
     return plates
 
@@ -67,6 +67,7 @@ def main() -> None:
     p.add_argument("--optimizer", default=None, help="default: the scenario's")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--samples", type=int, default=None, help="override uncertainty.samples")
+    p.add_argument("--no-corners", action="store_true", help="set uncertainty.corners = false")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", default="out/robust-study")
     p.add_argument("--figure", default=None, help="PNG to write (e.g. docs/figures/...)")
@@ -75,6 +76,8 @@ def main() -> None:
     robust = imptune.bundled_scenario(args.scenario)
     if args.samples is not None:
         robust = with_values(robust, {"uncertainty.samples": args.samples})
+    if args.no_corners:
+        robust = with_values(robust, {"uncertainty.corners": False})
     nominal = robust.model_copy(update={"uncertainty": None})
     answers: dict[str, dict] = {"paper initial": {"x": list(robust.controller.gains)}}
     for label, sc in (("nominal-tuned", nominal), ("robust-tuned", robust)):
