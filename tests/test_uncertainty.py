@@ -382,3 +382,16 @@ def test_corners_are_extra_worlds_for_the_limits_only(quick):
             _with_uncertainty(quick, bad, LIMITS)
     with pytest.raises(ScenarioError, match=r"uncertainty\.corners: .*no \[\[objective"):
         _with_uncertainty(quick, table)
+
+
+def test_dask_scores_the_same_worlds(quick):
+    """Each Dask worker draws the worlds from the scenario's seed: the local result."""
+    sc = _with_uncertainty(quick, {**STIFF, "samples": 3, "reduce": "cvar"}, LIMITS)
+    s = TuningSettings.from_scenario(sc, optimizer="random", iterations=2, seed=5)
+    local = tune(sc, s, progress=False, figures=False, workers=1)
+    dask = tune(sc, s, dask="local", workers=2, progress=False, figures=False)
+    assert dask.evaluator.startswith("dask") and "robust" in dask.evaluator
+    np.testing.assert_array_equal(dask.optimize.history.f, local.optimize.history.f)
+    np.testing.assert_array_equal(
+        dask.optimize.history.violation, local.optimize.history.violation
+    )
