@@ -307,6 +307,11 @@ def tune(
 ) -> TuningResult:
     """Minimise eq. 17 over the gains with the chosen optimizer.
 
+    A scenario with ``[uncertainty]`` is tuned for its robust objective (mean,
+    worst or CVaR of eq. 17 over its sampled worlds, limits in every world or on
+    the reduced metrics; docs/robust-tuning.md); the result's ``robust`` holds
+    the best gains world by world.
+
     With ``out_dir`` the run folder is a transaction (``docs/run-folders.md``):
     every input is checked first (scenario, settings, workers, Dask address,
     and for ``resume`` the saved run and checkpoint), then the folder's lock
