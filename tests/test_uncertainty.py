@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import imptune
+from imptune import jsonio
 from imptune.cli import main
 from imptune.optim import Evaluated
 from imptune.scenario import ScenarioError, save_scenario, scenario_from_dict, with_values
@@ -118,8 +119,13 @@ def test_world_changes_the_plate_and_payload(quick):
         n = np.array(w.plate.normal)
         assert np.linalg.norm(n) == pytest.approx(1.0, abs=1e-15)
         assert math.degrees(math.atan2(-n[1], n[2])) == pytest.approx(row["plate.tilt_x_deg"])
-        assert w.plate.point[2] == pytest.approx(0.25 + row["plate.offset"])
+        assert w.plate.point == sc.plate.point  # the planned surface stays put
+        assert w.plate.true_offset == row["plate.offset"]
         assert w.robot.payload_mass == row["payload_mass"]
+        # the plant's plane, as the kernel sees it: moved and turned
+        surface = prepare_world(sc, w).plan.surface
+        assert surface.offset == pytest.approx(0.25 * n[2] + row["plate.offset"], abs=1e-12)
+        np.testing.assert_array_equal(surface.normal, n)
 
 
 # ---------------------------------------------------------------------- reductions
@@ -327,7 +333,8 @@ def test_robust_tuning_resumes_bit_identically(quick, tmp_path):
     )
     np.testing.assert_array_equal(load_history(out).X, full.optimize.history.X)
     data = json.loads((out / "results.json").read_text())
-    assert data["robust"]["worlds"] == json.loads(json.dumps(full.to_dict()["robust"]["worlds"]))
+    uninterrupted = json.loads(jsonio.dumps(full.to_dict()["robust"]["worlds"]))
+    assert data["robust"]["worlds"] == uninterrupted
     assert data["objective"] == pytest.approx(data["robust"]["objective"], rel=1e-12)
 
 

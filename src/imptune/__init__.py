@@ -8,6 +8,8 @@ Simulation  : :func:`simulate`, :func:`evaluate`, :func:`evaluate_worlds` (many 
               by many gains), :class:`SimulationResult`
 Tuning      : :func:`minimize` (any registered optimizer), :func:`available_optimizers`,
               :func:`tune` (a scenario's gains, with checkpoints and Dask)
+Stability   : :func:`stability` (the sampled loop linearised at the contact points),
+              :class:`StabilityCertificate`
 """
 
 import imptune.numba_setup  # noqa: F401  (first: where kernels are cached)
@@ -32,6 +34,8 @@ _LAZY = {
     "minimize": "imptune.optim",
     "TuningSettings": "imptune.tuning",
     "tune": "imptune.tuning",
+    "stability": "imptune.sim.stability",
+    "StabilityCertificate": "imptune.sim.stability",
 }
 
 
@@ -50,6 +54,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "SimulationResult",
+    "StabilityCertificate",
     "TuningSettings",
     "__version__",
     "available_optimizers",
@@ -66,6 +71,7 @@ __all__ = [
     "robot_preset",
     "save_scenario",
     "simulate",
+    "stability",
     "tune",
     "with_values",
 ]

@@ -11,7 +11,14 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AliasChoices,
+    BaseModel,
+    ConfigDict,
+    Field,
+    field_validator,
+    model_validator,
+)
 
 from imptune.gains import layout_for
 
@@ -74,11 +81,35 @@ class RobotSpec(_Spec):
         return self
 
 
-class PlateSpec(_Spec):
-    """A plane the end point can press on, with compliant contact."""
+def _unit(v: list[float]) -> list[float]:
+    norm = math.sqrt(sum(c * c for c in v))
+    if norm < 1e-12:
+        raise ValueError("must be a non-zero vector")
+    if abs(norm - 1.0) <= 1e-15:
+        # already unit (to rounding): dividing again would change the last
+        # bits, and a saved scenario would not load as the same scenario
+        return list(v)
+    return [c / norm for c in v]
 
-    point: Vec3 = [0.0, 0.0, 0.25]  # a point on the plane [m]
-    normal: Vec3 = [0.0, 0.0, 1.0]  # outward normal (normalised on load)
+
+class PlateSpec(_Spec):
+    """The surface the end point presses on (a plane by default), with compliant contact.
+
+    In a file the table is ``[surface]`` or, as before, ``[plate]``.
+    """
+
+    #: plane (``point``, ``normal``), sphere (``center``, ``radius``) or cylinder
+    #: (``center`` on its axis, ``axis``, ``radius``); spheres and cylinders are
+    #: pushed on from outside
+    shape: Literal["plane", "sphere", "cylinder"] = "plane"
+    point: Vec3 = [0.0, 0.0, 0.25]  # plane: a point on it [m]
+    normal: Vec3 = [0.0, 0.0, 1.0]  # plane: outward normal (normalised on load)
+    center: Vec3 | None = None  # sphere: centre; cylinder: a point on its axis [m]
+    radius: PositiveFloat | None = None  # sphere, cylinder [m]
+    axis: Vec3 = [1.0, 0.0, 0.0]  # cylinder: axis direction (normalised on load)
+    #: where the real surface is, relative to the one the task was planned for:
+    #: this far along the outward normal (> 0: it stands out, contact comes early) [m]
+    true_offset: float = 0.0
     model: Literal["kelvin-voigt", "hunt-crossley"] = "kelvin-voigt"
     stiffness: PositiveFloat = 1.0e5  # [N/m] (Hunt-Crossley: [N/m^exponent])
     #: Kelvin-Voigt: damping [N s/m]; Hunt-Crossley: damping factor [s/m] in
@@ -97,17 +128,23 @@ class PlateSpec(_Spec):
             return self.damping
         return 600.0 if self.model == "kelvin-voigt" else 1.0
 
-    @field_validator("normal")
+    @field_validator("normal", "axis")
     @classmethod
-    def _unit_normal(cls, v: list[float]) -> list[float]:
-        norm = math.sqrt(sum(c * c for c in v))
-        if norm < 1e-12:
-            raise ValueError("must be a non-zero vector")
-        if abs(norm - 1.0) <= 1e-15:
-            # already unit (to rounding): dividing again would change the last
-            # bits, and a saved scenario would not load as the same scenario
-            return list(v)
-        return [c / norm for c in v]
+    def _unit_vector(cls, v: list[float]) -> list[float]:
+        return _unit(v)
+
+    @model_validator(mode="after")
+    def _shape_fields(self) -> PlateSpec:
+        curved = self.shape in ("sphere", "cylinder")
+        for name in ("center", "radius"):
+            given = getattr(self, name) is not None
+            if curved and not given:
+                raise ValueError(f"{name}: needed for shape = '{self.shape}'")
+            if not curved and given:
+                raise ValueError(f"{name}: only for shape = 'sphere' or 'cylinder'")
+        if curved and self.radius + self.true_offset <= 0.0:
+            raise ValueError("true_offset: the real radius (radius + true_offset) must be > 0")
+        return self
 
 
 class SegmentSpec(_Spec):
@@ -198,10 +235,14 @@ class ConstraintSpec(_Spec):
     @field_validator("metric")
     @classmethod
     def _known_metric(cls, v: str) -> str:
-        from imptune.sim.metrics import METRIC_NAMES
+        from imptune.sim.metrics import METRIC_NAMES, STABILITY_METRICS, is_metric
 
-        if v not in METRIC_NAMES:
-            raise ValueError(f"unknown metric {v!r}; allowed: {', '.join(METRIC_NAMES)}")
+        if not is_metric(v):
+            allowed = ", ".join(METRIC_NAMES + STABILITY_METRICS)
+            raise ValueError(
+                f"unknown metric {v!r}; allowed: {allowed} (the contact transients also per "
+                "contact segment k as <name>_seg<k>, e.g. settling_time_s_seg1)"
+            )
         return v
 
     @model_validator(mode="after")
@@ -322,9 +363,10 @@ class PlateUncertainty(_Spec):
 
     stiffness: Distribution | None = None  # [N/m] (Hunt-Crossley: [N/m^exponent])
     damping: Distribution | None = None  # [N s/m] (Hunt-Crossley: [s/m])
-    #: shift of the plane along its normal [m] (positive: out of the plate, towards the robot)
+    #: where the real surface is along its outward normal, added to plate.true_offset
+    #: [m] (positive: it stands out, towards the robot; any shape)
     offset: Distribution | None = None
-    #: tilts of the normal about the world x and y axes through plate.point [deg]
+    #: tilts of a plane's real normal about the world x and y axes through plate.point [deg]
     tilt_x_deg: Distribution | None = None
     tilt_y_deg: Distribution | None = None
     friction: Distribution | None = None  # Coulomb coefficient [-]
@@ -346,7 +388,10 @@ class UncertaintySpec(_Spec):
     vector of a run is scored in the same K worlds.
     """
 
-    plate: PlateUncertainty = PlateUncertainty()
+    #: ``uncertainty.plate`` or, like the scenario's own table, ``uncertainty.surface``
+    plate: PlateUncertainty = Field(
+        default=PlateUncertainty(), validation_alias=AliasChoices("plate", "surface")
+    )
     payload_mass: Distribution | None = None  # [kg], added at the tool point
     samples: Annotated[int, Field(ge=1, le=4096)] = 16
     #: how the K objectives become one: mean, worst (max) or CVaR (mean of the worst
@@ -380,7 +425,9 @@ class Scenario(_Spec):
     name: str = "scenario"
     description: str = ""
     robot: RobotSpec
-    plate: PlateSpec = PlateSpec()
+    plate: PlateSpec = Field(
+        default=PlateSpec(), validation_alias=AliasChoices("plate", "surface")
+    )
     task: TaskSpec
     controller: ControllerSpec = ControllerSpec()
     simulation: SimulationSpec = SimulationSpec()
@@ -397,6 +444,13 @@ class Scenario(_Spec):
             for key, why in UNSUPPORTED_UNCERTAINTY.items():
                 if key in table:
                     raise ValueError(f"uncertainty.{key}: not supported yet: {why}")
+        return data
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_surface_table(cls, data: object) -> object:
+        if isinstance(data, dict) and "plate" in data and "surface" in data:
+            raise ValueError("surface: [surface] and [plate] are the same table; give one")
         return data
 
     @model_validator(mode="after")
@@ -467,6 +521,12 @@ class Scenario(_Spec):
                 )
         if u.corners:
             self._corner_checks(u)
+        tilted = u.plate.tilt_x_deg is not None or u.plate.tilt_y_deg is not None
+        if tilted and self.plate.shape != "plane":
+            raise ValueError(
+                f"uncertainty.plate.tilt_x_deg: tilts are for a plane; the surface is a "
+                f"{self.plate.shape} (use uncertainty.plate.offset)"
+            )
         for name, field in (
             ("tilt_x_deg", u.plate.tilt_x_deg),
             ("tilt_y_deg", u.plate.tilt_y_deg),

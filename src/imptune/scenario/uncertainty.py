@@ -85,9 +85,10 @@ def _rotation_xy(tilt_x_deg: float, tilt_y_deg: float) -> FloatArray:
 def apply_world(scenario: Scenario, values: dict[str, float], index: int = 0) -> Scenario:
     """The scenario with one world's values put in (its ``uncertainty`` removed).
 
-    ``plate.offset`` moves ``plate.point`` along the nominal normal; the tilts turn
-    the normal about world x, then y, around the moved point. ``payload_mass`` adds
-    to ``robot.payload_mass``.
+    ``plate.offset`` adds to ``plate.true_offset``: the real surface stands that
+    far out along its outward normal from the one the task was planned on (any
+    shape). The tilts turn a plane's real normal about world x, then y, around
+    ``plate.point``. ``payload_mass`` adds to ``robot.payload_mass``.
     """
     plate = scenario.plate
     changes: dict[str, Any] = {}
@@ -96,7 +97,7 @@ def apply_world(scenario: Scenario, values: dict[str, float], index: int = 0) ->
             changes[key] = float(values[f"plate.{key}"])
     normal = np.array(plate.normal)
     if "plate.offset" in values:
-        changes["point"] = (np.array(plate.point) + values["plate.offset"] * normal).tolist()
+        changes["true_offset"] = plate.true_offset + float(values["plate.offset"])
     if "plate.tilt_x_deg" in values or "plate.tilt_y_deg" in values:
         R = _rotation_xy(values.get("plate.tilt_x_deg", 0.0), values.get("plate.tilt_y_deg", 0.0))
         n = R @ normal

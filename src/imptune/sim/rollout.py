@@ -15,6 +15,7 @@ from imptune.sim import kernel as Kn
 from imptune.sim.metrics import run_metrics
 from imptune.sim.plan import Prepared, gains_to_axes, prepare, prepare_world
 from imptune.sim.result import SimulationResult
+from imptune.sim.transients import transient_metrics
 
 FloatArray = NDArray[np.float64]
 
@@ -50,9 +51,9 @@ def _result(
     prepared: Prepared, g: FloatArray, rec: Kn.Recording, objective: float, status: int, steps: int
 ) -> SimulationResult:
     path, sc = prepared.path, prepared.scenario
-    task, obj, surface = prepared.plan.task, prepared.plan.objective, prepared.plan.surface
+    task, obj = prepared.plan.task, prepared.plan.objective
     k = steps
-    normal = rec.f_contact[:k] @ surface.normal
+    normal = rec.f_normal[:k]
     segs = sc.task.segments
     seg = np.minimum(path.segment[:k], len(segs) - 1)
     moving = path.segment[:k] < len(segs)
@@ -66,6 +67,17 @@ def _result(
         prepared.contact_steps[:k],
         counted,
         prepared.plan.run.dt,
+    )
+    metrics.update(
+        transient_metrics(
+            path.t[:k],
+            normal,
+            path.segment[:k],
+            [s.force for s in segs],
+            [s.contact for s in segs],
+            [s.duration for s in segs],
+            prepared.plan.run.dt,
+        )
     )
     metrics["objective_position"] = float(
         np.sum(obj.w_pos[:k] * np.sum((path.x[:k] - rec.x[:k]) ** 2, axis=1))
