@@ -183,18 +183,26 @@ def _world_set(key: str) -> WorldSet:
     return WorldSet(nominal, worlds, sampled + corner_table(nominal), plans, len(sampled))
 
 
-def _world_runs(plans: Sequence[Prepared], X: FloatArray, workers: int) -> list[list[Any]]:
-    """(objective, metrics, diverged) of every (world, gain vector) pair, one thread pool."""
+def _world_runs(
+    plans: Sequence[Prepared], X: FloatArray, workers: int, wanted: Sequence[str] = ()
+) -> list[list[Any]]:
+    """(objective, metrics, diverged) of every (world, gain vector) pair, one thread pool.
+
+    ``wanted``: stability metrics to add (a linearisation per run), as
+    :func:`imptune.tuning.evaluators.evaluate_metrics` adds them.
+    """
     from concurrent.futures import ThreadPoolExecutor
 
     from imptune.sim.plan import gains_to_axes
+    from imptune.sim.stability import stability_metrics
 
     G = gains_to_axes(X)
     pairs = [(s, n) for s in range(len(plans)) for n in range(len(G))]
 
     def one(pair: tuple[int, int]) -> tuple[float, dict[str, float], bool]:
         r = simulate_prepared(plans[pair[0]], G[pair[1]])
-        return r.objective, r.metrics, r.diverged
+        metrics = {**r.metrics, **stability_metrics(r, wanted)} if wanted else r.metrics
+        return r.objective, metrics, r.diverged
 
     if workers > 1 and len(pairs) > 1:
         with ThreadPoolExecutor(max_workers=min(workers, len(pairs))) as pool:
@@ -208,8 +216,11 @@ def evaluate_world_metrics(
     scenario: Scenario, X: FloatArray, workers: int = 1
 ) -> tuple[FloatArray, list[list[dict[str, float]]], NDArray[np.bool_]]:
     """Objective (K, N), metrics [K][N] and divergence (K, N) of a batch in every world."""
+    from imptune.sim.stability import requested
+
     ws = world_set(scenario)
-    runs = _world_runs(ws.plans, X, workers)
+    wanted = requested([c.metric for c in constraints_of(scenario)])
+    runs = _world_runs(ws.plans, X, workers, wanted)
     objective = np.array([[r[0] for r in row] for row in runs], dtype=float)
     diverged = np.array([[r[2] for r in row] for row in runs], dtype=bool)
     return objective, [[r[1] for r in row] for row in runs], diverged
