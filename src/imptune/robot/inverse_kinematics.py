@@ -36,6 +36,8 @@ def _angle_is(x: float, target: float) -> bool:
 def arm_geometry(model: RobotModel) -> ArmGeometry | None:
     """Detect a chain the closed-form solvers handle; None otherwise."""
     dh, tool = model.dh, model.tool
+    if dh is None:  # the closed forms are written for D-H chains
+        return None
     if tool[1] != 0.0 or tool[2] != 0.0:
         return None
     if model.n_joints == 3:

@@ -1,19 +1,22 @@
-"""Compiled rigid-body kernels for serial chains of revolute joints (standard D-H).
+"""Compiled rigid-body kernels for serial chains of revolute and prismatic joints.
 
 Everything is expressed in the world frame, which keeps one pass of forward
 kinematics reusable by the Jacobian, the mass matrix and the recursive
-Newton-Euler algorithm within one simulation step.
+Newton-Euler algorithm within one simulation step. The chain convention is
+:mod:`imptune.robot.chain`'s: ``F_{i+1} = F_i M_i(q_i + offset_i) P_i``,
+joint ``i`` moving about or along its axis through ``F_i``'s origin (the
+standard D-H chain is the case axis ``z``, ``P_i = Tz(d) Tx(a) Rx(alpha)``).
 
 Array conventions (the packed robot, see :class:`imptune.robot.model.RobotModel`):
 
-- ``dh``      : (n, 6)    rows ``[a, alpha, d, theta_offset, cos(alpha), sin(alpha)]``
-  [m, rad, m, rad, -, -] (``RobotModel.packed_dh``; the trigonometry of the
-  constant twist is done once, not every step)
+- ``joints``  : (n, 17)   rows ``[kind, axis(3), offset, P_R (9, row-major), P_p(3)]``
+  (``RobotModel.packed_joints``; kind 0 revolute, 1 prismatic; axis a unit
+  vector in ``F_i``; ``P_i`` the constant placement after the joint motion)
 - ``base_R``  : (3, 3)    world rotation of frame 0
 - ``base_p``  : (3,)      world position of frame 0 [m]
 - ``mass``    : (n,)      [kg]
-- ``com``     : (n, 3)    centre of mass of link i in frame i [m]
-- ``inertia`` : (n, 3, 3) inertia of link i about its COM, in frame i [kg m^2]
+- ``com``     : (n, 3)    centre of mass of link i in frame i+1 [m]
+- ``inertia`` : (n, 3, 3) inertia of link i about its COM, in frame i+1 [kg m^2]
 - ``armature``: (n,)      reflected rotor inertia added to M's diagonal [kg m^2]
 - ``gravity`` : (3,)      gravity acceleration in world [m/s^2]
 - ``tool``    : (3,)      end point in frame n [m]
@@ -21,8 +24,9 @@ Array conventions (the packed robot, see :class:`imptune.robot.model.RobotModel`
 Work buffers (preallocated by the caller, never allocated in the hot loop):
 
 - ``R`` : (n+1, 3, 3) world rotation of frames 0..n
-- ``o`` : (n+1, 3)    world origin of frames 0..n; joint i turns about
-  ``R[i-1][:, 2]`` through ``o[i-1]`` (1-based i)
+- ``o`` : (n+1, 3)    world origin of frames 0..n; joint i (0-based) acts
+  through ``o[i]``
+- ``z`` : (n, 3)      world axis of each joint
 - ``c`` : (n, 3)      world COM of each link
 - ``Iw``: (n, 3, 3)   world inertia of each link about its COM
 """
@@ -42,40 +46,77 @@ _JIT = {"cache": JIT["cache"], "nogil": True, "error_model": "numpy"}
 
 
 @njit(**_JIT)
-def forward_kinematics(dh, base_R, base_p, q, R, o):
-    """Fill world rotations ``R`` and origins ``o`` of frames 0..n for joints ``q``."""
-    n = dh.shape[0]
+def forward_kinematics(joints, base_R, base_p, q, R, o, z):
+    """Fill world rotations ``R``, origins ``o`` of frames 0..n and joint axes ``z``."""
+    n = joints.shape[0]
     for r in range(3):
         o[0, r] = base_p[r]
         for s in range(3):
             R[0, r, s] = base_R[r, s]
     for i in range(n):
-        a = dh[i, 0]
-        d = dh[i, 2]
-        th = q[i] + dh[i, 3]
-        ct = math.cos(th)
-        st = math.sin(th)
-        ca = dh[i, 4]
-        sa = dh[i, 5]
-        # local A_i = Rz(th) Tz(d) Tx(a) Rx(alpha) (paper eqs. 1-2)
-        l00 = ct
-        l01 = -st * ca
-        l02 = st * sa
-        l10 = st
-        l11 = ct * ca
-        l12 = -ct * sa
-        l21 = sa
-        l22 = ca
-        px = a * ct
-        py = a * st
+        jt = joints[i]
+        ax = jt[1]
+        ay = jt[2]
+        az = jt[3]
+        th = q[i] + jt[4]
+        p00 = jt[5]
+        p01 = jt[6]
+        p02 = jt[7]
+        p10 = jt[8]
+        p11 = jt[9]
+        p12 = jt[10]
+        p20 = jt[11]
+        p21 = jt[12]
+        p22 = jt[13]
+        if jt[0] == 0.0:
+            # rotation about the unit axis, written so that a coordinate axis
+            # gives exact zeros and ones (a D-H chain then rounds as before)
+            ct = math.cos(th)
+            st = math.sin(th)
+            t = 1.0 - ct
+            m00 = ax * ax + (1.0 - ax * ax) * ct
+            m11 = ay * ay + (1.0 - ay * ay) * ct
+            m22 = az * az + (1.0 - az * az) * ct
+            m01 = t * ax * ay - st * az
+            m10 = t * ax * ay + st * az
+            m02 = t * ax * az + st * ay
+            m20 = t * ax * az - st * ay
+            m12 = t * ay * az - st * ax
+            m21 = t * ay * az + st * ax
+            l00 = m00 * p00 + m01 * p10 + m02 * p20
+            l01 = m00 * p01 + m01 * p11 + m02 * p21
+            l02 = m00 * p02 + m01 * p12 + m02 * p22
+            l10 = m10 * p00 + m11 * p10 + m12 * p20
+            l11 = m10 * p01 + m11 * p11 + m12 * p21
+            l12 = m10 * p02 + m11 * p12 + m12 * p22
+            l20 = m20 * p00 + m21 * p10 + m22 * p20
+            l21 = m20 * p01 + m21 * p11 + m22 * p21
+            l22 = m20 * p02 + m21 * p12 + m22 * p22
+            px = m00 * jt[14] + m01 * jt[15] + m02 * jt[16]
+            py = m10 * jt[14] + m11 * jt[15] + m12 * jt[16]
+            pz = m20 * jt[14] + m21 * jt[15] + m22 * jt[16]
+        else:
+            l00 = p00
+            l01 = p01
+            l02 = p02
+            l10 = p10
+            l11 = p11
+            l12 = p12
+            l20 = p20
+            l21 = p21
+            l22 = p22
+            px = jt[14] + ax * th
+            py = jt[15] + ay * th
+            pz = jt[16] + az * th
         for r in range(3):
             r0 = R[i, r, 0]
             r1 = R[i, r, 1]
             r2 = R[i, r, 2]
-            R[i + 1, r, 0] = r0 * l00 + r1 * l10
+            R[i + 1, r, 0] = r0 * l00 + r1 * l10 + r2 * l20
             R[i + 1, r, 1] = r0 * l01 + r1 * l11 + r2 * l21
             R[i + 1, r, 2] = r0 * l02 + r1 * l12 + r2 * l22
-            o[i + 1, r] = o[i, r] + r0 * px + r1 * py + r2 * d
+            o[i + 1, r] = o[i, r] + r0 * px + r1 * py + r2 * pz
+            z[i, r] = r0 * ax + r1 * ay + r2 * az
 
 
 @njit(**_JIT)
@@ -87,24 +128,42 @@ def end_point(R, o, tool, p):
 
 
 @njit(**_JIT)
-def point_jacobian(R, o, p, J):
-    """Translational Jacobian ``J`` (3, n) of world point ``p`` carried by the last link."""
-    n = R.shape[0] - 1
+def point_jacobian(joints, z, o, p, J):
+    """Translational Jacobian ``J`` (3, n) of world point ``p`` carried by the last link.
+
+    Column ``j`` is ``z_j x (p - o_j)`` for a revolute joint, ``z_j`` for a prismatic one.
+    """
+    n = z.shape[0]
     for j in range(n):
-        zx = R[j, 0, 2]
-        zy = R[j, 1, 2]
-        zz = R[j, 2, 2]
-        dx = p[0] - o[j, 0]
-        dy = p[1] - o[j, 1]
-        dz = p[2] - o[j, 2]
-        J[0, j] = zy * dz - zz * dy
-        J[1, j] = zz * dx - zx * dz
-        J[2, j] = zx * dy - zy * dx
+        zx = z[j, 0]
+        zy = z[j, 1]
+        zz = z[j, 2]
+        if joints[j, 0] == 0.0:
+            dx = p[0] - o[j, 0]
+            dy = p[1] - o[j, 1]
+            dz = p[2] - o[j, 2]
+            J[0, j] = zy * dz - zz * dy
+            J[1, j] = zz * dx - zx * dz
+            J[2, j] = zx * dy - zy * dx
+        else:
+            J[0, j] = zx
+            J[1, j] = zy
+            J[2, j] = zz
+
+
+@njit(**_JIT)
+def angular_jacobian(joints, z, Jw):
+    """Angular-velocity Jacobian ``Jw`` (3, n) of the last link (world frame)."""
+    n = z.shape[0]
+    for j in range(n):
+        revolute = 1.0 if joints[j, 0] == 0.0 else 0.0
+        for r in range(3):
+            Jw[r, j] = revolute * z[j, r]
 
 
 @njit(**_JIT)
 def link_inertias(R, o, com, inertia, c, Iw):
-    """World COM ``c`` = o_i + R_i com_i and world inertia ``Iw`` = R_i I_i R_i^T."""
+    """World COM ``c`` = o_{i+1} + R_{i+1} com_i and world inertia ``Iw`` = R I R^T."""
     n = R.shape[0] - 1
     for i in range(n):
         Ri = R[i + 1]
@@ -125,19 +184,21 @@ def link_inertias(R, o, com, inertia, c, Iw):
 
 
 @njit(**_JIT)
-def kinematics_for_dynamics(dh, base_R, base_p, com, inertia, q, R, o, c, Iw):
+def kinematics_for_dynamics(joints, base_R, base_p, com, inertia, q, R, o, z, c, Iw):
     """Forward kinematics plus world COMs and inertias: all a dynamics pass needs."""
-    forward_kinematics(dh, base_R, base_p, q, R, o)
+    forward_kinematics(joints, base_R, base_p, q, R, o, z)
     link_inertias(R, o, com, inertia, c, Iw)
 
 
 @njit(**_JIT)
-def rnea(R, o, c, Iw, mass, armature, gravity, qd, qdd, gravity_scale, tau, work):
+def rnea(joints, z, o, c, Iw, mass, armature, gravity, qd, qdd, gravity_scale, tau, work):
     """Recursive Newton-Euler inverse dynamics in the world frame.
 
     ``tau = M(q) qdd + C(q, qd) qd + gravity_scale * g(q)``; kinematics must
     already be filled by :func:`kinematics_for_dynamics`. ``work`` is an
     (n, 12) buffer holding per-link [omega, alpha, a_c, a_origin].
+    Accelerations of link ``i``'s points are taken from the point of link ``i``
+    at ``o_i``: a prismatic joint adds ``z qdd + 2 omega x z qd`` to it.
     """
     n = mass.shape[0]
     # base: omega = alpha = 0, a_origin = -g (the usual way to add gravity)
@@ -151,20 +212,26 @@ def rnea(R, o, c, Iw, mass, armature, gravity, qd, qdd, gravity_scale, tau, work
     ly = -gravity_scale * gravity[1]
     lz = -gravity_scale * gravity[2]
     for i in range(n):
-        zx = R[i, 0, 2]
-        zy = R[i, 1, 2]
-        zz = R[i, 2, 2]
-        # alpha_i = alpha_{i-1} + z qdd + omega_{i-1} x (z qd)
+        zx = z[i, 0]
+        zy = z[i, 1]
+        zz = z[i, 2]
         ux = zx * qd[i]
         uy = zy * qd[i]
         uz = zz * qd[i]
-        ax = ax + zx * qdd[i] + (wy * uz - wz * uy)
-        ay = ay + zy * qdd[i] + (wz * ux - wx * uz)
-        az = az + zz * qdd[i] + (wx * uy - wy * ux)
-        wx += ux
-        wy += uy
-        wz += uz
-        # acceleration of the COM and of the next origin, both from o_{i-1}
+        if joints[i, 0] == 0.0:
+            # alpha_i = alpha_{i-1} + z qdd + omega_{i-1} x (z qd)
+            ax = ax + zx * qdd[i] + (wy * uz - wz * uy)
+            ay = ay + zy * qdd[i] + (wz * ux - wx * uz)
+            az = az + zz * qdd[i] + (wx * uy - wy * ux)
+            wx += ux
+            wy += uy
+            wz += uz
+        else:
+            # sliding: relative and Coriolis accelerations of the point at o_i
+            lx = lx + zx * qdd[i] + 2.0 * (wy * uz - wz * uy)
+            ly = ly + zy * qdd[i] + 2.0 * (wz * ux - wx * uz)
+            lz = lz + zz * qdd[i] + 2.0 * (wx * uy - wy * ux)
+        # acceleration of the COM and of the next origin, both from o_i
         rx = c[i, 0] - o[i, 0]
         ry = c[i, 1] - o[i, 1]
         rz = c[i, 2] - o[i, 2]
@@ -189,7 +256,7 @@ def rnea(R, o, c, Iw, mass, armature, gravity, qd, qdd, gravity_scale, tau, work
         work[i, 3] = ax
         work[i, 4] = ay
         work[i, 5] = az
-    # backward pass: force f and moment m (about o_{i-1}) that link i-1 exerts on link i
+    # backward pass: force f and moment m (about o_i) that link i-1 exerts on link i
     fx = 0.0
     fy = 0.0
     fz = 0.0
@@ -197,7 +264,7 @@ def rnea(R, o, c, Iw, mass, armature, gravity, qd, qdd, gravity_scale, tau, work
     my = 0.0
     mz = 0.0
     for i in range(n - 1, -1, -1):
-        # moment of the child's force about o_{i-1}: shift from o_i
+        # moment of the child's force about o_i: shift from o_{i+1}
         px = o[i + 1, 0] - o[i, 0]
         py = o[i + 1, 1] - o[i, 1]
         pz = o[i + 1, 2] - o[i, 2]
@@ -230,15 +297,20 @@ def rnea(R, o, c, Iw, mass, armature, gravity, qd, qdd, gravity_scale, tau, work
         fx += Fx
         fy += Fy
         fz += Fz
-        tau[i] = R[i, 0, 2] * mx + R[i, 1, 2] * my + R[i, 2, 2] * mz + armature[i] * qdd[i]
+        if joints[i, 0] == 0.0:
+            t = z[i, 0] * mx + z[i, 1] * my + z[i, 2] * mz
+        else:
+            t = z[i, 0] * fx + z[i, 1] * fy + z[i, 2] * fz
+        tau[i] = t + armature[i] * qdd[i]
 
 
 @njit(**_JIT)
-def mass_matrix(R, o, c, Iw, mass, armature, M):
+def mass_matrix(joints, z, o, c, Iw, mass, armature, M):
     """Joint-space mass matrix from the link Jacobians.
 
     ``M = sum_i m_i Jv_i^T Jv_i + Jw_i^T Iw_i Jw_i + diag(armature)``, with
-    ``Jv_i[:, j] = z_j x (c_i - o_j)`` and ``Jw_i[:, j] = z_j`` for ``j <= i``.
+    ``Jv_i[:, j] = z_j x (c_i - o_j)`` and ``Jw_i[:, j] = z_j`` for a revolute
+    joint ``j <= i``, ``Jv_i[:, j] = z_j`` and ``Jw_i[:, j] = 0`` for a prismatic one.
     """
     n = mass.shape[0]
     for j in range(n):
@@ -248,31 +320,42 @@ def mass_matrix(R, o, c, Iw, mass, armature, M):
         m = mass[i]
         I = Iw[i]
         for j in range(i + 1):
-            zjx = R[j, 0, 2]
-            zjy = R[j, 1, 2]
-            zjz = R[j, 2, 2]
-            djx = c[i, 0] - o[j, 0]
-            djy = c[i, 1] - o[j, 1]
-            djz = c[i, 2] - o[j, 2]
-            vjx = zjy * djz - zjz * djy
-            vjy = zjz * djx - zjx * djz
-            vjz = zjx * djy - zjy * djx
-            Izx = I[0, 0] * zjx + I[0, 1] * zjy + I[0, 2] * zjz
-            Izy = I[1, 0] * zjx + I[1, 1] * zjy + I[1, 2] * zjz
-            Izz = I[2, 0] * zjx + I[2, 1] * zjy + I[2, 2] * zjz
+            zjx = z[j, 0]
+            zjy = z[j, 1]
+            zjz = z[j, 2]
+            if joints[j, 0] == 0.0:
+                djx = c[i, 0] - o[j, 0]
+                djy = c[i, 1] - o[j, 1]
+                djz = c[i, 2] - o[j, 2]
+                vjx = zjy * djz - zjz * djy
+                vjy = zjz * djx - zjx * djz
+                vjz = zjx * djy - zjy * djx
+                Izx = I[0, 0] * zjx + I[0, 1] * zjy + I[0, 2] * zjz
+                Izy = I[1, 0] * zjx + I[1, 1] * zjy + I[1, 2] * zjz
+                Izz = I[2, 0] * zjx + I[2, 1] * zjy + I[2, 2] * zjz
+            else:
+                vjx = zjx
+                vjy = zjy
+                vjz = zjz
+                Izx = 0.0
+                Izy = 0.0
+                Izz = 0.0
             for k in range(j + 1):
-                zkx = R[k, 0, 2]
-                zky = R[k, 1, 2]
-                zkz = R[k, 2, 2]
-                dkx = c[i, 0] - o[k, 0]
-                dky = c[i, 1] - o[k, 1]
-                dkz = c[i, 2] - o[k, 2]
-                vkx = zky * dkz - zkz * dky
-                vky = zkz * dkx - zkx * dkz
-                vkz = zkx * dky - zky * dkx
-                M[j, k] += m * (vjx * vkx + vjy * vky + vjz * vkz) + (
-                    Izx * zkx + Izy * zky + Izz * zkz
-                )
+                zkx = z[k, 0]
+                zky = z[k, 1]
+                zkz = z[k, 2]
+                if joints[k, 0] == 0.0:
+                    dkx = c[i, 0] - o[k, 0]
+                    dky = c[i, 1] - o[k, 1]
+                    dkz = c[i, 2] - o[k, 2]
+                    vkx = zky * dkz - zkz * dky
+                    vky = zkz * dkx - zkx * dkz
+                    vkz = zkx * dky - zky * dkx
+                    M[j, k] += m * (vjx * vkx + vjy * vky + vjz * vkz) + (
+                        Izx * zkx + Izy * zky + Izz * zkz
+                    )
+                else:
+                    M[j, k] += m * (vjx * zkx + vjy * zky + vjz * zkz)
     for j in range(n):
         M[j, j] += armature[j]
         for k in range(j):
@@ -314,7 +397,7 @@ def cholesky_solve(M, b, L, x):
 
 
 @njit(**_JIT)
-def end_point_bias_acceleration(R, o, p, qd, out):
+def end_point_bias_acceleration(joints, z, o, p, qd, out):
     """End-point acceleration at zero joint acceleration, ``Jdot(q, qd) qd``.
 
     Used to turn a Cartesian acceleration into joint accelerations along a
@@ -331,15 +414,20 @@ def end_point_bias_acceleration(R, o, p, qd, out):
     ly = 0.0
     lz = 0.0
     for i in range(n):
-        zx = R[i, 0, 2] * qd[i]
-        zy = R[i, 1, 2] * qd[i]
-        zz = R[i, 2, 2] * qd[i]
-        ax += wy * zz - wz * zy
-        ay += wz * zx - wx * zz
-        az += wx * zy - wy * zx
-        wx += zx
-        wy += zy
-        wz += zz
+        zx = z[i, 0] * qd[i]
+        zy = z[i, 1] * qd[i]
+        zz = z[i, 2] * qd[i]
+        if joints[i, 0] == 0.0:
+            ax += wy * zz - wz * zy
+            ay += wz * zx - wx * zz
+            az += wx * zy - wy * zx
+            wx += zx
+            wy += zy
+            wz += zz
+        else:
+            lx += 2.0 * (wy * zz - wz * zy)
+            ly += 2.0 * (wz * zx - wx * zz)
+            lz += 2.0 * (wx * zy - wy * zx)
         if i < n - 1:
             px = o[i + 1, 0] - o[i, 0]
             py = o[i + 1, 1] - o[i, 1]
@@ -362,11 +450,12 @@ def end_point_bias_acceleration(R, o, p, qd, out):
 class Workspace:
     """Preallocated buffers for one robot of ``n`` joints (one per thread)."""
 
-    __slots__ = ("Iw", "L", "M", "R", "c", "o", "rnea_work")
+    __slots__ = ("Iw", "L", "M", "R", "c", "o", "rnea_work", "z")
 
     def __init__(self, n: int) -> None:
         self.R = np.zeros((n + 1, 3, 3))
         self.o = np.zeros((n + 1, 3))
+        self.z = np.zeros((n, 3))
         self.c = np.zeros((n, 3))
         self.Iw = np.zeros((n, 3, 3))
         self.M = np.zeros((n, n))

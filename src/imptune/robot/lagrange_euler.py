@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from imptune.robot.chain import PRISMATIC, joint_motion, placement
 from imptune.robot.model import RobotModel
 
 FloatArray = NDArray[np.float64]
@@ -40,12 +41,44 @@ def dh_transform(a: float, alpha: float, d: float, theta: float) -> FloatArray:
 
 
 def world_transforms(model: RobotModel, q: ArrayLike) -> FloatArray:
-    """``0A_i`` for i = 0..n (frame 0 is the base), shape (n+1, 4, 4)."""
+    """``0A_i`` for i = 0..n (frame 0 is the base), shape (n+1, 4, 4).
+
+    A D-H model multiplies eq. 2's matrices; any other chain
+    ``F_{i+1} = F_i M_i(q_i + offset_i) P_i`` (:mod:`imptune.robot.chain`).
+    """
     q = np.asarray(q, dtype=float)
     T = [model.base.copy()]
-    for (a, alpha, d, off), qi in zip(model.dh, q, strict=True):
-        T.append(T[-1] @ dh_transform(a, alpha, d, qi + off))
+    if model.dh is not None:
+        for (a, alpha, d, off), qi in zip(model.dh, q, strict=True):
+            T.append(T[-1] @ dh_transform(a, alpha, d, qi + off))
+        return np.array(T)
+    ch = model.chain
+    for i, qi in enumerate(q):
+        motion = joint_motion(int(ch.kind[i]), ch.axis[i], qi + ch.offset[i])
+        T.append(T[-1] @ motion @ placement(ch, i))
     return np.array(T)
+
+
+def joint_generator(model: RobotModel, j: int) -> FloatArray:
+    """Derivative generator of joint ``j`` in its own frame (eq. 7's ``Q`` for z-revolute)."""
+    ch = model.chain
+    x, y, z = ch.axis[j]
+    G = np.zeros((4, 4))
+    if ch.kind[j] == PRISMATIC:
+        G[:3, 3] = ch.axis[j]
+    else:
+        G[:3, :3] = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
+    return G
+
+
+def point_jacobian_le(model: RobotModel, T: FloatArray, p: FloatArray) -> FloatArray:
+    """Translational Jacobian (3, n) of world point ``p`` on the last link, from ``T``."""
+    cols = []
+    for j in range(model.n_joints):
+        axis = T[j][:3, :3] @ model.chain.axis[j]
+        prismatic = model.chain.kind[j] == PRISMATIC
+        cols.append(axis if prismatic else np.cross(axis, p - T[j][:3, 3]))
+    return np.column_stack(cols)
 
 
 def pseudo_inertia(model: RobotModel, i: int) -> FloatArray:
@@ -62,10 +95,9 @@ def pseudo_inertia(model: RobotModel, i: int) -> FloatArray:
     return J
 
 
-def _generators(T: FloatArray) -> list[FloatArray]:
+def _generators(T: FloatArray, generators: list[FloatArray]) -> list[FloatArray]:
     """``D_j`` for joints j = 1..n (index 0..n-1)."""
-    n = T.shape[0] - 1
-    return [T[j] @ Q @ np.linalg.inv(T[j]) for j in range(n)]
+    return [T[j] @ Q_j @ np.linalg.inv(T[j]) for j, Q_j in enumerate(generators)]
 
 
 def lagrange_euler_terms(
@@ -82,7 +114,7 @@ def lagrange_euler_terms(
     qd = np.asarray(qd, dtype=float)
     n = model.n_joints
     T = world_transforms(model, q)
-    D = _generators(T)
+    D = _generators(T, [joint_generator(model, j) for j in range(n)])
     Jp = [pseudo_inertia(model, i) for i in range(n)]
     # U[i][j] = d(0A_{i+1}) / dq_{j+1} (0-based link i, joint j)
     U = [[D[j] @ T[i + 1] if j <= i else np.zeros((4, 4)) for j in range(n)] for i in range(n)]

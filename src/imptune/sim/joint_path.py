@@ -57,12 +57,13 @@ def _pinv_apply(J, v, out, A, L, y):
 
 
 @njit(**_JIT)
-def _rates(dh, base_R, base_p, tool, q, xd, xdd, qd_out, qdd_out):
+def _rates(joints, base_R, base_p, tool, q, xd, xdd, qd_out, qdd_out):
     """Joint rates along a known joint path; returns False where J is singular."""
     S, n = q.shape
     m = max(n, 3)
     R = np.zeros((n + 1, 3, 3))
     o = np.zeros((n + 1, 3))
+    z = np.zeros((n, 3))
     p = np.zeros(3)
     J = np.zeros((3, n))
     A = np.zeros((m, m))
@@ -72,11 +73,11 @@ def _rates(dh, base_R, base_p, tool, q, xd, xdd, qd_out, qdd_out):
     v = np.zeros(3)
     ok = True
     for k in range(S):
-        K.forward_kinematics(dh, base_R, base_p, q[k], R, o)
+        K.forward_kinematics(joints, base_R, base_p, q[k], R, o, z)
         K.end_point(R, o, tool, p)
-        K.point_jacobian(R, o, p, J)
+        K.point_jacobian(joints, z, o, p, J)
         ok &= _pinv_apply(J, xd[k], qd_out[k], A, L, y)
-        K.end_point_bias_acceleration(R, o, p, qd_out[k], b)
+        K.end_point_bias_acceleration(joints, z, o, p, qd_out[k], b)
         for r in range(3):
             v[r] = xdd[k, r] - b[r]
         ok &= _pinv_apply(J, v, qdd_out[k], A, L, y)
@@ -84,12 +85,13 @@ def _rates(dh, base_R, base_p, tool, q, xd, xdd, qd_out, qdd_out):
 
 
 @njit(**_JIT)
-def _clik(dh, base_R, base_p, tool, q0, x, xd, dt, gain, q_out):
+def _clik(joints, base_R, base_p, tool, q0, x, xd, dt, gain, q_out):
     """Closed-loop IK: integrate ``qd = J^+ (xd + gain (x - fk(q)))``."""
     S, n = q_out.shape
     m = max(n, 3)
     R = np.zeros((n + 1, 3, 3))
     o = np.zeros((n + 1, 3))
+    z = np.zeros((n, 3))
     p = np.zeros(3)
     J = np.zeros((3, n))
     A = np.zeros((m, m))
@@ -101,18 +103,18 @@ def _clik(dh, base_R, base_p, tool, q0, x, xd, dt, gain, q_out):
     for k in range(S):
         # a few Newton corrections keep the sample on the path
         for _ in range(3):
-            K.forward_kinematics(dh, base_R, base_p, q, R, o)
+            K.forward_kinematics(joints, base_R, base_p, q, R, o, z)
             K.end_point(R, o, tool, p)
-            K.point_jacobian(R, o, p, J)
+            K.point_jacobian(joints, z, o, p, J)
             for r in range(3):
                 v[r] = x[k, r] - p[r]
             _pinv_apply(J, v, rate, A, L, y)
             for i in range(n):
                 q[i] += rate[i]
         q_out[k] = q
-        K.forward_kinematics(dh, base_R, base_p, q, R, o)
+        K.forward_kinematics(joints, base_R, base_p, q, R, o, z)
         K.end_point(R, o, tool, p)
-        K.point_jacobian(R, o, p, J)
+        K.point_jacobian(joints, z, o, p, J)
         for r in range(3):
             v[r] = xd[k, r] + gain * (x[k, r] - p[r])
         _pinv_apply(J, v, rate, A, L, y)
@@ -121,17 +123,21 @@ def _clik(dh, base_R, base_p, tool, q0, x, xd, dt, gain, q_out):
 
 
 @njit(**_JIT)
-def _torques(dh, base_R, base_p, com, inertia, mass, armature, gravity, q, qd, qdd, tau):
-    """Inverse dynamics along the path, (S, n)."""
+def _torques(joints, base_R, base_p, com, inertia, mass, armature, damping, gravity, q, qd, qdd,
+             tau):  # fmt: skip
+    """Inverse dynamics along the path plus the joint damping ``damping * qd``, (S, n)."""
     S, n = q.shape
     R = np.zeros((n + 1, 3, 3))
     o = np.zeros((n + 1, 3))
+    z = np.zeros((n, 3))
     c = np.zeros((n, 3))
     Iw = np.zeros((n, 3, 3))
     work = np.zeros((n, 12))
     for k in range(S):
-        K.kinematics_for_dynamics(dh, base_R, base_p, com, inertia, q[k], R, o, c, Iw)
-        K.rnea(R, o, c, Iw, mass, armature, gravity, qd[k], qdd[k], 1.0, tau[k], work)
+        K.kinematics_for_dynamics(joints, base_R, base_p, com, inertia, q[k], R, o, z, c, Iw)
+        K.rnea(joints, z, o, c, Iw, mass, armature, gravity, qd[k], qdd[k], 1.0, tau[k], work)
+        for i in range(n):
+            tau[k, i] += damping[i] * qd[k, i]
 
 
 def joint_path(
@@ -149,11 +155,13 @@ def joint_path(
                 f"task.waypoints[0]: inverse kinematics failed (residual {res:.2e} m)"
             )
         q = np.zeros((S, n))
-        _clik(robot.packed_dh, robot.base_R, robot.base_p, robot.tool, q0, x, xd, dt, 0.2 / dt, q)
+        _clik(
+            robot.packed_joints, robot.base_R, robot.base_p, robot.tool, q0, x, xd, dt, 0.2 / dt, q
+        )
     qd = np.zeros((S, n))
     qdd = np.zeros((S, n))
     announce_compile(_rates, "the path planner", 5.0)
-    ok = _rates(robot.packed_dh, robot.base_R, robot.base_p, robot.tool, q, xd, xdd, qd, qdd)
+    ok = _rates(robot.packed_joints, robot.base_R, robot.base_p, robot.tool, q, xd, xdd, qd, qdd)
     if not ok:
         raise ValueError("task: the desired path passes through a kinematic singularity")
     return q, qd, qdd
@@ -163,13 +171,14 @@ def path_torques(robot: RobotModel, q: FloatArray, qd: FloatArray, qdd: FloatArr
     """Inverse-dynamics torques along the path, (S, n) [N m]."""
     tau = np.zeros_like(q)
     _torques(
-        robot.packed_dh,
+        robot.packed_joints,
         robot.base_R,
         robot.base_p,
         robot.com,
         robot.inertia,
         robot.mass,
         robot.armature,
+        robot.damping,
         robot.gravity_vector,
         q,
         qd,

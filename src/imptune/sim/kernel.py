@@ -74,7 +74,8 @@ N_GAINS = 9
 class RobotData(NamedTuple):
     """The robot's numbers (shapes in :mod:`imptune.robot.kernels`)."""
 
-    dh: np.ndarray
+    dh: np.ndarray  # (n, 6) packed D-H for the closed form; (0, 6) if the chain has none
+    joints: np.ndarray  # (n, 17) packed joint chain, read by the generic path
     base_R: np.ndarray
     base_p: np.ndarray
     mass: np.ndarray
@@ -83,6 +84,7 @@ class RobotData(NamedTuple):
     armature: np.ndarray
     gravity: np.ndarray
     tool: np.ndarray
+    damping: np.ndarray  # (n,) viscous joint damping, added to h (generic path only)
 
 
 class TaskData(NamedTuple):
@@ -262,28 +264,33 @@ def _dynamics_closed_form(Kc, w, DYN, Y, YD, l):
 
 @njit(**_INLINE)
 def _dynamics_generic(robot, n, need_gravity, w, DYN, Y, YD, l, scratch):
-    """``p, J, M, h, g`` of lane ``l`` from RNEA and the link-Jacobian mass matrix."""
-    R, o, c, Iw, p, J, M, h, zero, work, ql, qdl = scratch
+    """``p, J, M, h, g`` of lane ``l`` from RNEA and the link-Jacobian mass matrix.
+
+    ``h`` includes the viscous joint damping ``damping * qd``.
+    """
+    R, o, c, Iw, p, J, M, h, zero, work, ql, qdl, z = scratch
     _, J0, M0, H0, G0, _ = dynamics_rows(n)
     for i in range(n):
         ql[i] = w[(Y + i) * LANES + l]
         qdl[i] = w[(YD + i) * LANES + l]
-    K.kinematics_for_dynamics(robot.dh, robot.base_R, robot.base_p, robot.com, robot.inertia,
-                              ql, R, o, c, Iw)  # fmt: skip
+    jt = robot.joints
+    K.kinematics_for_dynamics(jt, robot.base_R, robot.base_p, robot.com, robot.inertia, ql, R, o,
+                              z, c, Iw)  # fmt: skip
     K.end_point(R, o, robot.tool, p)
-    K.point_jacobian(R, o, p, J)
-    K.rnea(R, o, c, Iw, robot.mass, robot.armature, robot.gravity, qdl, zero, 1.0, h, work)
-    K.mass_matrix(R, o, c, Iw, robot.mass, robot.armature, M)
+    K.point_jacobian(jt, z, o, p, J)
+    K.rnea(jt, z, o, c, Iw, robot.mass, robot.armature, robot.gravity, qdl, zero, 1.0, h, work)
+    K.mass_matrix(jt, z, o, c, Iw, robot.mass, robot.armature, M)
     for r in range(3):
         w[(DYN + r) * LANES + l] = p[r]
         for i in range(n):
             w[(DYN + J0 + r * n + i) * LANES + l] = J[r, i]
     for i in range(n):
-        w[(DYN + H0 + i) * LANES + l] = h[i]
+        w[(DYN + H0 + i) * LANES + l] = h[i] + robot.damping[i] * qdl[i]
         for j in range(n):
             w[(DYN + M0 + i * n + j) * LANES + l] = M[i, j]
     if need_gravity:
-        K.rnea(R, o, c, Iw, robot.mass, robot.armature, robot.gravity, zero, zero, 1.0, h, work)
+        K.rnea(jt, z, o, c, Iw, robot.mass, robot.armature, robot.gravity, zero, zero, 1.0, h,
+               work)  # fmt: skip
         for i in range(n):
             w[(DYN + G0 + i) * LANES + l] = h[i]
 
@@ -481,7 +488,7 @@ def _lockstep(kind, model, n, plan, gains, active, record, rec, objective, statu
     scratch = (
         np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3)),
         np.zeros(3), np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n),
-        np.zeros((n, 12)), np.zeros(n), np.zeros(n),
+        np.zeros((n, 12)), np.zeros(n), np.zeros(n), np.zeros((n, 3)),
     )  # fmt: skip
     n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
     n_alive = 0

@@ -96,7 +96,9 @@ def plate_deflections(plate: object, force: FloatArray) -> FloatArray:
 
 def closed_form_constants(robot: Kn.RobotData) -> FloatArray | None:
     """The robot's RRR closed-form coefficients, or None if it has no closed form."""
-    if not CF.applies.py_func(robot.dh):
+    # the closed form is written for D-H chains (an empty table otherwise) without
+    # joint damping
+    if not CF.applies.py_func(robot.dh) or np.any(robot.damping):
         return None
     K = np.zeros(CF.N_CONSTANTS)
     # run once per plan: plain Python is a millisecond, compiling it seconds
@@ -151,9 +153,10 @@ def _prepare(scenario: Scenario) -> Prepared:
     f64 = np.ascontiguousarray
     plate = scenario.plate
     robot_data = Kn.RobotData(
-        dh=robot.packed_dh, base_R=f64(robot.base_R), base_p=f64(robot.base_p),
-        mass=f64(robot.mass), com=f64(robot.com), inertia=f64(robot.inertia),
-        armature=f64(robot.armature), gravity=f64(robot.gravity_vector), tool=f64(robot.tool),
+        dh=robot.packed_dh, joints=robot.packed_joints, base_R=f64(robot.base_R),
+        base_p=f64(robot.base_p), mass=f64(robot.mass), com=f64(robot.com),
+        inertia=f64(robot.inertia), armature=f64(robot.armature),
+        gravity=f64(robot.gravity_vector), tool=f64(robot.tool), damping=f64(robot.damping),
     )  # fmt: skip
     table = closed_form_constants(robot_data)
     plan = Kn.KernelPlan(

@@ -1,7 +1,7 @@
 """Readable NumPy twin of the compiled kernel (:mod:`imptune.sim.kernel`).
 
 Same step, same order, same numbers, written to be read: forward kinematics
-from the homogeneous D-H chain and dynamics from the paper's Lagrange-Euler
+from the homogeneous chain (D-H or joint placements) and dynamics from the paper's Lagrange-Euler
 trace formulation (:mod:`imptune.robot.lagrange_euler`). It is slow (about a
 millisecond per step) and exists to check the kernel and to document it.
 """
@@ -69,15 +69,15 @@ def reference_rollout(
     def sense(q, qd):
         T = le.world_transforms(robot, q)
         p = (T[-1] @ np.append(robot.tool, 1.0))[:3]
-        # J[:, j] = z_j x (p - o_j): revolute joint j turns about frame j-1's z-axis
-        J = np.column_stack([np.cross(T[j][:3, 2], p - T[j][:3, 3]) for j in range(len(q))])
+        # J[:, j] = z_j x (p - o_j) (revolute) or z_j (prismatic), z_j joint j's world axis
+        J = le.point_jacobian_le(robot, T, p)
         return p, J, J @ qd
 
     def accelerate(q, qd, tau, p, J, v):
         M, h, g = le.lagrange_euler_terms(robot, q, qd)
         fn = plate_force(surface, p, v)
         f_plate = fn * surface.normal + plate_friction(surface, v, fn)
-        rhs = tau - h - g + J.T @ f_plate
+        rhs = tau - h - g - robot.damping * qd + J.T @ f_plate
         return np.linalg.solve(M, rhs), fn, f_plate
 
     for s in range(S):
@@ -95,7 +95,7 @@ def reference_rollout(
             tau_id = task.tau_d[s]
         elif ctrl.feedforward == Kn.FF_MEASURED:
             M, h, g = le.lagrange_euler_terms(robot, q, qd)
-            tau_id = M @ task.qdd_d[s] + h + g
+            tau_id = M @ task.qdd_d[s] + h + g + robot.damping * qd
         elif ctrl.feedforward == Kn.FF_GRAVITY:
             tau_id = le.lagrange_euler_terms(robot, q, np.zeros_like(q))[2]
         else:
