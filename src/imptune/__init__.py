@@ -2,7 +2,8 @@
 
 Public API
 ----------
-Robots      : :func:`paper_robot`, :func:`robot_preset`, :class:`RobotModel`
+Robots      : :func:`paper_robot`, :func:`robot_preset`, :func:`load_robot`,
+              :class:`RobotModel`
 Scenarios   : :func:`load_scenario`, :func:`paper_scenario`, :func:`with_values`
 Simulation  : :func:`simulate`, :func:`evaluate`, :class:`SimulationResult`
 Tuning      : :func:`minimize` (any registered optimizer), :func:`available_optimizers`,
@@ -10,7 +11,14 @@ Tuning      : :func:`minimize` (any registered optimizer), :func:`available_opti
 """
 
 import imptune.numba_setup  # noqa: F401  (first: where kernels are cached)
-from imptune.robot import RobotModel, inverse_kinematics, paper_robot, reachability, robot_preset
+from imptune.robot import (
+    RobotModel,
+    inverse_kinematics,
+    load_robot,
+    paper_robot,
+    reachability,
+    robot_preset,
+)
 from imptune.scenario import (
     Scenario,
     ScenarioError,
@@ -43,6 +51,7 @@ def __getattr__(name: str) -> object:
         return value
     raise AttributeError(f"module 'imptune' has no attribute {name!r}")
 
+
 __all__ = [
     "RobotModel",
     "Scenario",
@@ -54,6 +63,7 @@ __all__ = [
     "bundled_scenario",
     "evaluate",
     "inverse_kinematics",
+    "load_robot",
     "load_scenario",
     "make_optimizer",
     "minimize",

@@ -1,4 +1,7 @@
-"""Robot models: D-H kinematics, dynamics kernels, presets and inverse kinematics."""
+"""Robot models: serial chains (D-H or description files), dynamics kernels, presets, IK."""
+
+from imptune.robot.chain import JointChain
+from imptune.robot.description import load_robot
 
 from imptune.robot.inverse_kinematics import (
     inverse_kinematics,
@@ -10,8 +13,10 @@ from imptune.robot.presets import PRESETS, paper_robot, planar_2r, puma560, robo
 
 __all__ = [
     "PRESETS",
+    "JointChain",
     "RobotModel",
     "inverse_kinematics",
+    "load_robot",
     "paper_robot",
     "planar_2r",
     "project_to_workspace",

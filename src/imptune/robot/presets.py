@@ -7,6 +7,11 @@
 - ``puma560``: the 6-DOF PUMA 560, standard D-H and mass properties as
   published by Armstrong, Khatib and Burdick (1986) in the form used by
   Corke's Robotics Toolbox (``mdl_puma560``).
+- ``panda``: the 7-DOF Franka Emika Panda, ``panda_link0`` to
+  ``panda_hand_tcp`` (fingers locked, merged into the hand), and ``ur5``: the
+  6-DOF Universal Robots UR5, ``base_link`` to ``tool0``; both read from the
+  URDFs of example-robot-data (the ``robots`` extra,
+  :mod:`imptune.robot.description`).
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from imptune.robot.bodies import rod
+from imptune.robot.description import DESCRIPTION_PRESETS, description_preset
 from imptune.robot.model import RobotModel
 
 #: Link-1 radius of the paper preset. The paper names the axial inertia I1 of
@@ -137,6 +143,7 @@ PRESETS: dict[str, Callable[[], RobotModel]] = {
     "paper": paper_robot,
     "planar-2r": planar_2r,
     "puma560": puma560,
+    **{name: (lambda name=name: description_preset(name)) for name in DESCRIPTION_PRESETS},
 }
 
 

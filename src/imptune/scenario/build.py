@@ -6,6 +6,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imptune.robot.bodies import rod
+from imptune.robot.description import load_robot
 from imptune.robot.inverse_kinematics import project_to_workspace, reachability
 from imptune.robot.model import RobotModel
 from imptune.robot.presets import robot_preset
@@ -29,12 +30,24 @@ def _rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
 
 
 def build_robot(spec: RobotSpec) -> RobotModel:
-    """The robot model a scenario describes (preset or explicit links)."""
+    """The robot model a scenario describes (preset, explicit links or a description file)."""
     base = np.eye(4)
     base[:3, :3] = _rpy(*np.radians(spec.base_rpy_deg))
     base[:3, 3] = spec.base_position
-    if spec.preset is not None:
-        robot = robot_preset(spec.preset)
+    if spec.preset is not None or spec.file is not None:
+        try:
+            if spec.file is not None:
+                robot = load_robot(spec.file, spec.base_link, spec.tip_link, name=spec.name)
+            else:
+                robot = robot_preset(spec.preset)
+        except ImportError as err:
+            raise ScenarioError(f"robot.{'file' if spec.file else 'preset'}: {err}") from None
+        except ValueError as err:
+            field = str(err).split(":", 1)[0]
+            where = {"file": "file", "base": "base_link", "tip": "tip_link"}.get(field)
+            if where is None:
+                raise ScenarioError(f"robot: {err}") from None
+            raise ScenarioError(f"robot.{where}: {str(err).split(': ', 1)[1]}") from None
         # a preset keeps its own base unless the scenario moves it
         if np.any(spec.base_rpy_deg) or np.any(spec.base_position):
             robot = robot.with_changes(base=base @ robot.base)

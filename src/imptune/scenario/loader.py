@@ -75,7 +75,12 @@ def load_scenario(path: str | Path) -> Scenario:
         naming each invalid field, e.g. ``task.segments[3].duration: must be > 0``.
     """
     path = Path(path)
-    return scenario_from_dict(read_toml(path, "scenario"), str(path), strict=True)
+    data = read_toml(path, "scenario")
+    robot = data.get("robot")
+    if isinstance(robot, dict) and isinstance(robot.get("file"), str):
+        # a robot file next to the scenario, wherever the scenario is run from
+        robot["file"] = str((path.parent / Path(robot["file"]).expanduser()).resolve())
+    return scenario_from_dict(data, str(path), strict=True)
 
 
 def read_toml(path: Path, what: str) -> dict[str, Any]:

@@ -52,22 +52,34 @@ class LinkSpec(_Spec):
 
 
 class RobotSpec(_Spec):
-    """A preset by name, or the links spelled out."""
+    """A preset by name, the links spelled out, or a description file."""
 
-    preset: Literal["paper", "planar-2r", "puma560"] | None = None
+    preset: Literal["paper", "planar-2r", "puma560", "panda", "ur5"] | None = None
     name: str = "custom"
     links: list[LinkSpec] | None = None
+    #: a URDF (.urdf) or MJCF (.xml, .mjcf) file; relative paths are taken from
+    #: the scenario file's folder when loaded from a file
+    file: str | None = None
+    #: file only: the link whose frame is the robot's frame 0 (default: the root)
+    base_link: str | None = None
+    #: file only: the link whose frame is the last frame (default: the file's last link)
+    tip_link: str | None = None
     gravity: Vec3 = [0.0, 0.0, -9.81]  # [m/s^2]
     base_position: Vec3 = [0.0, 0.0, 0.0]  # [m]
     base_rpy_deg: Vec3 = [0.0, 0.0, 0.0]
-    tool: Vec3 = [0.0, 0.0, 0.0]  # end point in the last D-H frame [m]
+    tool: Vec3 = [0.0, 0.0, 0.0]  # end point in the last frame (D-H frame n, tip link) [m]
 
     @model_validator(mode="after")
     def _preset_or_links(self) -> RobotSpec:
-        if (self.preset is None) == (self.links is None):
-            raise ValueError("give exactly one of 'preset' or 'links'")
+        given = [k for k in ("preset", "links", "file") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of 'preset', 'links' or 'file'")
         if self.links is not None and len(self.links) < 1:
             raise ValueError("'links' needs at least one link")
+        if self.file is None:
+            for key in ("base_link", "tip_link"):
+                if getattr(self, key) is not None:
+                    raise ValueError(f"'{key}' names a link of a description file: give 'file'")
         return self
 
 
