@@ -2,7 +2,6 @@
 
 from imptune.robot.chain import JointChain
 from imptune.robot.description import load_robot
-
 from imptune.robot.inverse_kinematics import (
     inverse_kinematics,
     project_to_workspace,
