@@ -86,6 +86,18 @@ def ik_closed_form(model: RobotModel, geo: ArmGeometry, x: FloatArray, elbow: El
     return q - off
 
 
+def nominal_posture(model: RobotModel) -> FloatArray:
+    """A start for numerical IK: mid-range of each joint with finite limits, else 0.1 rad.
+
+    For arms from description files (the Panda's mid-range is close to its
+    "ready" pose) this keeps the solution inside the limits and away from
+    the stretched-out singularity; D-H arms have no limits and keep 0.1.
+    """
+    lo, hi = model.position_limits[:, 0], model.position_limits[:, 1]
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    return np.where(finite, 0.5 * (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)), 0.1)
+
+
 def ik_numeric(
     model: RobotModel, x: ArrayLike, q_guess: ArrayLike, tol: float = 1e-10, max_iter: int = 200
 ) -> tuple[FloatArray, float]:

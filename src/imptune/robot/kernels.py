@@ -461,3 +461,78 @@ class Workspace:
         self.M = np.zeros((n, n))
         self.L = np.zeros((n, n))
         self.rnea_work = np.zeros((n, 12))
+
+
+@njit(**_JIT)
+def cholesky_factor(M, L):
+    """Lower Cholesky factor ``L`` of SPD ``M``; False if a pivot is lost to rounding."""
+    n = M.shape[0]
+    for j in range(n):
+        s = M[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 1e-12 * M[j, j]:
+            return False
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    return True
+
+
+@njit(**_JIT)
+def cholesky_apply(L, b, x):
+    """Solve ``L L^T x = b`` with a factor from :func:`cholesky_factor` (``x`` may be ``b``)."""
+    n = L.shape[0]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+
+
+@njit(**_JIT)
+def null_space_torque(M, J, tau0, L, X, y, A, LA, b, out):
+    """Project ``tau0`` (n,) into the dynamically consistent null space of ``J`` (3, n).
+
+    ``out = N^T tau0 = tau0 - J^T Lambda J M^-1 tau0`` with the task-space
+    inertia ``Lambda = (J M^-1 J^T)^-1``: a torque through ``N^T`` causes no
+    end-point acceleration (``J M^-1 N^T = 0``) from rest. Buffers: ``L``
+    (n, n), ``X`` (3, n), ``y`` (n,), ``A, LA`` (3, 3), ``b`` (3,). Returns
+    False and writes zeros where ``M`` or ``J M^-1 J^T`` is singular (the
+    projector is undefined at a kinematic singularity).
+    """
+    n = M.shape[0]
+    ok = cholesky_factor(M, L)
+    if ok:
+        cholesky_apply(L, tau0, y)  # y = M^-1 tau0
+        for r in range(3):
+            for i in range(n):
+                X[r, i] = J[r, i]
+            cholesky_apply(L, X[r], X[r])  # X^T = M^-1 J^T
+        for r in range(3):
+            s = 0.0
+            for i in range(n):
+                s += J[r, i] * y[i]
+            b[r] = s
+            for c in range(3):
+                s = 0.0
+                for i in range(n):
+                    s += J[r, i] * X[c, i]
+                A[r, c] = s
+        ok = cholesky_factor(A, LA)
+    if not ok:
+        for i in range(n):
+            out[i] = 0.0
+        return False
+    cholesky_apply(LA, b, b)  # b = Lambda J M^-1 tau0
+    for i in range(n):
+        out[i] = tau0[i] - (J[0, i] * b[0] + J[1, i] * b[1] + J[2, i] * b[2])
+    return True

@@ -171,6 +171,12 @@ class ControllerSpec(_Spec):
     feedforward: Literal["desired", "measured", "gravity", "none"] = "desired"
     force_feedforward: bool = True  # eq. 16
     torque_limits: list[PositiveFloat] | None = None  # [N m] per joint
+    #: null-space posture control of redundant arms (more than 3 joints): a joint
+    #: spring to the desired joint path and a damper, N^T (K (q_d - q) - D qd),
+    #: through the dynamically consistent projector N (docs/robots.md); one value
+    #: for every joint or one per joint; 0 is off
+    null_space_stiffness: NonNegFloat | list[NonNegFloat] = 0.0  # [N m/rad]
+    null_space_damping: NonNegFloat | list[NonNegFloat] = 0.0  # [N m s/rad]
 
     @field_validator("gains")
     @classmethod

@@ -18,7 +18,12 @@ from numpy.typing import NDArray
 from imptune.numba_setup import JIT as _BASE
 from imptune.numba_setup import announce_compile
 from imptune.robot import kernels as K
-from imptune.robot.inverse_kinematics import arm_geometry, ik_closed_form, ik_numeric
+from imptune.robot.inverse_kinematics import (
+    arm_geometry,
+    ik_closed_form,
+    ik_numeric,
+    nominal_posture,
+)
 from imptune.robot.model import RobotModel
 
 FloatArray = NDArray[np.float64]
@@ -149,7 +154,7 @@ def joint_path(
     if geo is not None:
         q = ik_closed_form(robot, geo, x, elbow)  # type: ignore[arg-type]
     else:
-        q0, res = ik_numeric(robot, x[0], np.full(n, 0.1))
+        q0, res = ik_numeric(robot, x[0], nominal_posture(robot))
         if res > 1e-8:
             raise ValueError(
                 f"task.waypoints[0]: inverse kinematics failed (residual {res:.2e} m)"

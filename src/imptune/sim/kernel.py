@@ -91,6 +91,7 @@ class TaskData(NamedTuple):
     """The task, one row per step (S steps)."""
 
     x_d: np.ndarray  # (S, 3) desired end point [m]
+    q_d: np.ndarray  # (S, n) desired joint path (the null-space posture target) [rad]
     xd_d: np.ndarray  # (S, 3) desired end-point velocity [m/s]
     qdd_d: np.ndarray  # (S, n) desired joint acceleration (measured feed-forward)
     tau_d: np.ndarray  # (S, n) inverse dynamics along the desired path [N m]
@@ -116,6 +117,11 @@ class SurfaceData(NamedTuple):
 class ControllerData(NamedTuple):
     feedforward: int  # FF_DESIRED, FF_MEASURED, FF_GRAVITY or FF_NONE
     torque_limit: np.ndarray  # (n,) [N m], inf for none
+    # null-space posture control (generic path): N^T (K (q_d - q) - D qd), see
+    # imptune.robot.kernels.null_space_torque
+    null_space: bool
+    null_stiffness: np.ndarray  # (n,) [N m/rad]
+    null_damping: np.ndarray  # (n,) [N m s/rad]
 
 
 class ObjectiveData(NamedTuple):
@@ -268,7 +274,7 @@ def _dynamics_generic(robot, n, need_gravity, w, DYN, Y, YD, l, scratch):
 
     ``h`` includes the viscous joint damping ``damping * qd``.
     """
-    R, o, c, Iw, p, J, M, h, zero, work, ql, qdl, z = scratch
+    R, o, c, Iw, p, J, M, h, zero, work, ql, qdl, z = scratch[:13]
     _, J0, M0, H0, G0, _ = dynamics_rows(n)
     for i in range(n):
         ql[i] = w[(Y + i) * LANES + l]
@@ -296,12 +302,29 @@ def _dynamics_generic(robot, n, need_gravity, w, DYN, Y, YD, l, scratch):
 
 
 @njit(**_INLINE)
+def _null_space(ctrl, q_d, n, w, Y, YD, l, scratch):
+    """Lane ``l``'s posture torque ``N^T (K (q_d - q) - D qd)`` into ``scratch[13]``.
+
+    Uses the lane's ``M`` and ``J`` that :func:`_dynamics_generic` just left in
+    ``scratch``; zero where the projector is undefined (a singular ``J M^-1 J^T``).
+    """
+    M, J = scratch[6], scratch[5]
+    null, tau0, L, X, y, A, LA, b = scratch[13:21]
+    for i in range(n):
+        q = w[(Y + i) * LANES + l]
+        qd = w[(YD + i) * LANES + l]
+        tau0[i] = ctrl.null_stiffness[i] * (q_d[i] - q) - ctrl.null_damping[i] * qd
+    K.null_space_torque(M, J, tau0, L, X, y, A, LA, b, null)
+
+
+@njit(**_INLINE)
 def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal, v0,
-             v1, v2):  # fmt: skip
+             v1, v2, null):  # fmt: skip
     """Eqs. 12, 15, 16 for lane ``l``: interaction force and clipped torque into ``w``.
 
     ``xd, vd, ff`` are this step's desired point, velocity and force
-    feed-forward (3-tuples), ``defl`` and ``force`` the virtual trajectory's.
+    feed-forward (3-tuples), ``defl`` and ``force`` the virtual trajectory's;
+    ``null`` (n,) the lane's null-space posture torque (zeros without it).
     """
     (_, _, _, _, DYN, _, E, FI, _, TAU, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
     _, J0, M0, H0, G0, _ = dynamics_rows(n)
@@ -332,8 +355,9 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
         u = tau_d[i] if mode == FF_DESIRED else 0.0
         u = u_meas if mode == FF_MEASURED else u
         u = w[(DYN + G0 + i) * LANES + l] if mode == FF_GRAVITY else u
-        t = u + (w[(DYN + J0 + i) * LANES + l] * f0 + w[(DYN + J0 + n + i) * LANES + l] * f1
-                 + w[(DYN + J0 + 2 * n + i) * LANES + l] * f2)  # fmt: skip
+        t = (u + null[i]) + (w[(DYN + J0 + i) * LANES + l] * f0
+                             + w[(DYN + J0 + n + i) * LANES + l] * f1
+                             + w[(DYN + J0 + 2 * n + i) * LANES + l] * f2)  # fmt: skip
         lim = limit[i]
         # a clip written as selects: Numba's min/max keep the loop scalar
         t = -lim if t < -lim else t
@@ -422,11 +446,14 @@ def _stage(kind, model, n, control, plan, w, gains, Kc, step, scratch):
     mode = plan.controller.feedforward
     need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
+    null = scratch[13]  # stays zero unless null-space posture control runs
     for l in range(LANES):
         if kind == CLOSED_FORM:
             _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
         else:
             _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
+            if control and plan.controller.null_space:
+                _null_space(plan.controller, task.q_d[s], n, w, Y, YD, l, scratch)
         v0 = 0.0
         v1 = 0.0
         v2 = 0.0
@@ -440,7 +467,7 @@ def _stage(kind, model, n, control, plan, w, gains, Kc, step, scratch):
         w[(VEL + 2) * LANES + l] = v2
         if control:
             _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal,
-                     v0, v1, v2)  # fmt: skip
+                     v0, v1, v2, null)  # fmt: skip
     # a second loop over lanes: one loop holding the whole step is more than the
     # compiler's vectoriser accepts
     for l in range(LANES):
@@ -489,6 +516,9 @@ def _lockstep(kind, model, n, plan, gains, active, record, rec, objective, statu
         np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3)),
         np.zeros(3), np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n),
         np.zeros((n, 12)), np.zeros(n), np.zeros(n), np.zeros((n, 3)),
+        # null-space posture torque and its buffers (imptune.robot.kernels.null_space_torque)
+        np.zeros(n), np.zeros(n), np.zeros((n, n)), np.zeros((3, n)), np.zeros(n),
+        np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3),
     )  # fmt: skip
     n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
     n_alive = 0

@@ -109,6 +109,15 @@ def closed_form_constants(robot: Kn.RobotData) -> FloatArray | None:
     return K
 
 
+def _per_joint(value: float | list[float], n: int, field_name: str) -> FloatArray:
+    """One value for every joint, or one per joint, as an (n,) array."""
+    if isinstance(value, list):
+        if len(value) != n:
+            raise ScenarioError(f"{field_name}: needs one value per joint ({n}) or a single value")
+        return np.array(value, dtype=float)
+    return np.full(n, float(value))
+
+
 def _prepare(scenario: Scenario) -> Prepared:
     robot = build_robot(scenario.robot)
     n = robot.n_joints
@@ -150,6 +159,8 @@ def _prepare(scenario: Scenario) -> Prepared:
     w_force = (window & counts) * (o.force_weight * scale)
 
     limits = np.full(n, np.inf) if c.torque_limits is None else np.array(c.torque_limits)
+    null_k = _per_joint(c.null_space_stiffness, n, "controller.null_space_stiffness")
+    null_d = _per_joint(c.null_space_damping, n, "controller.null_space_damping")
     f64 = np.ascontiguousarray
     plate = scenario.plate
     robot_data = Kn.RobotData(
@@ -162,7 +173,7 @@ def _prepare(scenario: Scenario) -> Prepared:
     plan = Kn.KernelPlan(
         robot=robot_data,
         task=Kn.TaskData(
-            x_d=f64(path.x), xd_d=f64(path.xd), qdd_d=f64(qdd_d), tau_d=f64(tau_d),
+            x_d=f64(path.x), q_d=f64(q_d), xd_d=f64(path.xd), qdd_d=f64(qdd_d), tau_d=f64(tau_d),
             f_ff=f64(f_ff), f_des=f64(force.astype(float)),
             vt_force=f64(vt_force.astype(float)),
             vt_deflection=f64(plate_deflections(plate, vt_force)),
@@ -173,7 +184,11 @@ def _prepare(scenario: Scenario) -> Prepared:
             damping=float(plate.damping_value), exponent=float(plate.exponent),
             friction=float(plate.friction), friction_speed=float(plate.friction_velocity),
         ),
-        controller=Kn.ControllerData(feedforward=_FF[c.feedforward], torque_limit=f64(limits)),
+        controller=Kn.ControllerData(
+            feedforward=_FF[c.feedforward], torque_limit=f64(limits),
+            null_space=bool(np.any(null_k) or np.any(null_d)), null_stiffness=null_k,
+            null_damping=null_d,
+        ),
         objective=Kn.ObjectiveData(
             w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float))
         ),

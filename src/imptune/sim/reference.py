@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imptune.robot import lagrange_euler as le
+from imptune.robot.redundancy import posture_torque
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
 from imptune.sim.plan import Prepared
@@ -100,7 +101,11 @@ def reference_rollout(
             tau_id = le.lagrange_euler_terms(robot, q, np.zeros_like(q))[2]
         else:
             tau_id = np.zeros_like(q)
-        tau = np.clip(tau_id + J.T @ F, -ctrl.torque_limit, ctrl.torque_limit)  # eq. 15 + Fig. 2
+        null = np.zeros_like(q)
+        if ctrl.null_space:  # posture control in the null space of the end-point task
+            M = le.lagrange_euler_terms(robot, q, qd)[0]
+            null = posture_torque(M, J, q, qd, task.q_d[s], ctrl.null_stiffness, ctrl.null_damping)
+        tau = np.clip(tau_id + null + J.T @ F, -ctrl.torque_limit, ctrl.torque_limit)  # eq. 15
         qdd, fn, f_plate = accelerate(q, qd, tau, p, J, v)
         objective += (
             obj.w_pos[s] * np.sum((task.x_d[s] - p) ** 2)

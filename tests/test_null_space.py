@@ -1,0 +1,127 @@
+"""Redundant arms: a 7-DOF Panda pressing on a plate, with null-space posture control."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pinocchio")
+
+import imptune
+from imptune.gains import to_axes
+from imptune.robot import kernels as K
+from imptune.robot.redundancy import null_space_projector, posture_torque
+from imptune.scenario import with_values
+from imptune.sim import kernel as Kn
+from imptune.sim.plan import prepare
+from imptune.sim.reference import reference_rollout
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "panda-press.toml"
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return imptune.robot_preset("panda")
+
+
+def random_states(robot, count, seed):
+    rng = np.random.default_rng(seed)
+    lo, hi = robot.position_limits.T
+    for _ in range(count):
+        yield rng.uniform(lo, hi), rng.normal(size=robot.n_joints), rng.normal(size=robot.n_joints)
+
+
+def compiled_null_space_torque(M, J, tau0):
+    n = M.shape[0]
+    out = np.zeros(n)
+    ok = K.null_space_torque(
+        M, J, tau0, np.zeros((n, n)), np.zeros((3, n)), np.zeros(n), np.zeros((3, 3)),
+        np.zeros((3, 3)), np.zeros(3), out,
+    )  # fmt: skip
+    return ok, out
+
+
+def test_null_space_torque_leaves_the_end_point_acceleration_unchanged(panda):
+    """J qdd with and without the posture torque agree to rounding, at any state."""
+    for q, qd, tau0 in random_states(panda, 30, seed=0):
+        tau0 = 20.0 * tau0
+        M, J = panda.mass_matrix(q), panda.jacobian(q)
+        ok, tau_ns = compiled_null_space_torque(M, J, tau0)
+        assert ok
+        np.testing.assert_allclose(tau_ns, null_space_projector(M, J) @ tau0, atol=1e-11)
+        base = panda.gravity(q)  # any torque: the difference is what the projector decides
+        with_ns = panda.forward_dynamics(q, qd, base + tau_ns)
+        without = panda.forward_dynamics(q, qd, base)
+        end_point = J @ (with_ns - without)
+        joints = with_ns - without
+        # the joints do move (the null space is 4-dimensional) but the end point does not
+        assert np.linalg.norm(joints) > 1e-2
+        assert np.abs(end_point).max() < 1e-12 * max(1.0, np.abs(joints).max())
+
+
+def test_null_space_torque_is_zero_for_a_square_jacobian():
+    robot = imptune.paper_robot()
+    q = np.array([0.3, 0.5, -1.0])
+    ok, out = compiled_null_space_torque(robot.mass_matrix(q), robot.jacobian(q), np.ones(3))
+    assert ok and np.abs(out).max() < 1e-12
+
+
+@pytest.fixture(scope="module")
+def example():
+    return imptune.load_scenario(EXAMPLE)
+
+
+def test_panda_presses_through_the_generic_kernel_with_posture_control(example):
+    prepared = prepare(example)
+    assert prepared.plan.dynamics == Kn.GENERIC and prepared.robot.n_joints == 7
+    lo, hi = prepared.robot.position_limits.T
+    assert np.all((prepared.q_d >= lo) & (prepared.q_d <= hi))  # IK from mid-range
+    held = imptune.simulate(example)
+    free = imptune.simulate(
+        with_values(
+            example, {"controller.null_space_stiffness": 0.0, "controller.null_space_damping": 0.0}
+        )
+    )
+    assert not held.diverged
+    drift = np.abs(held.q - prepared.q_d).max()
+    assert drift < 0.1  # the posture holds the desired joint path ...
+    assert np.abs(free.q - prepared.q_d).max() > 10 * drift  # ... which drifts without it
+    assert held.objective < free.objective
+    pressing = held.force_desired > 0
+    assert np.median(held.normal_force[pressing]) == pytest.approx(20.0, rel=0.05)
+
+
+def test_panda_kernel_with_null_space_matches_the_numpy_reference(example):
+    short = with_values(
+        example, {"task.segments[0].duration": 0.15, "task.segments[1].duration": 0.05}
+    )
+    prepared = prepare(short)
+    gains = to_axes(short.controller.gains, "gains")[0]
+    steps = 150
+    ref = reference_rollout(prepared, gains, n_steps=steps)
+    res = imptune.simulate(short)
+    np.testing.assert_allclose(res.q[:steps], ref["q"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.qd[:steps], ref["qd"], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(res.tau[:steps], ref["tau"], rtol=0, atol=1e-7)
+    assert res.normal_force[:steps].max() > 1.0
+
+
+def test_posture_torque_matches_its_definition(panda):
+    q, qd, _ = next(random_states(panda, 1, seed=4))
+    M, J = panda.mass_matrix(q), panda.jacobian(q)
+    Kp, D, q_d = np.full(7, 20.0), np.full(7, 3.0), q + 0.1
+    out = posture_torque(M, J, q, qd, q_d, Kp, D)
+    Minv = np.linalg.inv(M)
+    Lam = np.linalg.inv(J @ Minv @ J.T)
+    N_T = np.eye(7) - J.T @ Lam @ J @ Minv
+    np.testing.assert_allclose(out, N_T @ (Kp * (q_d - q) - D * qd), atol=1e-10)
+
+
+def test_null_space_gains_need_one_value_per_joint(example):
+    from imptune.scenario import ScenarioError
+
+    bad = with_values(example, {"controller.null_space_stiffness": [1.0, 2.0]})
+    with pytest.raises(ScenarioError, match=r"controller\.null_space_stiffness: needs one value"):
+        prepare(bad)
