@@ -125,3 +125,12 @@ def test_null_space_gains_need_one_value_per_joint(example):
     bad = with_values(example, {"controller.null_space_stiffness": [1.0, 2.0]})
     with pytest.raises(ScenarioError, match=r"controller\.null_space_stiffness: needs one value"):
         prepare(bad)
+
+
+def test_the_files_effort_limits_clip_the_torque_unless_the_scenario_sets_its_own(example):
+    np.testing.assert_array_equal(
+        prepare(example).plan.controller.torque_limit, [87, 87, 87, 87, 12, 12, 12]
+    )
+    own = with_values(example, {"controller.torque_limits": [50.0] * 7})
+    np.testing.assert_array_equal(prepare(own).plan.controller.torque_limit, [50.0] * 7)
+    assert np.all(np.isinf(prepare(imptune.paper_scenario()).plan.controller.torque_limit))

@@ -305,12 +305,14 @@ def rnea(joints, z, o, c, Iw, mass, armature, gravity, qd, qdd, gravity_scale, t
 
 
 @njit(**_JIT)
-def mass_matrix(joints, z, o, c, Iw, mass, armature, M):
+def mass_matrix(joints, z, o, c, Iw, mass, armature, M, work):
     """Joint-space mass matrix from the link Jacobians.
 
     ``M = sum_i m_i Jv_i^T Jv_i + Jw_i^T Iw_i Jw_i + diag(armature)``, with
     ``Jv_i[:, j] = z_j x (c_i - o_j)`` and ``Jw_i[:, j] = z_j`` for a revolute
     joint ``j <= i``, ``Jv_i[:, j] = z_j`` and ``Jw_i[:, j] = 0`` for a prismatic one.
+    ``work`` is (n, 12) scratch (the RNEA's buffer can be reused): it holds
+    link ``i``'s Jacobian columns, computed once per link.
     """
     n = mass.shape[0]
     for j in range(n):
@@ -319,6 +321,7 @@ def mass_matrix(joints, z, o, c, Iw, mass, armature, M):
     for i in range(n):
         m = mass[i]
         I = Iw[i]
+        # columns [Jv, Iw Jw, Jw] of link i's Jacobian for joints 0..i
         for j in range(i + 1):
             zjx = z[j, 0]
             zjy = z[j, 1]
@@ -327,35 +330,32 @@ def mass_matrix(joints, z, o, c, Iw, mass, armature, M):
                 djx = c[i, 0] - o[j, 0]
                 djy = c[i, 1] - o[j, 1]
                 djz = c[i, 2] - o[j, 2]
-                vjx = zjy * djz - zjz * djy
-                vjy = zjz * djx - zjx * djz
-                vjz = zjx * djy - zjy * djx
-                Izx = I[0, 0] * zjx + I[0, 1] * zjy + I[0, 2] * zjz
-                Izy = I[1, 0] * zjx + I[1, 1] * zjy + I[1, 2] * zjz
-                Izz = I[2, 0] * zjx + I[2, 1] * zjy + I[2, 2] * zjz
+                work[j, 0] = zjy * djz - zjz * djy
+                work[j, 1] = zjz * djx - zjx * djz
+                work[j, 2] = zjx * djy - zjy * djx
+                work[j, 3] = I[0, 0] * zjx + I[0, 1] * zjy + I[0, 2] * zjz
+                work[j, 4] = I[1, 0] * zjx + I[1, 1] * zjy + I[1, 2] * zjz
+                work[j, 5] = I[2, 0] * zjx + I[2, 1] * zjy + I[2, 2] * zjz
+                work[j, 6] = zjx
+                work[j, 7] = zjy
+                work[j, 8] = zjz
             else:
-                vjx = zjx
-                vjy = zjy
-                vjz = zjz
-                Izx = 0.0
-                Izy = 0.0
-                Izz = 0.0
+                work[j, 0] = zjx
+                work[j, 1] = zjy
+                work[j, 2] = zjz
+                for r in range(3, 9):
+                    work[j, r] = 0.0
+        for j in range(i + 1):
+            vjx = work[j, 0]
+            vjy = work[j, 1]
+            vjz = work[j, 2]
+            Izx = work[j, 3]
+            Izy = work[j, 4]
+            Izz = work[j, 5]
             for k in range(j + 1):
-                zkx = z[k, 0]
-                zky = z[k, 1]
-                zkz = z[k, 2]
-                if joints[k, 0] == 0.0:
-                    dkx = c[i, 0] - o[k, 0]
-                    dky = c[i, 1] - o[k, 1]
-                    dkz = c[i, 2] - o[k, 2]
-                    vkx = zky * dkz - zkz * dky
-                    vky = zkz * dkx - zkx * dkz
-                    vkz = zkx * dky - zky * dkx
-                    M[j, k] += m * (vjx * vkx + vjy * vky + vjz * vkz) + (
-                        Izx * zkx + Izy * zky + Izz * zkz
-                    )
-                else:
-                    M[j, k] += m * (vjx * zkx + vjy * zky + vjz * zkz)
+                M[j, k] += m * (vjx * work[k, 0] + vjy * work[k, 1] + vjz * work[k, 2]) + (
+                    Izx * work[k, 6] + Izy * work[k, 7] + Izz * work[k, 8]
+                )
     for j in range(n):
         M[j, j] += armature[j]
         for k in range(j):

@@ -258,7 +258,17 @@ class RobotModel:
     def mass_matrix(self, q: ArrayLike) -> FloatArray:
         """Joint-space mass matrix M(q) (paper eq. 5), shape (n, n) [kg m^2]."""
         ws = self._kin(self._q(q))
-        K.mass_matrix(self.packed_joints, ws.z, ws.o, ws.c, ws.Iw, self.mass, self.armature, ws.M)
+        K.mass_matrix(
+            self.packed_joints,
+            ws.z,
+            ws.o,
+            ws.c,
+            ws.Iw,
+            self.mass,
+            self.armature,
+            ws.M,
+            ws.rnea_work,
+        )
         return ws.M.copy()
 
     def inverse_dynamics(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> FloatArray:

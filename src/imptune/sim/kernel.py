@@ -285,7 +285,7 @@ def _dynamics_generic(robot, n, need_gravity, w, DYN, Y, YD, l, scratch):
     K.end_point(R, o, robot.tool, p)
     K.point_jacobian(jt, z, o, p, J)
     K.rnea(jt, z, o, c, Iw, robot.mass, robot.armature, robot.gravity, qdl, zero, 1.0, h, work)
-    K.mass_matrix(jt, z, o, c, Iw, robot.mass, robot.armature, M)
+    K.mass_matrix(jt, z, o, c, Iw, robot.mass, robot.armature, M, work)
     for r in range(3):
         w[(DYN + r) * LANES + l] = p[r]
         for i in range(n):

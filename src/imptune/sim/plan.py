@@ -158,7 +158,8 @@ def _prepare(scenario: Scenario) -> Prepared:
     w_pos = window * (o.position_weight * unit2 * scale)
     w_force = (window & counts) * (o.force_weight * scale)
 
-    limits = np.full(n, np.inf) if c.torque_limits is None else np.array(c.torque_limits)
+    # the description file's effort limits unless the scenario gives its own (D-H: none)
+    limits = robot.effort_limit.copy() if c.torque_limits is None else np.array(c.torque_limits)
     null_k = _per_joint(c.null_space_stiffness, n, "controller.null_space_stiffness")
     null_d = _per_joint(c.null_space_damping, n, "controller.null_space_damping")
     f64 = np.ascontiguousarray
