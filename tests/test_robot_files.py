@@ -325,3 +325,24 @@ def test_chain_rejects_bad_axes_and_kinds():
         JointChain(np.array([0]), [[0.0, 0.0, 2.0]], [0.0], eye, [[0.0, 0.0, 0.0]])
     with pytest.raises(ValueError, match="kind: each joint must be 0"):
         JointChain(np.array([2]), [[0.0, 0.0, 1.0]], [0.0], eye, [[0.0, 0.0, 0.0]])
+
+
+def test_missing_robots_extra_is_named(monkeypatch):
+    import importlib.metadata
+    import sys
+
+    from imptune.robot import description
+    from imptune.scenario.build import build_robot
+
+    def missing(name):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(importlib.metadata, "distribution", missing)
+    with pytest.raises(ImportError, match=r'pip install "imptune\[robots\]"'):
+        description.example_robot_data_path("panda_description/urdf/panda.urdf")
+    scenario = with_values(imptune.paper_scenario(), {"robot": {"preset": "panda"}})
+    with pytest.raises(ScenarioError, match=r"robot\.preset: robot presets come from"):
+        build_robot(scenario.robot)
+    monkeypatch.setitem(sys.modules, "pinocchio", None)  # import fails as if not installed
+    with pytest.raises(ImportError, match=r"Pinocchio, which is not installed"):
+        description.import_pinocchio()
