@@ -319,12 +319,13 @@ def _null_space(ctrl, q_d, n, w, Y, YD, l, scratch):
 
 @njit(**_INLINE)
 def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal, v0,
-             v1, v2, null):  # fmt: skip
+             v1, v2, null, with_null):  # fmt: skip
     """Eqs. 12, 15, 16 for lane ``l``: interaction force and clipped torque into ``w``.
 
     ``xd, vd, ff`` are this step's desired point, velocity and force
     feed-forward (3-tuples), ``defl`` and ``force`` the virtual trajectory's;
-    ``null`` (n,) the lane's null-space posture torque (zeros without it).
+    ``null`` (n,) the lane's null-space posture torque, added when ``with_null``
+    (a compile-time constant: the closed-form path never reads it).
     """
     (_, _, _, _, DYN, _, E, FI, _, TAU, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
     _, J0, M0, H0, G0, _ = dynamics_rows(n)
@@ -355,9 +356,10 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
         u = tau_d[i] if mode == FF_DESIRED else 0.0
         u = u_meas if mode == FF_MEASURED else u
         u = w[(DYN + G0 + i) * LANES + l] if mode == FF_GRAVITY else u
-        t = (u + null[i]) + (w[(DYN + J0 + i) * LANES + l] * f0
-                             + w[(DYN + J0 + n + i) * LANES + l] * f1
-                             + w[(DYN + J0 + 2 * n + i) * LANES + l] * f2)  # fmt: skip
+        if with_null:
+            u += null[i]
+        t = u + (w[(DYN + J0 + i) * LANES + l] * f0 + w[(DYN + J0 + n + i) * LANES + l] * f1
+                 + w[(DYN + J0 + 2 * n + i) * LANES + l] * f2)  # fmt: skip
         lim = limit[i]
         # a clip written as selects: Numba's min/max keep the loop scalar
         t = -lim if t < -lim else t
@@ -467,7 +469,7 @@ def _stage(kind, model, n, control, plan, w, gains, Kc, step, scratch):
         w[(VEL + 2) * LANES + l] = v2
         if control:
             _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal,
-                     v0, v1, v2, null)  # fmt: skip
+                     v0, v1, v2, null, kind == GENERIC)  # fmt: skip
     # a second loop over lanes: one loop holding the whole step is more than the
     # compiler's vectoriser accepts
     for l in range(LANES):
