@@ -217,7 +217,7 @@ def _load_commands() -> None:
     """Import the modules that register further sub-commands."""
     import importlib
 
-    for mod in ("imptune.commands", "imptune.commands_gains"):
+    for mod in ("imptune.commands", "imptune.commands_gains", "imptune.commands_mujoco"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as err:
