@@ -89,6 +89,43 @@ def _dynamics_loop(joints, base_R, base_p, com, inertia, mass, armature, gravity
     return acc
 
 
+@njit(cache=True, nogil=True)
+def _part_loop(part, joints, base_R, base_p, com, inertia, mass, armature, gravity, tool, q, qd,
+               count):  # fmt: skip
+    """``count`` calls of one piece of the dynamics (0 fk, 1 link inertias, 2 Jacobian, 3 RNEA,
+    4 mass matrix) on a state varied each call."""
+    n = q.shape[0]
+    R = np.zeros((n + 1, 3, 3))
+    o = np.zeros((n + 1, 3))
+    z = np.zeros((n, 3))
+    c = np.zeros((n, 3))
+    Iw = np.zeros((n, 3, 3))
+    p = np.zeros(3)
+    J = np.zeros((3, n))
+    M = np.zeros((n, n))
+    h = np.zeros(n)
+    zero = np.zeros(n)
+    work = np.zeros((n, 12))
+    qk = q.copy()
+    K.kinematics_for_dynamics(joints, base_R, base_p, com, inertia, qk, R, o, z, c, Iw)
+    acc = 0.0
+    for k in range(count):
+        qk[k % n] += 1e-12
+        if part == 0:
+            K.forward_kinematics(joints, base_R, base_p, qk, R, o, z)
+        elif part == 1:
+            K.link_inertias(R, o, com, inertia, c, Iw)
+        elif part == 2:
+            K.end_point(R, o, tool, p)
+            K.point_jacobian(joints, z, o, p, J)
+        elif part == 3:
+            K.rnea(joints, z, o, c, Iw, mass, armature, gravity, qd, zero, 1.0, h, work)
+        else:
+            K.mass_matrix(joints, z, o, c, Iw, mass, armature, M, work)
+        acc += R[1, 0, 0] + Iw[0, 0, 0] + J[0, 0] + h[0] + M[0, 0]
+    return acc
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=7)
@@ -130,6 +167,12 @@ def main() -> None:
     _dynamics_loop(*call, 10)
     t_dyn = best(lambda: _dynamics_loop(*call, count), args.repeats)
     rows.append(("our p, J, M, h (compiled loop, per call)", t_dyn / count))
+    parts = ["forward kinematics", "link inertias to world", "end point + Jacobian", "RNEA (h)",
+             "mass matrix"]  # fmt: skip
+    for part, name in enumerate(parts):
+        _part_loop(part, *call, 10)
+        t = best(lambda part=part: _part_loop(part, *call, count), args.repeats)
+        rows.append((f"  of which {name}", t / count))
 
     import pinocchio as pin
 
