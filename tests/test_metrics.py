@@ -64,7 +64,30 @@ def test_every_metric_on_a_hand_computed_series():
     # effort_metrics (test below): every other metric is run_metrics'
     effort = {"rms_joint_torque_nm", "max_joint_torque_nm", "max_joint_speed_rad_s"}
     objective = {"objective", "objective_position", "objective_force"}
-    assert set(m) == set(METRIC_NAMES) - objective - effort
+    limits = {
+        "time_past_position_limit_s",
+        "max_position_limit_excess_rad",
+        "time_over_velocity_limit_s",
+        "max_velocity_limit_ratio",
+        "time_at_torque_limit_s",
+    }
+    assert set(m) == set(METRIC_NAMES) - objective - effort - limits
+
+
+def test_limit_metrics_on_a_hand_computed_series():
+    from imptune.sim.metrics import limit_metrics
+
+    q = np.array([[0.0, 0.0], [1.2, 0.0], [0.5, -0.3], [0.0, 0.0]])
+    qd = np.array([[0.0, 1.0], [3.0, 0.0], [0.0, 0.0], [0.0, -4.0]])
+    tau = np.array([[1.0, 0.0], [10.0, 0.0], [0.0, -5.0], [0.0, 0.0]])
+    m = limit_metrics(
+        q, qd, tau, np.array([[-1.0, 1.0], [-0.2, np.inf]]), np.array([2.0, np.inf]),
+        np.array([10.0, 5.0]), 0.5,
+    )  # fmt: skip
+    assert m["time_past_position_limit_s"] == 1.0  # steps 1 (q0 = 1.2) and 2 (q1 = -0.3)
+    assert m["max_position_limit_excess_rad"] == pytest.approx(0.2)
+    assert m["time_over_velocity_limit_s"] == 0.5 and m["max_velocity_limit_ratio"] == 1.5
+    assert m["time_at_torque_limit_s"] == 1.0  # steps 1 and 2
 
 
 def test_peaks_skip_the_loading_ramp_and_keep_the_first_maximum():

@@ -134,3 +134,25 @@ def test_the_files_effort_limits_clip_the_torque_unless_the_scenario_sets_its_ow
     own = with_values(example, {"controller.torque_limits": [50.0] * 7})
     np.testing.assert_array_equal(prepare(own).plan.controller.torque_limit, [50.0] * 7)
     assert np.all(np.isinf(prepare(imptune.paper_scenario()).plan.controller.torque_limit))
+
+
+def test_joint_limits_are_reported(example):
+    """The file's limits: the held posture keeps them, the drifting one passes them."""
+    held = imptune.simulate(example).metrics
+    assert held["time_past_position_limit_s"] == 0.0 and held["time_over_velocity_limit_s"] == 0.0
+    assert 0.0 < held["max_velocity_limit_ratio"] < 1.0
+    free = imptune.simulate(
+        with_values(
+            example, {"controller.null_space_stiffness": 0.0, "controller.null_space_damping": 0.0}
+        )
+    )
+    m = free.metrics
+    lo, hi = prepare(example).robot.position_limits.T
+    excess = np.maximum(lo - free.q, free.q - hi).max()
+    assert m["max_position_limit_excess_rad"] == pytest.approx(excess, rel=1e-12) and excess > 0
+    assert m["time_past_position_limit_s"] > 0.1 and m["max_velocity_limit_ratio"] > 1.0
+    tight = imptune.simulate(with_values(example, {"controller.torque_limits": [8.0] * 7}))
+    at_limit = np.any(np.abs(tight.tau) >= 8.0 * (1 - 1e-12), axis=1).sum() * 1e-3
+    assert tight.metrics["time_at_torque_limit_s"] == pytest.approx(at_limit) and at_limit > 0
+    paper = imptune.simulate(imptune.paper_scenario()).metrics  # D-H: no limits
+    assert paper["time_past_position_limit_s"] == paper["max_velocity_limit_ratio"] == 0.0

@@ -27,7 +27,46 @@ METRIC_NAMES = (
     "rms_joint_torque_nm",
     "max_joint_torque_nm",
     "max_joint_speed_rad_s",
+    "time_past_position_limit_s",
+    "max_position_limit_excess_rad",
+    "time_over_velocity_limit_s",
+    "max_velocity_limit_ratio",
+    "time_at_torque_limit_s",
 )
+
+
+def limit_metrics(
+    q: FloatArray,
+    qd: FloatArray,
+    tau: FloatArray,
+    position_limits: FloatArray,
+    velocity_limit: FloatArray,
+    torque_limit: FloatArray,
+    dt: float,
+) -> dict[str, float]:
+    """How a run meets the joint limits (one row per completed step; ``inf`` is no limit).
+
+    The simulation does not stop a joint at its position or velocity limit
+    (the description file's limits are reported, not enforced); the torque is
+    clipped to ``torque_limit`` by the controller.
+
+    - ``time_past_position_limit_s``: time with any joint outside its range,
+      ``max_position_limit_excess_rad`` how far outside at most [rad or m];
+    - ``time_over_velocity_limit_s``: time with any joint faster than its limit,
+      ``max_velocity_limit_ratio`` the largest ``|qd| / limit``;
+    - ``time_at_torque_limit_s``: time with any joint's torque clipped.
+    """
+    lo, hi = position_limits[:, 0], position_limits[:, 1]
+    excess = np.maximum(lo[None, :] - q, q - hi[None, :]) if q.size else np.zeros((0, 1))
+    ratio = np.abs(qd) / velocity_limit[None, :] if qd.size else np.zeros((0, 1))
+    clipped = np.abs(tau) >= torque_limit[None, :] * (1.0 - 1e-12) if tau.size else ratio > 1.0
+    return {
+        "time_past_position_limit_s": float(np.count_nonzero(np.any(excess > 0.0, axis=1)) * dt),
+        "max_position_limit_excess_rad": float(max(excess.max(initial=0.0), 0.0)),
+        "time_over_velocity_limit_s": float(np.count_nonzero(np.any(ratio > 1.0, axis=1)) * dt),
+        "max_velocity_limit_ratio": float(ratio.max(initial=0.0)),
+        "time_at_torque_limit_s": float(np.count_nonzero(np.any(clipped, axis=1)) * dt),
+    }
 
 
 def effort_metrics(tau: FloatArray, qd: FloatArray) -> dict[str, float]:
