@@ -2,7 +2,8 @@
 
 Public API
 ----------
-Robots      : :func:`paper_robot`, :func:`robot_preset`, :class:`RobotModel`
+Robots      : :func:`paper_robot`, :func:`robot_preset`, :func:`load_robot`,
+              :class:`RobotModel`
 Scenarios   : :func:`load_scenario`, :func:`paper_scenario`, :func:`with_values`
 Simulation  : :func:`simulate`, :func:`evaluate`, :func:`evaluate_worlds` (many scenarios
               by many gains), :class:`SimulationResult`
@@ -13,7 +14,14 @@ Stability   : :func:`stability` (the sampled loop linearised at the contact poin
 """
 
 import imptune.numba_setup  # noqa: F401  (first: where kernels are cached)
-from imptune.robot import RobotModel, inverse_kinematics, paper_robot, reachability, robot_preset
+from imptune.robot import (
+    RobotModel,
+    inverse_kinematics,
+    load_robot,
+    paper_robot,
+    reachability,
+    robot_preset,
+)
 from imptune.scenario import (
     Scenario,
     ScenarioError,
@@ -62,6 +70,7 @@ __all__ = [
     "evaluate",
     "evaluate_worlds",
     "inverse_kinematics",
+    "load_robot",
     "load_scenario",
     "make_optimizer",
     "minimize",

@@ -36,6 +36,8 @@ def _angle_is(x: float, target: float) -> bool:
 def arm_geometry(model: RobotModel) -> ArmGeometry | None:
     """Detect a chain the closed-form solvers handle; None otherwise."""
     dh, tool = model.dh, model.tool
+    if dh is None:  # the closed forms are written for D-H chains
+        return None
     if tool[1] != 0.0 or tool[2] != 0.0:
         return None
     if model.n_joints == 3:
@@ -82,6 +84,18 @@ def ik_closed_form(model: RobotModel, geo: ArmGeometry, x: FloatArray, elbow: El
         t1, t2 = _planar(xb[:, 0], xb[:, 1], geo.upper, geo.fore, elbow)
         q = np.stack([t1, t2], axis=1)
     return q - off
+
+
+def nominal_posture(model: RobotModel) -> FloatArray:
+    """A start for numerical IK: mid-range of each joint with finite limits, else 0.1 rad.
+
+    For arms from description files (the Panda's mid-range is close to its
+    "ready" pose) this keeps the solution inside the limits and away from
+    the stretched-out singularity; D-H arms have no limits and keep 0.1.
+    """
+    lo, hi = model.position_limits[:, 0], model.position_limits[:, 1]
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    return np.where(finite, 0.5 * (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)), 0.1)
 
 
 def ik_numeric(

@@ -75,7 +75,8 @@ N_GAINS = 9
 class RobotData(NamedTuple):
     """The robot's numbers (shapes in :mod:`imptune.robot.kernels`)."""
 
-    dh: np.ndarray
+    dh: np.ndarray  # (n, 6) packed D-H for the closed form; (0, 6) if the chain has none
+    joints: np.ndarray  # (n, 17) packed joint chain, read by the generic path
     base_R: np.ndarray
     base_p: np.ndarray
     mass: np.ndarray
@@ -84,12 +85,14 @@ class RobotData(NamedTuple):
     armature: np.ndarray
     gravity: np.ndarray
     tool: np.ndarray
+    damping: np.ndarray  # (n,) viscous joint damping, added to h (generic path only)
 
 
 class TaskData(NamedTuple):
     """The task, one row per step (S steps)."""
 
     x_d: np.ndarray  # (S, 3) desired end point [m]
+    q_d: np.ndarray  # (S, n) desired joint path (the null-space posture target) [rad]
     xd_d: np.ndarray  # (S, 3) desired end-point velocity [m/s]
     qdd_d: np.ndarray  # (S, n) desired joint acceleration (measured feed-forward)
     tau_d: np.ndarray  # (S, n) inverse dynamics along the desired path [N m]
@@ -120,6 +123,11 @@ class SurfaceData(NamedTuple):
 class ControllerData(NamedTuple):
     feedforward: int  # FF_DESIRED, FF_MEASURED, FF_GRAVITY or FF_NONE
     torque_limit: np.ndarray  # (n,) [N m], inf for none
+    # null-space posture control (generic path): N^T (K (q_d - q) - D qd), see
+    # imptune.robot.kernels.null_space_torque
+    null_space: bool
+    null_stiffness: np.ndarray  # (n,) [N m/rad]
+    null_damping: np.ndarray  # (n,) [N m s/rad]
 
 
 class ObjectiveData(NamedTuple):
@@ -268,39 +276,62 @@ def _dynamics_closed_form(Kc, w, DYN, Y, YD, l):
 
 @njit(**_INLINE)
 def _dynamics_generic(robot, n, need_gravity, w, DYN, Y, YD, l, scratch):
-    """``p, J, M, h, g`` of lane ``l`` from RNEA and the link-Jacobian mass matrix."""
-    R, o, c, Iw, p, J, M, h, zero, work, ql, qdl = scratch
+    """``p, J, M, h, g`` of lane ``l`` from RNEA and the link-Jacobian mass matrix.
+
+    ``h`` includes the viscous joint damping ``damping * qd``.
+    """
+    R, o, c, Iw, p, J, M, h, zero, work, ql, qdl, z = scratch[:13]
     _, J0, M0, H0, G0, _ = dynamics_rows(n)
     for i in range(n):
         ql[i] = w[(Y + i) * LANES + l]
         qdl[i] = w[(YD + i) * LANES + l]
-    K.kinematics_for_dynamics(robot.dh, robot.base_R, robot.base_p, robot.com, robot.inertia,
-                              ql, R, o, c, Iw)  # fmt: skip
+    jt = robot.joints
+    K.kinematics_for_dynamics(jt, robot.base_R, robot.base_p, robot.com, robot.inertia, ql, R, o,
+                              z, c, Iw)  # fmt: skip
     K.end_point(R, o, robot.tool, p)
-    K.point_jacobian(R, o, p, J)
-    K.rnea(R, o, c, Iw, robot.mass, robot.armature, robot.gravity, qdl, zero, 1.0, h, work)
-    K.mass_matrix(R, o, c, Iw, robot.mass, robot.armature, M)
+    K.point_jacobian(jt, z, o, p, J)
+    K.rnea(jt, z, o, c, Iw, robot.mass, robot.armature, robot.gravity, qdl, zero, 1.0, h, work)
+    K.mass_matrix(jt, z, o, c, Iw, robot.mass, robot.armature, M, work)
     for r in range(3):
         w[(DYN + r) * LANES + l] = p[r]
         for i in range(n):
             w[(DYN + J0 + r * n + i) * LANES + l] = J[r, i]
     for i in range(n):
-        w[(DYN + H0 + i) * LANES + l] = h[i]
+        w[(DYN + H0 + i) * LANES + l] = h[i] + robot.damping[i] * qdl[i]
         for j in range(n):
             w[(DYN + M0 + i * n + j) * LANES + l] = M[i, j]
     if need_gravity:
-        K.rnea(R, o, c, Iw, robot.mass, robot.armature, robot.gravity, zero, zero, 1.0, h, work)
+        K.rnea(jt, z, o, c, Iw, robot.mass, robot.armature, robot.gravity, zero, zero, 1.0, h,
+               work)  # fmt: skip
         for i in range(n):
             w[(DYN + G0 + i) * LANES + l] = h[i]
 
 
 @njit(**_INLINE)
+def _null_space(ctrl, q_d, n, w, Y, YD, l, scratch):
+    """Lane ``l``'s posture torque ``N^T (K (q_d - q) - D qd)`` into ``scratch[13]``.
+
+    Uses the lane's ``M`` and ``J`` that :func:`_dynamics_generic` just left in
+    ``scratch``; zero where the projector is undefined (a singular ``J M^-1 J^T``).
+    """
+    M, J = scratch[6], scratch[5]
+    null, tau0, L, X, y, A, LA, b = scratch[13:21]
+    for i in range(n):
+        q = w[(Y + i) * LANES + l]
+        qd = w[(YD + i) * LANES + l]
+        tau0[i] = ctrl.null_stiffness[i] * (q_d[i] - q) - ctrl.null_damping[i] * qd
+    K.null_space_torque(M, J, tau0, L, X, y, A, LA, b, null)
+
+
+@njit(**_INLINE)
 def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal, v0,
-             v1, v2):  # fmt: skip
+             v1, v2, null, with_null):  # fmt: skip
     """Eqs. 12, 15, 16 for lane ``l``: interaction force and clipped torque into ``w``.
 
     ``xd, vd, ff`` are this step's desired point, velocity and force
-    feed-forward (3-tuples), ``defl`` and ``force`` the virtual trajectory's.
+    feed-forward (3-tuples), ``defl`` and ``force`` the virtual trajectory's;
+    ``null`` (n,) the lane's null-space posture torque, added when ``with_null``
+    (a compile-time constant: the closed-form path never reads it).
     """
     (_, _, _, _, DYN, _, E, FI, _, TAU, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
     _, J0, M0, H0, G0, _ = dynamics_rows(n)
@@ -331,6 +362,8 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
         u = tau_d[i] if mode == FF_DESIRED else 0.0
         u = u_meas if mode == FF_MEASURED else u
         u = w[(DYN + G0 + i) * LANES + l] if mode == FF_GRAVITY else u
+        if with_null:
+            u += null[i]
         t = u + (w[(DYN + J0 + i) * LANES + l] * f0 + w[(DYN + J0 + n + i) * LANES + l] * f1
                  + w[(DYN + J0 + 2 * n + i) * LANES + l] * f2)  # fmt: skip
         lim = limit[i]
@@ -426,11 +459,14 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
     mode = plan.controller.feedforward
     need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
+    null = scratch[13]  # stays zero unless null-space posture control runs
     for l in range(LANES):
         if kind == CLOSED_FORM:
             _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
         else:
             _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
+            if control and plan.controller.null_space:
+                _null_space(plan.controller, task.q_d[s], n, w, Y, YD, l, scratch)
         v0 = 0.0
         v1 = 0.0
         v2 = 0.0
@@ -444,7 +480,7 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
         w[(VEL + 2) * LANES + l] = v2
         if control:
             _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal,
-                     v0, v1, v2)  # fmt: skip
+                     v0, v1, v2, null, kind == GENERIC)  # fmt: skip
     # a second loop over lanes: one loop holding the whole step is more than the
     # compiler's vectoriser accepts
     for l in range(LANES):
@@ -505,7 +541,10 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
     scratch = (
         np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3)),
         np.zeros(3), np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n),
-        np.zeros((n, 12)), np.zeros(n), np.zeros(n),
+        np.zeros((n, 12)), np.zeros(n), np.zeros(n), np.zeros((n, 3)),
+        # null-space posture torque and its buffers (imptune.robot.kernels.null_space_torque)
+        np.zeros(n), np.zeros(n), np.zeros((n, n)), np.zeros((3, n)), np.zeros(n),
+        np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3),
     )  # fmt: skip
     n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
     n_alive = 0

@@ -121,7 +121,9 @@ def true_surface(spec: PlateSpec) -> Kn.SurfaceData:
 
 def closed_form_constants(robot: Kn.RobotData) -> FloatArray | None:
     """The robot's RRR closed-form coefficients, or None if it has no closed form."""
-    if not CF.applies.py_func(robot.dh):
+    # the closed form is written for D-H chains (an empty table otherwise) without
+    # joint damping
+    if not CF.applies.py_func(robot.dh) or np.any(robot.damping):
         return None
     K = np.zeros(CF.N_CONSTANTS)
     # run once per plan: plain Python is a millisecond, compiling it seconds
@@ -135,10 +137,20 @@ def closed_form_constants(robot: Kn.RobotData) -> FloatArray | None:
 def _robot_data(robot: RobotModel) -> Kn.RobotData:
     f64 = np.ascontiguousarray
     return Kn.RobotData(
-        dh=robot.packed_dh, base_R=f64(robot.base_R), base_p=f64(robot.base_p),
-        mass=f64(robot.mass), com=f64(robot.com), inertia=f64(robot.inertia),
-        armature=f64(robot.armature), gravity=f64(robot.gravity_vector), tool=f64(robot.tool),
+        dh=robot.packed_dh, joints=robot.packed_joints, base_R=f64(robot.base_R),
+        base_p=f64(robot.base_p), mass=f64(robot.mass), com=f64(robot.com),
+        inertia=f64(robot.inertia), armature=f64(robot.armature),
+        gravity=f64(robot.gravity_vector), tool=f64(robot.tool), damping=f64(robot.damping),
     )  # fmt: skip
+
+
+def _per_joint(value: float | list[float], n: int, field_name: str) -> FloatArray:
+    """One value for every joint, or one per joint, as an (n,) array."""
+    if isinstance(value, list):
+        if len(value) != n:
+            raise ScenarioError(f"{field_name}: needs one value per joint ({n}) or a single value")
+        return np.array(value, dtype=float)
+    return np.full(n, float(value))
 
 
 def _prepare(scenario: Scenario) -> Prepared:
@@ -182,7 +194,10 @@ def _prepare(scenario: Scenario) -> Prepared:
     w_pos = window * (o.position_weight * unit2 * scale)
     w_force = (window & counts) * (o.force_weight * scale)
 
-    limits = np.full(n, np.inf) if c.torque_limits is None else np.array(c.torque_limits)
+    # the description file's effort limits unless the scenario gives its own (D-H: none)
+    limits = robot.effort_limit.copy() if c.torque_limits is None else np.array(c.torque_limits)
+    null_k = _per_joint(c.null_space_stiffness, n, "controller.null_space_stiffness")
+    null_d = _per_joint(c.null_space_damping, n, "controller.null_space_damping")
     f64 = np.ascontiguousarray
     plate = scenario.plate
     robot_data = _robot_data(robot)
@@ -190,13 +205,17 @@ def _prepare(scenario: Scenario) -> Prepared:
     plan = Kn.KernelPlan(
         robot=robot_data,
         task=Kn.TaskData(
-            x_d=f64(path.x), xd_d=f64(path.xd), qdd_d=f64(qdd_d), tau_d=f64(tau_d),
+            x_d=f64(path.x), q_d=f64(q_d), xd_d=f64(path.xd), qdd_d=f64(qdd_d), tau_d=f64(tau_d),
             f_ff=f64(f_ff), f_des=f64(force.astype(float)),
             vt_force=f64(vt_force.astype(float)),
             vt_deflection=f64(plate_deflections(plate, vt_force)), n_d=f64(n_d),
         ),
         surface=true_surface(plate),
-        controller=Kn.ControllerData(feedforward=_FF[c.feedforward], torque_limit=f64(limits)),
+        controller=Kn.ControllerData(
+            feedforward=_FF[c.feedforward], torque_limit=f64(limits),
+            null_space=bool(np.any(null_k) or np.any(null_d)), null_stiffness=null_k,
+            null_damping=null_d,
+        ),
         objective=Kn.ObjectiveData(
             w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float))
         ),

@@ -1,7 +1,7 @@
 """Readable NumPy twin of the compiled kernel (:mod:`imptune.sim.kernel`).
 
 Same step, same order, same numbers, written to be read: forward kinematics
-from the homogeneous D-H chain and dynamics from the paper's Lagrange-Euler
+from the homogeneous chain (D-H or joint placements) and dynamics from the paper's Lagrange-Euler
 trace formulation (:mod:`imptune.robot.lagrange_euler`). It is slow (about a
 millisecond per step) and exists to check the kernel and to document it.
 """
@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imptune.robot import lagrange_euler as le
+from imptune.robot.redundancy import posture_torque
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
 from imptune.sim.plan import Prepared
@@ -91,8 +92,8 @@ def reference_step(
     def sense(q, qd):
         T = le.world_transforms(robot, q)
         p = (T[-1] @ np.append(robot.tool, 1.0))[:3]
-        # J[:, j] = z_j x (p - o_j): revolute joint j turns about frame j-1's z-axis
-        J = np.column_stack([np.cross(T[j][:3, 2], p - T[j][:3, 3]) for j in range(len(q))])
+        # J[:, j] = z_j x (p - o_j) (revolute) or z_j (prismatic), z_j joint j's world axis
+        J = le.point_jacobian_le(robot, T, p)
         return p, J, J @ qd
 
     def accelerate(q, qd, tau, p, J, v):
@@ -100,7 +101,7 @@ def reference_step(
         fn = plate_force(surface, p, v)
         normal = surface_depth_normal(surface, p)[1]
         f_plate = fn * normal + plate_friction(surface, normal, v, fn)
-        rhs = tau - h - g + J.T @ f_plate
+        rhs = tau - h - g - robot.damping * qd + J.T @ f_plate
         return np.linalg.solve(M, rhs), fn, f_plate
 
     p, J, v = sense(q, qd)
@@ -117,12 +118,16 @@ def reference_step(
         tau_id = task.tau_d[s]
     elif ctrl.feedforward == Kn.FF_MEASURED:
         M, h, g = le.lagrange_euler_terms(robot, q, qd)
-        tau_id = M @ task.qdd_d[s] + h + g
+        tau_id = M @ task.qdd_d[s] + h + g + robot.damping * qd
     elif ctrl.feedforward == Kn.FF_GRAVITY:
         tau_id = le.lagrange_euler_terms(robot, q, np.zeros_like(q))[2]
     else:
         tau_id = np.zeros_like(q)
-    tau = np.clip(tau_id + J.T @ F, -ctrl.torque_limit, ctrl.torque_limit)  # eq. 15 + Fig. 2
+    null = np.zeros_like(q)
+    if ctrl.null_space:  # posture control in the null space of the end-point task
+        M = le.lagrange_euler_terms(robot, q, qd)[0]
+        null = posture_torque(M, J, q, qd, task.q_d[s], ctrl.null_stiffness, ctrl.null_damping)
+    tau = np.clip(tau_id + null + J.T @ F, -ctrl.torque_limit, ctrl.torque_limit)  # eq. 15
     qdd, fn, f_plate = accelerate(q, qd, tau, p, J, v)
     if run.integrator == Kn.SEMI_IMPLICIT_EULER:
         qd1 = qd + run.dt * qdd
