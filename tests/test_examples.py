@@ -26,4 +26,5 @@ def test_example_runs_and_holds_its_force(path):
 
 
 def test_examples_exist():
-    assert {p.stem for p in EXAMPLES} >= {"polishing-tilted-plate", "puma560-press", "polishing-dome"}
+    expected = {"polishing-tilted-plate", "puma560-press", "polishing-dome"}
+    assert {p.stem for p in EXAMPLES} >= expected

@@ -31,7 +31,7 @@ def _rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
 
 
 def build_robot(spec: RobotSpec) -> RobotModel:
-    """The robot model a scenario describes (preset, explicit links or a description file), payload included."""
+    """The robot model a scenario describes (preset, links or a description file), with payload."""
     robot = _build_arm(spec)
     if spec.payload_mass == 0.0:
         return robot
