@@ -64,7 +64,8 @@ def test_every_metric_on_a_hand_computed_series():
     # effort_metrics (test below): every other metric is run_metrics'
     effort = {"rms_joint_torque_nm", "max_joint_torque_nm", "max_joint_speed_rad_s"}
     objective = {"objective", "objective_position", "objective_force"}
-    assert set(m) == set(METRIC_NAMES) - objective - effort
+    singular = {"min_manipulability", "elbow_flips"}  # singularity_metrics (test_singularity)
+    assert set(m) == set(METRIC_NAMES) - objective - effort - singular
 
 
 def test_peaks_skip_the_loading_ramp_and_keep_the_first_maximum():

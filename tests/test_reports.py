@@ -9,7 +9,9 @@ import pytest
 import imptune
 from imptune.cli import main
 from imptune.scenario import save_scenario, scenario_from_dict, with_values
+from imptune.scenario.build import build_robot
 from imptune.scenario.loader import scenario_to_dict
+from imptune.sim.metrics import singularity_warnings
 from imptune.tuning.tradeoff import (
     POSITION_RMS_LIMIT_M,
     position_limit_m,
@@ -62,8 +64,15 @@ def test_reproduce_and_compare_show_position_errors(quick, tmp_path, capsys):
     assert "max position error [mm]" in report
     data = json.loads((tmp_path / "rep" / "reproduction.json").read_text())
     ours = data["ours"]["bees_metrics"]
-    # the warnings are the documented rule applied to the reported numbers
-    assert data["ours"]["warnings"] == position_warnings(ours, initial, quick)
+    # the warnings are the documented rules applied to the reported numbers: the
+    # position trade, then the singular passes of our optimum and of the paper's
+    robot = build_robot(quick.robot)
+    paper = data["ours"]["paper_optimum_metrics"]
+    assert data["ours"]["warnings"] == (
+        position_warnings(ours, initial, quick)
+        + [f"at our optimum, {w}" for w in singularity_warnings(ours, robot)]
+        + [f"at the paper's optimum, {w}" for w in singularity_warnings(paper, robot)]
+    )
 
     argv = ["compare", "-s", str(scen), "--optimizers", "bees,random", "--seeds", "2"]
     assert main([*argv, "--evals", "20", "--out", str(tmp_path / "cmp"), "--no-progress"]) == 0

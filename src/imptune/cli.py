@@ -117,6 +117,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     for note in result.notes:
         print(f"note: {note}")
     print(result.summary())
+    for text in result.warnings:
+        print(f"warning: {text}")
     from imptune.runfolder import locked, staged
 
     with locked(args.out, "simulate"), staged(args.out) as stage:

@@ -88,8 +88,13 @@ class Reproduction:
 
     @property
     def warnings(self) -> list[str]:
-        """Position-for-force trade warnings of our optimum against the initial gains."""
-        return position_warnings(self.tuned.best_run.metrics, self.initial.metrics, self.scenario)
+        """Position-for-force trade warnings of our optimum against the initial gains, and
+        the singular passes of our optimum and of the paper's."""
+        best = self.tuned.best_run
+        out = position_warnings(best.metrics, self.initial.metrics, self.scenario)
+        out += [f"at our optimum, {w}" for w in best.warnings]
+        out += [f"at the paper's optimum, {w}" for w in self.paper_optimum.warnings]
+        return out
 
     def rows(self) -> list[tuple[str, ...]]:
         P = PAPER

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 from numpy.typing import NDArray
+
+from imptune.robot.model import RobotModel
+from imptune.robot.singularity import elbow_flips, manipulability, max_manipulability
 
 FloatArray = NDArray[np.float64]
 
@@ -27,7 +32,13 @@ METRIC_NAMES = (
     "rms_joint_torque_nm",
     "max_joint_torque_nm",
     "max_joint_speed_rad_s",
+    "min_manipulability",
+    "elbow_flips",
 )
+
+#: A run passes near a singularity when its smallest manipulability falls below
+#: this fraction of the arm's largest (over its joint space), or its elbow flips.
+SINGULAR_FRACTION = 0.05
 
 
 def effort_metrics(tau: FloatArray, qd: FloatArray) -> dict[str, float]:
@@ -45,6 +56,49 @@ def effort_metrics(tau: FloatArray, qd: FloatArray) -> dict[str, float]:
         "max_joint_torque_nm": float(np.abs(tau).max()),
         "max_joint_speed_rad_s": float(np.abs(qd).max()) if qd.size else 0.0,
     }
+
+
+def singularity_metrics(model: RobotModel, q: FloatArray) -> dict[str, float]:
+    """Closest approach to a singularity along the joint series ``q`` (S, n) [rad].
+
+    ``min_manipulability`` is the smallest ``sqrt(det(J J^T))`` of the
+    translational Jacobian along the run [m^3 for three or more joints];
+    ``elbow_flips`` the number of sign changes of the elbow angle (see
+    :mod:`imptune.robot.singularity`, which defines both for any chain).
+    """
+    if q.shape[0] == 0:
+        return {"min_manipulability": float("nan"), "elbow_flips": 0.0}
+    return {
+        "min_manipulability": float(manipulability(model, q).min()),
+        "elbow_flips": float(elbow_flips(model, q)),
+    }
+
+
+def singularity_warnings(metrics: Mapping[str, float], model: RobotModel) -> list[str]:
+    """Warnings when a run passes near a singularity (see :data:`SINGULAR_FRACTION`).
+
+    Near means the smallest manipulability of the run is below
+    ``SINGULAR_FRACTION`` (5 %) of the arm's largest, ``max_manipulability(model)``,
+    or the elbow flipped at least once.
+    """
+    w = metrics.get("min_manipulability", float("nan"))
+    flips = int(metrics.get("elbow_flips", 0))
+    w_max = max_manipulability(model)
+    out = []
+    if flips:
+        out.append(
+            f"the elbow flipped {flips} time(s) (the arm passed its stretched or folded pose "
+            "and changed inverse-kinematics branch): the rest of the run is tracked in the "
+            "other elbow posture, where inverse-dynamics feed-forward computed along the "
+            "desired path no longer fits; a basin of the objective may owe its value to it"
+        )
+    if np.isfinite(w) and w < SINGULAR_FRACTION * w_max:
+        out.append(
+            f"the run passes near a singularity: smallest manipulability {w:.3g} is "
+            f"{100 * w / w_max:.1f} % of the arm's largest ({w_max:.3g}); warned below "
+            f"{100 * SINGULAR_FRACTION:g} %"
+        )
+    return out
 
 
 def run_metrics(

@@ -51,6 +51,17 @@ class SimulationResult:
             self.metrics.setdefault(key, value)
 
     @property
+    def warnings(self) -> list[str]:
+        """Singular passes of the run (elbow flips, small manipulability), as text.
+
+        See :func:`imptune.sim.metrics.singularity_warnings` for the threshold.
+        """
+        from imptune.scenario.build import build_robot
+        from imptune.sim.metrics import singularity_warnings
+
+        return singularity_warnings(self.metrics, build_robot(self.scenario.robot))
+
+    @property
     def position_error(self) -> FloatArray:
         """``x_desired - x``, (S, 3) [m]."""
         return self.x_desired - self.x
@@ -101,6 +112,7 @@ class SimulationResult:
             "steps": self.steps,
             "planned_steps": self.planned_steps,
             "metrics": self.metrics,
+            "warnings": self.warnings,
             "notes": self.notes,
         }
 

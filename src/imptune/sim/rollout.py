@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from imptune.scenario.loader import as_scenario
 from imptune.scenario.schema import Scenario
 from imptune.sim import kernel as Kn
-from imptune.sim.metrics import run_metrics
+from imptune.sim.metrics import run_metrics, singularity_metrics
 from imptune.sim.plan import Prepared, gains_to_axes, prepare
 from imptune.sim.result import SimulationResult
 
@@ -67,6 +67,7 @@ def _result(
         np.sum(obj.w_pos[:k] * np.sum((path.x[:k] - rec.x[:k]) ** 2, axis=1))
     )
     metrics["objective_force"] = float(np.sum(obj.w_force[:k] * (normal - task.f_des[:k]) ** 2))
+    metrics.update(singularity_metrics(prepared.robot, rec.q[:k]))
     diverged = status != Kn.OK
     text = Kn.STATUS_TEXT[status]
     if diverged:

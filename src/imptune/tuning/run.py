@@ -186,9 +186,11 @@ class TuningResult:
 
     @property
     def warnings(self) -> list[str]:
-        """Position-for-force trade warnings (see :mod:`imptune.tuning.tradeoff`)."""
+        """Position-for-force trade warnings (see :mod:`imptune.tuning.tradeoff`) and the
+        best run's singular passes (:attr:`SimulationResult.warnings`)."""
         start = None if self.start_run is None else self.start_run.metrics
-        return position_warnings(self.best_run.metrics, start, self.best_run.scenario)
+        b = self.best_run
+        return position_warnings(b.metrics, start, b.scenario) + b.warnings
 
     def to_dict(self) -> dict[str, Any]:
         h = self.optimize.history
