@@ -179,3 +179,173 @@ def test_shipped_calibration_files_are_valid(path):
     for combo in itertools.product(*spec.variants.values()):
         variant = with_values(base, dict(zip(spec.variants, combo, strict=True)))
         Calibrator(variant, spec).close()
+
+
+# -- landscape targets -------------------------------------------------------------
+
+
+def _landscape_spec(targets, checks=(), evals=2):
+    return CalibrationSpec.model_validate(
+        {
+            "optimizer": "random",
+            "evals": evals,
+            "parameters": [{"path": "plate.damping", "min": 500, "max": 700}],
+            "targets": list(targets),
+            "checks": list(checks),
+        }
+    )
+
+
+def test_local_minimum_target_is_the_finite_difference_rule(quick):
+    from imptune.calibration import Calibrator
+
+    t = {"type": "local-minimum", "gains": GAINS_B, "step": 0.02, "gradient_tol": 0.05}
+    cal = Calibrator(quick, _landscape_spec([t]))
+    try:
+        [(mismatch, rows)] = cal.measure(quick, cal.spec.targets)
+    finally:
+        cal.close()
+    # the oracle: central differences of imptune.evaluate by hand, over the box
+    width = np.array(quick.tuning.p_max) - np.array(quick.tuning.p_min)
+    h = 0.02 * width
+    g = np.array(GAINS_B)
+    f0 = imptune.evaluate(quick, [g])[0]
+    expected = 0.0
+    for j, row in enumerate(rows):
+        e = np.zeros(3)
+        e[j] = h[j]
+        fp, fm = imptune.evaluate(quick, [g + e, g - e])
+        grad = (fp - fm) / (2 * h[j]) * width[j] / f0
+        curv = (fp - 2 * f0 + fm) / h[j] ** 2 * width[j] ** 2 / f0
+        assert row["gradient"] == pytest.approx(grad, rel=1e-12)
+        assert row["curvature"] == pytest.approx(curv, rel=1e-12)
+        assert row["met"] == (abs(grad) <= 0.05 and curv > 0)
+        expected += max(abs(grad) - 0.05, 0.0) ** 2 + min(curv, 0.0) ** 2
+    assert mismatch == pytest.approx(expected, rel=1e-12)
+    # on the short scenario the paper's optimum is not a minimum in every gain
+    assert not all(r["met"] for r in rows) and mismatch > 0
+
+
+def test_design_target_counts_the_seeded_sobol_points_that_beat_g(quick):
+    from scipy.stats import qmc
+
+    from imptune.calibration import Calibrator
+
+    t = {"type": "design-does-not-beat", "gains": GAINS_A, "samples": 32, "seed": 3}
+    cal = Calibrator(quick, _landscape_spec([t]))
+    try:
+        [(mismatch, [row])] = cal.measure(quick, cal.spec.targets)
+    finally:
+        cal.close()
+    X = qmc.scale(
+        qmc.Sobol(d=3, scramble=True, seed=3).random(32), quick.tuning.p_min, quick.tuning.p_max
+    )
+    f = imptune.evaluate(quick, X)
+    f0 = imptune.evaluate(quick, [GAINS_A])[0]
+    assert row["best_objective"] == f.min()
+    assert row["fraction_beating"] == np.mean(f < f0)
+    beat = (f0 - f.min()) / f0
+    assert row["beat_percent"] == pytest.approx(100 * beat)
+    assert mismatch == pytest.approx(max(beat, 0.0) ** 2)
+    assert row["met"] == (beat <= 0.0)
+
+
+def test_optimizer_lands_target_runs_tune_from_each_seed(quick):
+    from imptune.calibration import Calibrator
+    from imptune.tuning import TuningSettings, tune
+
+    t = {"type": "optimizer-lands", "gains": GAINS_B, "iterations": 2, "seeds": [0, 4],
+         "radius": 0.15}  # fmt: skip
+    cal = Calibrator(quick, _landscape_spec([t]))
+    try:
+        [(mismatch, [row])] = cal.measure(quick, cal.spec.targets)
+    finally:
+        cal.close()
+    landings = []
+    for seed in (0, 4):
+        settings = TuningSettings.from_scenario(quick, "bees", seed, 2)
+        landings.append(tune(quick, settings, progress=False, figures=False).x)
+    np.testing.assert_array_equal(row["landings"], landings)
+    median = np.median(landings, axis=0)
+    dist = np.abs(median - GAINS_B) / np.array(GAINS_B)
+    np.testing.assert_allclose(row["distance"], dist)
+    assert row["met"] == (dist.max() <= 0.15)
+    assert mismatch == pytest.approx(max(dist.max() - 0.15, 0.0) ** 2)
+
+
+def test_landscape_targets_combine_with_value_targets_in_calibrate(quick, tmp_path):
+    """A fit with value and landscape targets and checks, end to end through the CLI."""
+    target_file = tmp_path / "targets.toml"
+    target_file.write_text(f"""
+optimizer = "random"
+evals = 2
+[[parameters]]
+path = "plate.damping"
+min = 500.0
+max = 700.0
+[[targets]]
+gains = {GAINS_B}
+value = 100.0
+[[targets]]
+type = "local-minimum"
+gains = {GAINS_B}
+[[checks]]
+type = "design-does-not-beat"
+gains = {GAINS_B}
+samples = 16
+percent = 10.0
+[[checks]]
+type = "optimizer-lands"
+gains = {GAINS_B}
+iterations = 1
+seeds = [0]
+[variants]
+"robot.gravity" = [[0.0, 0.0, -9.81], [0.0, -9.81, 0.0]]
+""")
+    scen = tmp_path / "quick.toml"
+    save_scenario(quick, scen)
+    out = tmp_path / "cal"
+    argv = ["calibrate", "-s", str(scen), "-t", str(target_file), "-o", str(out), "--no-progress"]
+    assert main(argv) == 0
+    results = json.loads((out / "calibration.json").read_text())
+    assert len(results) == 2  # both gravity directions
+    kinds = [(r["kind"], r["met"] is None) for r in results[0]["table"]]
+    # the value target, three local-minimum rows (k, b, i), the two checks
+    assert kinds == [("target", True)] + [("target", False)] * 3 + [("check", False)] * 2
+    # the loss is the value mismatch plus the local-minimum mismatch, nothing from checks
+    best = results[0]
+    fitted = with_values(quick, {"robot.gravity": best["variant"]["robot.gravity"],
+                                 "plate.damping": best["fitted"]["plate.damping"]})  # fmt: skip
+    f = imptune.simulate(fitted, GAINS_B).objective
+    value_part = ((f - 100.0) / 100.0) ** 2
+    lm = [r for r in best["table"] if r["what"].startswith("local minimum")]
+    lm_part = sum(max(abs(r["gradient"]) - 0.05, 0) ** 2 + min(r["curvature"], 0) ** 2 for r in lm)
+    assert best["loss"] == pytest.approx(value_part + lm_part, rel=1e-9)
+    md = (out / "calibration.md").read_text()
+    assert "local minimum at gains" in md and ("met" in md)
+
+
+@pytest.mark.parametrize(
+    ("target", "message"),
+    [
+        ({"type": "optimizer-lands", "gains": GAINS_B, "seeds": [0]}, "iterations or evals"),
+        ({"type": "optimizer-lands", "gains": GAINS_B, "seeds": [], "evals": 5}, "seeds"),
+        ({"type": "local-minimum", "gains": GAINS_B, "step": 0.5}, "step"),
+        ({"type": "design-does-not-beat", "gains": GAINS_B, "design": "grid"}, "design"),
+        ({"type": "saddle", "gains": GAINS_B}, "saddle"),
+    ],
+)
+def test_bad_landscape_targets_are_named(target, message):
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match=message):
+        _landscape_spec([target])
+
+
+def test_landscape_targets_that_do_not_fit_the_box_fail_before_the_fit(quick):
+    edge = {"type": "local-minimum", "gains": [0.0, 30.0, 5.0]}
+    with pytest.raises(ScenarioError, match="leave the box"):
+        calibrate(quick, _landscape_spec([edge]), progress=False)
+    nine = {"type": "design-does-not-beat", "gains": [1.0] * 9}
+    with pytest.raises(ScenarioError, match="gains has 9 values, the box"):
+        calibrate(quick, _landscape_spec([nine]), progress=False)

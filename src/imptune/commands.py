@@ -285,10 +285,15 @@ def run_calibrate(args: argparse.Namespace) -> int:
     print("fitted: " + ", ".join(f"{k} = {v:.6g}" for k, v in best["fitted"].items()))
     print(f"{'':8s} {'what':48s} {'target':>10s} {'achieved':>10s} {'error':>8s}")
     for row in best["table"]:
-        print(
-            f"{row['kind']:8s} {row['what'][:48]:48s} {row['target']:10.2f} "
-            f"{row['achieved']:10.2f} {row['error_percent']:+7.1f}%"
-        )
+        if row["met"] is None:  # a value target, judged by its error
+            print(
+                f"{row['kind']:8s} {row['what'][:48]:48s} {row['target']:10.2f} "
+                f"{row['achieved']:10.2f} {row['error_percent']:+7.1f}%"
+            )
+        else:  # a landscape target: what it asks, what came out, met or not
+            print(f"{row['kind']:8s} {row['what']}")
+            print(f"{'':8s}   wanted {row['target_text']}; got {row['achieved_text']}: "
+                  f"{'met' if row['met'] else 'NOT MET'}")  # fmt: skip
     print(f"wrote {args.out}/calibrated.toml, calibration.md, calibration.json")
     return 0
 
