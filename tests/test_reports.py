@@ -62,6 +62,10 @@ def test_reproduce_and_compare_show_position_errors(quick, tmp_path, capsys):
     assert f"{1000 * initial['rms_position_error_m']:.1f} / " in out
     report = (tmp_path / "rep" / "report.md").read_text()
     assert "max position error [mm]" in report
+    # our optimum's gains beside the paper's, as signed percentages
+    [row] = [line for line in report.splitlines() if "our optimum against the paper's" in line]
+    bees = json.loads((tmp_path / "rep" / "reproduction.json").read_text())["ours"]["bees_gains"]
+    assert f"{100 * (bees[0] / 79.17 - 1):+.1f} %" in row
     data = json.loads((tmp_path / "rep" / "reproduction.json").read_text())
     ours = data["ours"]["bees_metrics"]
     # the warnings are the documented rules applied to the reported numbers: the

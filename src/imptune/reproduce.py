@@ -130,6 +130,14 @@ class Reproduction:
                 f"{self.tuned.fun:.2f}",
             ),
             (
+                "our optimum against the paper's",
+                *(f"{100 * (v / p - 1):+.1f} %" for v, p in zip((k, b, i), P["optimum_gains"])),
+                "-",
+                f"{100 * (self.tuned.fun / P['optimum_objective'] - 1):+.1f} % "
+                f"(vs {P['optimum_objective']:.2f}), {100 * (self.tuned.fun / fo - 1):+.1f} % "
+                "(vs the paper's optimum here)",
+            ),
+            (
                 "improvement over initial",
                 "",
                 "",
