@@ -86,3 +86,16 @@ def test_every_constraint_metric_is_documented():
     text = DOC.read_text()
     missing = [name for name in METRIC_NAMES if f"`{name}`" not in text]
     assert not missing, f"docs/scenarios.md does not list the constraint metrics {missing}"
+
+
+def test_every_figure_the_docs_show_exists():
+    import re
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    missing = [
+        f"{page.name}: {target}"
+        for page in docs.glob("*.md")
+        for target in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", page.read_text())
+        if not (page.parent / target).is_file()
+    ]
+    assert not missing, f"figures shown but not in the tree: {missing}"
