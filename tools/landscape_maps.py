@@ -64,7 +64,8 @@ def main() -> None:
             k, b, J, diverged = gain_map(scenario, i_gain, n=args.n, return_diverged=True)
             ax = axes[row, col]
             shown = np.where(diverged, np.nan, J)
-            lo, hi = np.nanmin(shown), np.nanpercentile(shown, 99)
+            # the colour range ends at 3x the paper's optimum: the basins, not the far walls
+            lo, hi = np.nanmin(shown), min(np.nanpercentile(shown, 99), 3 * f_paper)
             mesh = ax.pcolormesh(k, b, shown, norm=LogNorm(lo, max(hi, lo * 1.01)),
                                  cmap="viridis", shading="nearest")  # fmt: skip
             ax.contour(k, b, shown, levels=[f_paper], colors="white", linewidths=0.8)
