@@ -346,6 +346,11 @@ def test_landscape_targets_that_do_not_fit_the_box_fail_before_the_fit(quick):
     edge = {"type": "local-minimum", "gains": [0.0, 30.0, 5.0]}
     with pytest.raises(ScenarioError, match="leave the box"):
         calibrate(quick, _landscape_spec([edge]), progress=False)
+    # a bad option is named with the target, before the fit
+    bad = {"type": "optimizer-lands", "gains": GAINS_B, "evals": 30, "seeds": [0],
+           "options": {"nope": 1}}  # fmt: skip
+    with pytest.raises(ScenarioError, match=r"optimizer-lands target .*unknown option 'nope'"):
+        calibrate(quick, _landscape_spec([bad]), progress=False)
     nine = {"type": "design-does-not-beat", "gains": [1.0] * 9}
     with pytest.raises(ScenarioError, match="gains has 9 values, the box"):
         calibrate(quick, _landscape_spec([nine]), progress=False)

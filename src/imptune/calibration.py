@@ -270,7 +270,30 @@ def load_calibration(path: str | Path) -> CalibrationSpec:
     try:
         return CalibrationSpec.model_validate(data, strict=True)  # no text read as a number
     except ValidationError as err:
-        raise ScenarioError(f"{path}:\n" + format_validation_error(err)) from None
+        raise ScenarioError(f"{path}:\n" + format_validation_error(_Untagged(err))) from None
+
+
+_TAGS = ("value", "local-minimum", "optimizer-lands", "design-does-not-beat")
+
+
+class _Untagged:
+    """A validation error whose locations omit the target-type tag pydantic inserts.
+
+    ``targets[0].value.value`` (list index, then the tag of the union member)
+    reads ``targets[0].value``, the field as it is written in the file.
+    """
+
+    def __init__(self, err: ValidationError) -> None:
+        self._err = err
+
+    def errors(self) -> list[dict[str, Any]]:
+        out = []
+        for e in self._err.errors():
+            loc = list(e["loc"])
+            if len(loc) > 2 and loc[0] in ("targets", "checks") and loc[2] in _TAGS:
+                del loc[2]
+            out.append({**e, "loc": tuple(loc)})
+        return out
 
 
 _RANGE = re.compile(r"\[(\*|\d*:\d*)\]")
@@ -317,6 +340,8 @@ class Calibrator:
                 self._box(at_centre, t)
             if isinstance(t, LocalMinimumSpec):
                 self._steps(at_centre, t)
+            if isinstance(t, OptimizerLandsSpec):
+                self._settings(at_centre, t, t.seeds[0])
         self._pool = ThreadPoolExecutor(max_workers=2)
 
     def bounds(self) -> list[tuple[float, float]]:
@@ -459,16 +484,26 @@ class Calibrator:
         )
         return mismatch, [row]
 
+    @staticmethod
+    def _settings(scenario: Scenario, t: OptimizerLandsSpec, seed: int):
+        from imptune.errors import InputError
+        from imptune.tuning.run import TuningSettings
+
+        try:
+            return TuningSettings.from_scenario(
+                scenario, t.optimizer, seed, t.iterations, t.evals, t.options
+            )
+        except InputError as err:  # named after the target, not a tune() argument
+            raise ScenarioError(f"optimizer-lands target {t.label()!r}: {err}") from None
+
     def _optimizer_lands(self, scenario: Scenario, t: OptimizerLandsSpec):
-        from imptune.tuning.run import TuningSettings, tune
+        from imptune.tuning.run import tune
 
         lo, hi = self._box(scenario, t)
         g = np.asarray(t.gains, dtype=float)
         runs = []
         for seed in t.seeds:
-            settings = TuningSettings.from_scenario(
-                scenario, t.optimizer, seed, t.iterations, t.evals, t.options
-            )
+            settings = self._settings(scenario, t, seed)
             r = tune(scenario, settings, progress=False, figures=False)
             runs.append((r.x[: len(g)], r.fun))
         X = np.array([x for x, _ in runs])
