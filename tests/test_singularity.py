@@ -33,6 +33,24 @@ def test_batched_jacobians_equal_the_models_one_pose_jacobian(make):
     np.testing.assert_allclose(w, np.sqrt(np.clip(np.linalg.det(gram), 0, None)), atol=1e-10)
 
 
+def test_the_rrr_closed_form_equals_the_jacobian_determinant():
+    """The RRR fast path against sqrt(det(J J^T)) of the batched Jacobians, with
+    joint offsets, a tool offset along the forearm, unequal links and a tilted base."""
+    base = np.eye(4)
+    c, s = np.cos(0.4), np.sin(0.4)
+    base[:3, :3] = [[1, 0, 0], [0, c, -s], [0, s, c]]
+    base[:3, 3] = [0.1, -0.2, 0.3]
+    robot = paper_robot().with_changes(
+        dh=np.array([[0.0, np.pi / 2, 0.3, 0.2], [0.9, 0.0, 0.0, -0.3], [0.7, 0.0, 0.0, 0.5]]),
+        tool=np.array([0.15, 0.0, 0.0]),
+        base=base,
+    )
+    q = np.random.default_rng(5).uniform(-np.pi, np.pi, (300, 3))
+    J = position_jacobians(robot, q)
+    generic = np.sqrt(np.clip(np.linalg.det(J @ J.transpose(0, 2, 1)), 0, None))
+    np.testing.assert_allclose(manipulability(robot, q), generic, atol=1e-12)
+
+
 def test_manipulability_of_the_paper_arm_is_the_closed_form():
     """|det J| = L2 L3 |sin q3| rho for the RRR arm (rho: distance from the joint-1 axis)."""
     robot = paper_robot()

@@ -87,6 +87,15 @@ def manipulability(model: RobotModel, q: ArrayLike) -> FloatArray:
     ``sqrt(det(J J^T))`` for ``n >= 3`` joints, ``sqrt(det(J^T J))`` below
     [m^min(n, 3)].
     """
+    q = np.asarray(q, dtype=float)
+    geometry = arm_geometry(model)
+    if geometry is not None and geometry.kind == "rrr" and q.ndim == 2 and q.shape[1] == 3:
+        # closed form, |det J| = L2 L3 |sin th3| rho (rho: distance from the joint-1
+        # axis): a few vector operations instead of a Jacobian per step
+        th2 = q[:, 1] + model.dh[1, 3]
+        th3 = q[:, 2] + model.dh[2, 3]
+        rho = geometry.upper * np.cos(th2) + geometry.fore * np.cos(th2 + th3)
+        return np.abs(geometry.upper * geometry.fore * np.sin(th3) * rho)
     J = position_jacobians(model, q)
     if model.n_joints == 3:  # |det J|, as a triple product (a batched det is slower)
         a, b, c = J[:, :, 0], J[:, :, 1], J[:, :, 2]
