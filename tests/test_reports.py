@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 import imptune
@@ -83,6 +84,13 @@ def test_reproduce_and_compare_show_position_errors(quick, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "its RMS / max position error [mm]" in out
     data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    # each optimizer's best run's singular passes are warned, by the same rule
+    for name in ("bees", "random"):
+        m = data["metrics_of_best"][name][int(np.argmin(data["best"][name]))]
+        for w in singularity_warnings(m, robot):
+            assert f"{name}: {w}" in data["warnings"]
+    # on this short task every run of the box overshoots point 5 and flips
+    assert any("elbow flipped" in w for w in data["warnings"])
     for name in ("bees", "random"):
         for gains, metrics in zip(data["gains"][name], data["metrics_of_best"][name], strict=True):
             r = imptune.simulate(quick, gains)

@@ -52,13 +52,19 @@ class CompareTable:
         return int(np.argmin(b))
 
     def warnings(self, scenario: Scenario | None = None) -> list[str]:
-        """Position-for-force trade warnings for each optimizer's best run."""
+        """Position-for-force trade and singular-pass warnings for each optimizer's best run."""
+        from imptune.scenario.build import build_robot
+        from imptune.sim.metrics import singularity_warnings
+
+        robot = None if scenario is None else build_robot(scenario.robot)
         out = []
         for name in self.best:
             if not self.metrics.get(name):
                 continue
             m = self.metrics[name][self._best_run(name)]
             out += [f"{name}: {w}" for w in position_warnings(m, self.start_metrics, scenario)]
+            if robot is not None:
+                out += [f"{name}: {w}" for w in singularity_warnings(m, robot)]
         return out
 
     def rows(self) -> list[tuple[str, ...]]:
