@@ -73,7 +73,9 @@ def test_every_metric_on_a_hand_computed_series():
         "max_velocity_limit_ratio",
         "time_at_torque_limit_s",
     }
-    assert set(m) == set(METRIC_NAMES) - objective - effort - limits - set(TRANSIENT_METRICS)
+    singular = {"min_manipulability", "elbow_flips"}  # singularity_metrics (test_singularity)
+    transients = set(TRANSIENT_METRICS)
+    assert set(m) == set(METRIC_NAMES) - objective - effort - limits - singular - transients
 
 
 def test_limit_metrics_on_a_hand_computed_series():

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 import imptune
 from imptune.cli import main
 from imptune.scenario import save_scenario, scenario_from_dict, with_values
+from imptune.scenario.build import build_robot
 from imptune.scenario.loader import scenario_to_dict
+from imptune.sim.metrics import singularity_warnings
 from imptune.tuning.tradeoff import (
     POSITION_RMS_LIMIT_M,
     position_limit_m,
@@ -60,16 +63,34 @@ def test_reproduce_and_compare_show_position_errors(quick, tmp_path, capsys):
     assert f"{1000 * initial['rms_position_error_m']:.1f} / " in out
     report = (tmp_path / "rep" / "report.md").read_text()
     assert "max position error [mm]" in report
+    # our optimum's gains beside the paper's, as signed percentages
+    [row] = [line for line in report.splitlines() if "our optimum against the paper's" in line]
+    bees = json.loads((tmp_path / "rep" / "reproduction.json").read_text())["ours"]["bees_gains"]
+    assert f"{100 * (bees[0] / 79.17 - 1):+.1f} %" in row
     data = json.loads((tmp_path / "rep" / "reproduction.json").read_text())
     ours = data["ours"]["bees_metrics"]
-    # the warnings are the documented rule applied to the reported numbers
-    assert data["ours"]["warnings"] == position_warnings(ours, initial, quick)
+    # the warnings are the documented rules applied to the reported numbers: the
+    # position trade, then the singular passes of our optimum and of the paper's
+    robot = build_robot(quick.robot)
+    paper = data["ours"]["paper_optimum_metrics"]
+    assert data["ours"]["warnings"] == (
+        position_warnings(ours, initial, quick)
+        + [f"at our optimum, {w}" for w in singularity_warnings(ours, robot)]
+        + [f"at the paper's optimum, {w}" for w in singularity_warnings(paper, robot)]
+    )
 
     argv = ["compare", "-s", str(scen), "--optimizers", "bees,random", "--seeds", "2"]
     assert main([*argv, "--evals", "20", "--out", str(tmp_path / "cmp"), "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "its RMS / max position error [mm]" in out
     data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    # each optimizer's best run's singular passes are warned, by the same rule
+    for name in ("bees", "random"):
+        m = data["metrics_of_best"][name][int(np.argmin(data["best"][name]))]
+        for w in singularity_warnings(m, robot):
+            assert f"{name}: {w}" in data["warnings"]
+    # on this short task every run of the box overshoots point 5 and flips
+    assert any("elbow flipped" in w for w in data["warnings"])
     for name in ("bees", "random"):
         for gains, metrics in zip(data["gains"][name], data["metrics_of_best"][name], strict=True):
             r = imptune.simulate(quick, gains)

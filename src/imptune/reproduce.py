@@ -88,8 +88,13 @@ class Reproduction:
 
     @property
     def warnings(self) -> list[str]:
-        """Position-for-force trade warnings of our optimum against the initial gains."""
-        return position_warnings(self.tuned.best_run.metrics, self.initial.metrics, self.scenario)
+        """Position-for-force trade warnings of our optimum against the initial gains, and
+        the singular passes of our optimum and of the paper's."""
+        best = self.tuned.best_run
+        out = position_warnings(best.metrics, self.initial.metrics, self.scenario)
+        out += [f"at our optimum, {w}" for w in best.warnings]
+        out += [f"at the paper's optimum, {w}" for w in self.paper_optimum.warnings]
+        return out
 
     def rows(self) -> list[tuple[str, ...]]:
         P = PAPER
@@ -123,6 +128,14 @@ class Reproduction:
                 f"{i:.2f}",
                 "-",
                 f"{self.tuned.fun:.2f}",
+            ),
+            (
+                "our optimum against the paper's",
+                *(f"{100 * (v / p - 1):+.1f} %" for v, p in zip((k, b, i), P["optimum_gains"])),
+                "-",
+                f"{100 * (self.tuned.fun / P['optimum_objective'] - 1):+.1f} % "
+                f"(vs {P['optimum_objective']:.2f}), {100 * (self.tuned.fun / fo - 1):+.1f} % "
+                "(vs the paper's optimum here)",
             ),
             (
                 "improvement over initial",
