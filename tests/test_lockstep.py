@@ -47,3 +47,25 @@ def test_block_rejects_more_rows_than_lanes(short):
 
     with pytest.raises(ValueError, match="a block holds 1 to 16 rows"):
         Kn.run_block(prepare(short).plan, np.ones((Kn.LANES + 1, 9)))
+
+
+def test_a_strided_plan_gets_its_own_machine_code(short):
+    """The direct call after the first is keyed on array layouts, not only on the literals.
+
+    A plan with a Fortran-ordered task table is another Numba signature; handing
+    it the machine code compiled for C-ordered arrays would read it wrongly.
+    """
+    from imptune.sim.plan import gains_to_axes, prepare
+
+    plan = prepare(short).plan
+    strided = plan._replace(task=plan.task._replace(x_d=np.asfortranarray(plan.task.x_d)))
+    assert not strided.task.x_d.flags.c_contiguous
+    g = gains_to_axes(gains(16)[:8])
+    first, _, _ = Kn.run_block(plan, g)
+    other, _, _ = Kn.run_block(strided, g)
+    again, _, _ = Kn.run_block(plan, g)
+    np.testing.assert_allclose(other, first, rtol=1e-12)
+    assert np.array_equal(again, first)
+    key = (plan.dynamics, plan.surface.model, plan.surface.shape, 3)
+    layouts = {k[1] for k in Kn._SPECIALISED if k[0] == key}
+    assert len(layouts) >= 2

@@ -53,6 +53,8 @@ def position_jacobians(model: RobotModel, q: ArrayLike) -> FloatArray:
     if q.ndim != 2 or q.shape[1] != n:
         raise ValueError(f"q: expected shape (S, {n}), got {q.shape}")
     S = q.shape[0]
+    if model.dh is None:  # a chain from a description file: the model's own Jacobian, pose by pose
+        return np.stack([model.jacobian(qi) for qi in q]) if S else np.zeros((0, 3, n))
     # the columns of the world rotation of the current frame, each (S, 3): the
     # 3x3 products are written out, a batched matmul of 3x3s is several times slower
     x_ax, y_ax, z_ax = (np.broadcast_to(model.base_R[:, c], (S, 3)) for c in range(3))
@@ -118,6 +120,14 @@ def max_manipulability(model: RobotModel, samples: int = 64) -> float:
     n = model.n_joints
     if n == 1:
         return float(manipulability(model, np.zeros((1, 1)))[0])
+    if model.dh is None:
+        # no vectorised chain for a description file: random poses within the joint
+        # limits (a lower bound on the largest; seeded, so reports are reproducible)
+        lim = np.asarray(model.position_limits, dtype=float)
+        lo = np.where(np.isfinite(lim[:, 0]), lim[:, 0], -np.pi)
+        hi = np.where(np.isfinite(lim[:, 1]), lim[:, 1], np.pi)
+        q = np.random.default_rng(0).uniform(lo, hi, size=(4 * samples * n, n))
+        return float(manipulability(model, q).max())
     per_joint = max(4, min(samples, round(4e5 ** (1.0 / (n - 1)))))
     grid = np.linspace(-np.pi, np.pi, per_joint, endpoint=False)
     mesh = np.meshgrid(*([grid] * (n - 1)), indexing="ij")
@@ -148,6 +158,7 @@ def elbow_flips(model: RobotModel, q: ArrayLike) -> int:
     if q.shape[0] < 2:
         return 0
     e = elbow_joint(model)
-    sign = np.sign(np.sin(q[:, e] + model.dh[e, 3]))
+    offset = model.dh[e, 3] if model.dh is not None else 0.0  # a file's joint zero
+    sign = np.sign(np.sin(q[:, e] + offset))
     nonzero = sign[sign != 0.0]
     return int(np.count_nonzero(nonzero[1:] != nonzero[:-1]))

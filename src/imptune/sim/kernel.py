@@ -45,7 +45,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import literally, njit, types
+from numba import literally, njit, typeof, types
 
 from imptune.numba_setup import JIT, announce_compile, as_constant
 from imptune.robot import closed_form_rrr as CF
@@ -649,8 +649,8 @@ def _block(kind, model, shape, n, plan, gains, active, record, rec, objective, s
     _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps)
 
 
-#: the compiled specialisation of ``_block`` for each (kind, model, shape, n)
-_SPECIALISED: dict[tuple[int, int, int, int], object] = {}
+#: the compiled specialisation of ``_block`` for each (kind, model, shape, n) and argument types
+_SPECIALISED: dict[tuple, object] = {}
 
 
 def _call_block(key: tuple[int, int, int, int], args: tuple) -> None:
@@ -658,18 +658,31 @@ def _call_block(key: tuple[int, int, int, int], args: tuple) -> None:
 
     A call whose arguments must be literal goes through the dispatcher's slow
     path every time (about 6 ms here, a fifth of a block's run); once the
-    specialisation exists, its machine code is called directly.
+    specialisation exists, its machine code is called directly. The cache is
+    keyed on the argument types too: machine code compiled for one array
+    layout must not be handed another (a strided plan gets its own).
     """
-    direct = _SPECIALISED.get(key)
+    layout_key = (key, _layouts(args))
+    direct = _SPECIALISED.get(layout_key)
     if direct is not None:
         direct(*key, *args)
         return
     announce_compile(_block, "the simulation kernel", 16.0)
     _block(*key, *args)  # compiles, or loads from the cache, this specialisation
-    wanted = tuple(types.literal(v) for v in key)
-    found = [sig for sig in _block.signatures if tuple(sig[:4]) == wanted]
+    wanted = tuple(types.literal(v) for v in key) + tuple(typeof(a) for a in args)
+    found = [sig for sig in _block.signatures if tuple(sig) == wanted]
     if len(found) == 1:
-        _SPECIALISED[key] = _block.get_overload(found[0])
+        _SPECIALISED[layout_key] = _block.get_overload(found[0])
+
+
+def _layouts(value: object) -> object:
+    """What Numba's argument types depend on, cheaply (``typeof`` of a plan takes 0.3 ms)."""
+    if isinstance(value, tuple):
+        return tuple(_layouts(v) for v in value)
+    if isinstance(value, np.ndarray):
+        f = value.flags
+        return (value.dtype.char, value.ndim, f.c_contiguous, f.f_contiguous, f.writeable)
+    return type(value)
 
 
 def run_block(
