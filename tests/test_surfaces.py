@@ -87,18 +87,12 @@ def test_projected_path_lies_on_the_surface_and_moves_along_it(surface):
         (SPHERE, {}),
         (CYLINDER, {}),
         (SPHERE, {"task.force_method": "virtual-trajectory", "surface.friction": 0.3}),
-        (
-            CYLINDER,
-            {
-                "surface.model": "hunt-crossley",
-                "surface.stiffness": 3e6,
-                "surface.damping": 2.0,
-                "simulation.integrator": "rk4",
-            },
-        ),
+        # Hunt-Crossley is the same law on every shape (tested on the plane); each
+        # new (shape, law) pair is one more kernel compile in CI
+        (CYLINDER, {"simulation.integrator": "rk4", "surface.friction": 0.3}),
         (SPHERE, {"surface.true_offset": 0.004, "controller.feedforward": "measured"}),
     ],
-    ids=["sphere", "cylinder", "sphere-vt-friction", "cylinder-hc-rk4", "sphere-offset"],
+    ids=["sphere", "cylinder", "sphere-vt-friction", "cylinder-rk4-friction", "sphere-offset"],
 )
 def test_kernel_matches_the_reference_on_curved_surfaces(surface, values):
     sc = with_values(curved(surface), values)

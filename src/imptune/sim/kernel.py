@@ -504,7 +504,7 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
             w[OK_ * LANES + l] = w[OK_ * LANES + l] if good else 0.0
 
 
-@njit(**JIT)
+@njit(**_INLINE)
 def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps):
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
 
@@ -516,9 +516,12 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
     Kelvin-Voigt plate (Hunt-Crossley's power is a libm call, which keeps its
     loop scalar). See :func:`run_block`.
 
-    Not inlined into the entry points (``_stage`` is inlined here): Numba
-    inlines by copying IR, and the nested copies of the closed form cost
-    about half of the first compile (30 s -> 16 s) for no speed.
+    Inlined into the entry point, as ``_stage`` is here. Compiled as a
+    function of its own it halved the first compile (30 s -> 16 s: Numba
+    inlines by copying IR, and the closed form was copied at each level), but
+    then a process that compiled the kernel and one that loaded it from the
+    cache got results 1e-13 apart (measured; docs/performance.md), and a
+    seeded run must give the same numbers in every process.
     """
     # constants from here on: branches on them fold, joint loops unroll
     kind, model, shape, n = (
@@ -667,7 +670,7 @@ def _call_block(key: tuple[int, int, int, int], args: tuple) -> None:
     if direct is not None:
         direct(*key, *args)
         return
-    announce_compile(_block, "the simulation kernel", 16.0)
+    announce_compile(_block, "the simulation kernel", 30.0)
     _block(*key, *args)  # compiles, or loads from the cache, this specialisation
     wanted = tuple(types.literal(v) for v in key) + tuple(typeof(a) for a in args)
     found = [sig for sig in _block.signatures if tuple(sig) == wanted]
