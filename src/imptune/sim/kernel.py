@@ -671,11 +671,12 @@ def _call_block(key: tuple[int, int, int, int], args: tuple) -> None:
         direct(*key, *args)
         return
     announce_compile(_block, "the simulation kernel", 30.0)
-    _block(*key, *args)  # compiles, or loads from the cache, this specialisation
-    wanted = tuple(types.literal(v) for v in key) + tuple(typeof(a) for a in args)
-    found = [sig for sig in _block.signatures if tuple(sig) == wanted]
-    if len(found) == 1:
-        _SPECIALISED[layout_key] = _block.get_overload(found[0])
+    # compiled (or loaded from the cache) for the literal signature itself: a call
+    # through the dispatcher would first try, and fail, to compile it non-literal
+    signature = tuple(types.literal(v) for v in key) + tuple(typeof(a) for a in args)
+    _block.compile(signature)
+    direct = _SPECIALISED.setdefault(layout_key, _block.get_overload(signature))
+    direct(*key, *args)
 
 
 def _layouts(value: object) -> object:
