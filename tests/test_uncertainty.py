@@ -291,8 +291,12 @@ def test_local_evaluator_is_robust(quick):
         ({**STIFF, "seed": -1}, r"uncertainty\.seed: must be >= 0"),
         ({**STIFF, "constraints": "all"}, r"uncertainty\.constraints: must be one of"),
         ({**STIFF, "sampling": "sobol"}, r"uncertainty\.sampling: must be one of"),
-        ({**STIFF, "force_noise": 0.1}, r"uncertainty\.force_noise: not supported yet"),
-        ({**STIFF, "delay": 2}, r"uncertainty\.delay: not supported yet"),
+        ({**STIFF, "force_noise": 0.1}, r"uncertainty\.force_noise: is called uncertainty\."),
+        ({**STIFF, "delay": 2}, r"uncertainty\.delay: is called uncertainty\.sensor\.pose_delay"),
+        (
+            {"sensor": {"force_noise": {"normal": [0.0, 1.0]}}},
+            r"uncertainty\.sensor\.force_noise: normal .* < 0",
+        ),
         ({"samples": 4}, r"uncertainty: names no uncertain quantity"),
     ],
 )

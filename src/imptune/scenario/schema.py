@@ -235,6 +235,40 @@ class SimulationSpec(_Spec):
     max_steps: Annotated[int, Field(ge=1)] = 5_000_000
 
 
+class SensorSpec(_Spec):
+    """What the controller measures: the true values, late and noisy (docs/sensors.md).
+
+    White Gaussian noise of the given standard deviation on each Cartesian
+    axis of the measured end point, its velocity and the contact force, and a
+    delay in whole time steps. The noise is drawn once from ``seed`` (every
+    gain vector of a run sees the same sensor record). Defaults: an ideal
+    sensor, the paper's.
+    """
+
+    position_noise: NonNegFloat = 0.0  # [m], standard deviation per axis
+    velocity_noise: NonNegFloat = 0.0  # [m/s]
+    force_noise: NonNegFloat = 0.0  # [N]; read only by laws with force feedback
+    #: how late a reading reaches the controller [s]; a whole number of simulation.dt
+    pose_delay: NonNegFloat = 0.0
+    force_delay: NonNegFloat = 0.0
+    seed: Annotated[int, Field(ge=0)] = 0
+
+    @property
+    def noisy(self) -> bool:
+        return bool(self.position_noise or self.velocity_noise or self.force_noise)
+
+
+def delay_steps(delay: float, dt: float, field: str) -> int:
+    """``delay`` [s] in whole steps of ``dt``; a ValueError naming ``field`` otherwise."""
+    steps = round(delay / dt)
+    if abs(steps * dt - delay) > 1e-9 * max(delay, dt):
+        raise ValueError(
+            f"{field}: {delay:g} s is not a whole number of simulation.dt = {dt:g} s steps "
+            f"(nearest: {steps * dt:g} s)"
+        )
+    return steps
+
+
 class ConstraintSpec(_Spec):
     """A limit on one metric of the run: ``min <= metric <= max`` (either or both).
 
@@ -390,12 +424,24 @@ class PlateUncertainty(_Spec):
     friction: Distribution | None = None  # Coulomb coefficient [-]
 
 
-#: keys the issue names that the kernel cannot model yet, with the reason given to the user
-UNSUPPORTED_UNCERTAINTY = {
-    "force_noise": "the controller of eq. 12 has no force feedback, so force-sensor noise would "
-    "only blur the scored force, not change the closed loop",
-    "pose_noise": "noise on the measured pose needs a measured-state path in the compiled kernel",
-    "delay": "a measurement delay needs a buffer of past states in the compiled kernel",
+class SensorUncertainty(_Spec):
+    """What is not known about the sensors (:class:`SensorSpec`); each a law or absent.
+
+    A drawn delay is rounded to the nearest whole time step.
+    """
+
+    position_noise: Distribution | None = None  # [m]
+    velocity_noise: Distribution | None = None  # [m/s]
+    force_noise: Distribution | None = None  # [N]
+    pose_delay: Distribution | None = None  # [s]
+    force_delay: Distribution | None = None  # [s]
+
+
+#: names users reach for, with where the quantity lives
+MOVED_UNCERTAINTY = {
+    "force_noise": "uncertainty.sensor.force_noise",
+    "pose_noise": "uncertainty.sensor.position_noise (and velocity_noise)",
+    "delay": "uncertainty.sensor.pose_delay or force_delay",
 }
 
 
@@ -411,6 +457,7 @@ class UncertaintySpec(_Spec):
         default=PlateUncertainty(), validation_alias=AliasChoices("plate", "surface")
     )
     payload_mass: Distribution | None = None  # [kg], added at the tool point
+    sensor: SensorUncertainty = SensorUncertainty()
     samples: Annotated[int, Field(ge=1, le=4096)] = 16
     #: how the K objectives become one: mean, worst (max) or CVaR (mean of the worst
     #: ``cvar_alpha`` fraction of worlds)
@@ -436,6 +483,11 @@ class UncertaintySpec(_Spec):
         ]
         if self.payload_mass is not None:
             out.append(("payload_mass", self.payload_mass))
+        out += [
+            (f"sensor.{k}", getattr(self.sensor, k))
+            for k in SensorUncertainty.model_fields
+            if getattr(self.sensor, k) is not None
+        ]
         return out
 
 
@@ -451,6 +503,7 @@ class Scenario(_Spec):
     simulation: SimulationSpec = SimulationSpec()
     objective: ObjectiveSpec = ObjectiveSpec()
     tuning: TuningSpec = TuningSpec()
+    sensor: SensorSpec = SensorSpec()
     #: the unknowns of the plant; None: a nominal (certain) scenario
     uncertainty: UncertaintySpec | None = None
 
@@ -459,9 +512,9 @@ class Scenario(_Spec):
     def _unsupported_uncertainty(cls, data: object) -> object:
         table = data.get("uncertainty") if isinstance(data, dict) else None
         if isinstance(table, dict):
-            for key, why in UNSUPPORTED_UNCERTAINTY.items():
+            for key, where in MOVED_UNCERTAINTY.items():
                 if key in table:
-                    raise ValueError(f"uncertainty.{key}: not supported yet: {why}")
+                    raise ValueError(f"uncertainty.{key}: is called {where}")
         return data
 
     @model_validator(mode="before")
@@ -509,6 +562,8 @@ class Scenario(_Spec):
                     "controller.torque_limits: needs one value per joint "
                     f"({len(self.robot.links)})"
                 )
+        for name in ("pose_delay", "force_delay"):
+            delay_steps(getattr(self.sensor, name), dt, f"sensor.{name}")
         self._uncertainty_checks()
         return self
 
@@ -527,6 +582,7 @@ class Scenario(_Spec):
             ("plate.damping", u.plate.damping, 0.0),
             ("plate.friction", u.plate.friction, 0.0),
             ("payload_mass", u.payload_mass, 0.0),
+            *((f"sensor.{k}", getattr(u.sensor, k), 0.0) for k in SensorUncertainty.model_fields),
         ):
             if field is None:
                 continue

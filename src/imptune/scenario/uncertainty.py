@@ -1,11 +1,13 @@
 """Sampled worlds of an uncertainty set (``[uncertainty]``), drawn once from a seed.
 
 A *world* is a copy of the scenario whose plant differs: plate stiffness,
-damping, friction, position along the normal and tilt, and the payload at the
-tool. The K worlds are a function of the ``[uncertainty]`` table alone
-(common random numbers): every gain vector of a run, and every run with the
-same table, is scored in the same K worlds, so two gain vectors are compared
-on equal terms and a seeded run is reproducible bit for bit.
+damping, friction, position along the normal and tilt, the payload at the
+tool, and the sensors' noise and delay (each world with its own noise record,
+seeded from the sensor seed, the uncertainty seed and the world's index). The
+K worlds are a function of the ``[uncertainty]`` table alone (common random
+numbers): every gain vector of a run, and every run with the same table, is
+scored in the same K worlds, so two gain vectors are compared on equal terms
+and a seeded run is reproducible bit for bit.
 
 Sampling: one uniform number in (0, 1) per world and uncertain quantity, from
 ``numpy.random.default_rng(seed)``, either a scrambled Latin hypercube (each
@@ -24,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import ndtri
 
-from imptune.scenario.schema import Distribution, Scenario, UncertaintySpec
+from imptune.scenario.schema import Distribution, Scenario, SensorUncertainty, UncertaintySpec
 
 __all__ = [
     "corner_table",
@@ -88,7 +90,9 @@ def apply_world(scenario: Scenario, values: dict[str, float], index: int = 0) ->
     ``plate.offset`` adds to ``plate.true_offset``: the real surface stands that
     far out along its outward normal from the one the task was planned on (any
     shape). The tilts turn a plane's real normal about world x, then y, around
-    ``plate.point``. ``payload_mass`` adds to ``robot.payload_mass``.
+    ``plate.point``. ``payload_mass`` adds to ``robot.payload_mass``. A
+    ``sensor.*`` value replaces the sensor's; a delay is rounded to whole
+    time steps.
     """
     plate = scenario.plate
     changes: dict[str, Any] = {}
@@ -106,14 +110,28 @@ def apply_world(scenario: Scenario, values: dict[str, float], index: int = 0) ->
     if "payload_mass" in values:
         payload = robot.payload_mass + float(values["payload_mass"])
         robot = robot.model_copy(update={"payload_mass": payload})
+    dt = scenario.simulation.dt
+    sensor_changes: dict[str, Any] = {"seed": world_noise_seed(scenario, index)}
+    for key in SensorUncertainty.model_fields:
+        if f"sensor.{key}" in values:
+            value = max(float(values[f"sensor.{key}"]), 0.0)
+            sensor_changes[key] = round(value / dt) * dt if key.endswith("delay") else value
     return scenario.model_copy(
         update={
             "plate": plate.model_copy(update=changes),
             "robot": robot,
+            "sensor": scenario.sensor.model_copy(update=sensor_changes),
             "uncertainty": None,
             "name": f"{scenario.name} [world {index}]",
         }
     )
+
+
+def world_noise_seed(scenario: Scenario, index: int) -> int:
+    """The seed of world ``index``'s sensor-noise record (a function of the seeds only)."""
+    u = scenario.uncertainty
+    entropy = [scenario.sensor.seed, u.seed if u is not None else 0, index]
+    return int(np.random.SeedSequence(entropy).generate_state(1, np.uint32)[0])
 
 
 def world_table(scenario: Scenario) -> list[dict[str, float]]:

@@ -144,6 +144,29 @@ class RunData(NamedTuple):
     qd0: np.ndarray  # (n,)
 
 
+class SensorData(NamedTuple):
+    """What the controller measures: the true end point, velocity and force, late and noisy.
+
+    The reading used at step ``s`` is the true value ``delay`` steps earlier
+    (the first reading before that) plus row ``s`` of ``noise``. The same
+    noise serves every lane (common random numbers: gains are compared on
+    the same sensor record).
+    """
+
+    pose_delay: int  # steps, for the end point and its velocity
+    force_delay: int  # steps, for the contact force
+    noisy: bool  # False: ``noise`` is (0, 9) and never read
+    noise: np.ndarray  # (S, 9) added to the end point [m], velocity [m/s], force [N]
+    #: the control law reads the force sensor: the contact force at the sampled
+    #: state is measured before the law acts (a compile-time constant of the kernel)
+    reads_force: bool = False
+
+
+def ideal_sensor() -> SensorData:
+    """An ideal sensor: no delay, no noise (the paper's)."""
+    return SensorData(0, 0, False, np.zeros((0, 9)))
+
+
 class KernelPlan(NamedTuple):
     """Everything the kernel reads; built once per scenario (see plan.py)."""
 
@@ -153,6 +176,7 @@ class KernelPlan(NamedTuple):
     controller: ControllerData
     objective: ObjectiveData
     run: RunData
+    sensor: SensorData
     closed_form: np.ndarray  # (N_CONSTANTS,) RRR closed-form coefficients, empty if none
     # CLOSED_FORM when the closed form applies, else GENERIC; GENERIC may be forced
     # (the results agree to rounding; see docs/performance.md)
@@ -166,6 +190,8 @@ class Recording(NamedTuple):
     qd: np.ndarray  # (S, n)
     x: np.ndarray  # (S, 3)
     xr: np.ndarray  # (S, 3) reference the controller tracked
+    x_measured: np.ndarray  # (S, 3) end point the controller measured [m]
+    f_measured: np.ndarray  # (S, 3) contact force it measured [N] (zero unless the law reads it)
     f_contact: np.ndarray  # (S, 3) plate force on the robot [N]
     f_normal: np.ndarray  # (S,) its part along the surface normal at the contact [N]
     f_int: np.ndarray  # (S, 3) eq. 12/16 interaction force [N]
@@ -175,7 +201,8 @@ class Recording(NamedTuple):
 def empty_recording(n: int, steps: int = 0) -> Recording:
     return Recording(
         np.zeros((steps, n)), np.zeros((steps, n)), np.zeros((steps, 3)), np.zeros((steps, 3)),
-        np.zeros((steps, 3)), np.zeros(steps), np.zeros((steps, 3)), np.zeros((steps, n)),
+        np.zeros((steps, 3)), np.zeros((steps, 3)), np.zeros((steps, 3)), np.zeros(steps),
+        np.zeros((steps, 3)), np.zeros((steps, n)),
     )  # fmt: skip
 
 
@@ -209,7 +236,8 @@ def layout(n):
     end-point velocity; reference error ``e``; interaction force ``Fi``; plate force ``fc`` (3 and
     its normal part); torque; Cholesky factor; ``qdd``; integrator slopes
     ``kq, kv`` (4 stages); task-path error ``dx``; its integral; objective;
-    flags ``ok`` and ``alive`` (1.0 or 0.0).
+    flags ``ok`` and ``alive`` (1.0 or 0.0); then the sensor's rows
+    (:func:`sensor_rows`).
     """
     Q = 0
     QD = Q + n
@@ -230,9 +258,20 @@ def layout(n):
     OBJ = INTEG + 3
     OK_ = OBJ + 1
     ALIVE = OK_ + 1
-    SIZE = (ALIVE + 1) * LANES
+    SIZE = (ALIVE + 1 + SENSOR_ROWS) * LANES
     return (Q, QD, Y, YD, DYN, VEL, E, FI, FC, TAU, CH, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
             SIZE)  # fmt: skip
+
+
+SENSOR_ROWS = 18
+
+
+@njit(**_INLINE)
+def sensor_rows(n):
+    """Rows of the measured end point ``MP``, velocity ``MV`` and force ``MF`` (3 each)
+    and of the delayed true values ``DP, DV, DF`` copied in from the history."""
+    MP = layout(n)[18] + 1
+    return MP, MP + 3, MP + 6, MP + 9, MP + 12, MP + 15
 
 
 @njit(**_INLINE)
@@ -324,11 +363,12 @@ def _null_space(ctrl, q_d, n, w, Y, YD, l, scratch):
 
 
 @njit(**_INLINE)
-def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal, v0,
-             v1, v2, null, with_null):  # fmt: skip
+def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal, p0,
+             p1, p2, v0, v1, v2, null, with_null):  # fmt: skip
     """Eqs. 12, 15, 16 for lane ``l``: interaction force and clipped torque into ``w``.
 
-    ``xd, vd, ff`` are this step's desired point, velocity and force
+    ``p0..p2`` and ``v0..v2`` are the measured end point and velocity,
+    ``xd, vd, ff`` this step's desired point, velocity and force
     feed-forward (3-tuples), ``defl`` and ``force`` the virtual trajectory's;
     ``null`` (n,) the lane's null-space posture torque, added when ``with_null``
     (a compile-time constant: the closed-form path never reads it).
@@ -338,9 +378,9 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
     nx, ny, nz = normal
     kn = gains[l] * nx * nx + gains[LANES + l] * ny * ny + gains[2 * LANES + l] * nz * nz
     off = laws.virtual_offset(defl, force, kn)
-    e0 = (xd[0] - off * nx) - w[DYN * LANES + l]
-    e1 = (xd[1] - off * ny) - w[(DYN + 1) * LANES + l]
-    e2 = (xd[2] - off * nz) - w[(DYN + 2) * LANES + l]
+    e0 = (xd[0] - off * nx) - p0
+    e1 = (xd[1] - off * ny) - p1
+    e2 = (xd[2] - off * nz) - p2
     w[E * LANES + l] = e0
     w[(E + 1) * LANES + l] = e1
     w[(E + 2) * LANES + l] = e2
@@ -373,14 +413,9 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
 
 
 @njit(**_INLINE)
-def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
-    """Plate force on lane ``l`` and its joint accelerations ``qdd``; False if M is singular.
-
-    ``qdd = M^-1 (tau - h + J^T f)`` by a Cholesky solve; a pivot below 1e-12
-    of its diagonal entry (lost to rounding) means M is singular here.
-    """
-    (_, _, _, _, DYN, _, _, _, FC, TAU, CH, QDD, _, _, _, _, _, _, _, _) = layout(n)
-    _, J0, M0, H0, _, _ = dynamics_rows(n)
+def _contact(n, model, shape, surf, w, l, v0, v1, v2):
+    """Plate force on lane ``l`` at its stage state into ``fc``: ``(fx, fy, fz)``."""
+    DYN, FC = layout(n)[4], layout(n)[8]
     geometry, k, c, expo, mu, v_eps = surf
     depth, nx, ny, nz = laws.surface_contact(
         shape, geometry, w[DYN * LANES + l], w[(DYN + 1) * LANES + l], w[(DYN + 2) * LANES + l]
@@ -398,6 +433,19 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
     w[(FC + 1) * LANES + l] = fy
     w[(FC + 2) * LANES + l] = fz
     w[(FC + 3) * LANES + l] = fn
+    return fx, fy, fz
+
+
+@njit(**_INLINE)
+def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
+    """Plate force on lane ``l`` and its joint accelerations ``qdd``; False if M is singular.
+
+    ``qdd = M^-1 (tau - h + J^T f)`` by a Cholesky solve; a pivot below 1e-12
+    of its diagonal entry (lost to rounding) means M is singular here.
+    """
+    (_, _, _, _, DYN, _, _, _, _, TAU, CH, QDD, _, _, _, _, _, _, _, _) = layout(n)
+    _, J0, M0, H0, _, _ = dynamics_rows(n)
+    fx, fy, fz = _contact(n, model, shape, surf, w, l, v0, v1, v2)
     ok = True
     for j in range(n):
         mjj = w[(DYN + M0 + j * n + j) * LANES + l]
@@ -431,17 +479,34 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
 
 
 @njit(**_INLINE)
-def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
+def _stage(kind, model, shape, n, reads_force, control, plan, w, gains, Kc, step, scratch):
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
-    With ``control`` (stage 0) the controller acts (eqs. 12, 15, 16) and
-    eq. 17's step ``step`` is added to live lanes; later RK4 stages only
-    refine the physics under the held torque. Writes ``qdd`` and ``ok``.
+    With ``control`` (stage 0) the sensor reads (:class:`SensorData`; the
+    delayed true values are in rows ``DP, DV, DF``), the controller acts
+    (eqs. 12, 15, 16) on what it read and eq. 17's step ``step`` is added to
+    live lanes; later RK4 stages only refine the physics under the held
+    torque. Writes ``qdd`` and ``ok``.
     """
     task, surface, obj = plan.task, plan.surface, plan.objective
     (_, _, Y, YD, DYN, VEL, _, _, FC, _, _, _, _, _, DX, _, OBJ, OK_, ALIVE, _) = layout(n)
     J0 = dynamics_rows(n)[1]
+    MP, MV, MF, DP, DV, DF = sensor_rows(n)
+    FC0 = layout(n)[8]
     s = step
+    sensor = plan.sensor
+    # the first reading stands in for the ones before it
+    late_pose = (sensor.pose_delay > 0) & (s > 0)
+    late_force = (sensor.force_delay > 0) & (s > 0)
+    if sensor.noisy:
+        z = sensor.noise
+        ep = (z[s, 0], z[s, 1], z[s, 2])
+        ev = (z[s, 3], z[s, 4], z[s, 5])
+        ef = (z[s, 6], z[s, 7], z[s, 8])
+    else:
+        ep = (0.0, 0.0, 0.0)
+        ev = (0.0, 0.0, 0.0)
+        ef = (0.0, 0.0, 0.0)
     # the planned surface's normal at the desired point: the virtual trajectory aims along it
     normal = (task.n_d[s, 0], task.n_d[s, 1], task.n_d[s, 2])
     geometry = (
@@ -479,8 +544,29 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
         w[(VEL + 1) * LANES + l] = v1
         w[(VEL + 2) * LANES + l] = v2
         if control:
+            # what the sensor reads: the true value now or ``delay`` steps ago, plus noise
+            m0 = (w[DP * LANES + l] if late_pose else w[DYN * LANES + l]) + ep[0]
+            m1 = (w[(DP + 1) * LANES + l] if late_pose else w[(DYN + 1) * LANES + l]) + ep[1]
+            m2 = (w[(DP + 2) * LANES + l] if late_pose else w[(DYN + 2) * LANES + l]) + ep[2]
+            u0 = (w[DV * LANES + l] if late_pose else v0) + ev[0]
+            u1 = (w[(DV + 1) * LANES + l] if late_pose else v1) + ev[1]
+            u2 = (w[(DV + 2) * LANES + l] if late_pose else v2) + ev[2]
+            w[MP * LANES + l] = m0
+            w[(MP + 1) * LANES + l] = m1
+            w[(MP + 2) * LANES + l] = m2
+            w[MV * LANES + l] = u0
+            w[(MV + 1) * LANES + l] = u1
+            w[(MV + 2) * LANES + l] = u2
+            if reads_force:
+                # the force sensor samples with the encoders: the contact at this state
+                _contact(n, model, shape, surf, w, l, v0, v1, v2)
+                for r in range(3):
+                    now = w[(FC0 + r) * LANES + l]
+                    w[(MF + r) * LANES + l] = (
+                        w[(DF + r) * LANES + l] if late_force else now
+                    ) + ef[r]
             _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal,
-                     v0, v1, v2, null, kind == GENERIC)  # fmt: skip
+                     m0, m1, m2, u0, u1, u2, null, kind == GENERIC)  # fmt: skip
     # a second loop over lanes: one loop holding the whole step is more than the
     # compiler's vectoriser accepts
     for l in range(LANES):
@@ -489,12 +575,13 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
         v2 = w[(VEL + 2) * LANES + l]
         good = _accelerate(n, model, shape, surf, w, l, v0, v1, v2)
         if control:
+            # the integral acts on the measured error, eq. 17 on the true one
+            w[DX * LANES + l] = xd[0] - w[MP * LANES + l]
+            w[(DX + 1) * LANES + l] = xd[1] - w[(MP + 1) * LANES + l]
+            w[(DX + 2) * LANES + l] = xd[2] - w[(MP + 2) * LANES + l]
             d0 = xd[0] - w[DYN * LANES + l]
             d1 = xd[1] - w[(DYN + 1) * LANES + l]
             d2 = xd[2] - w[(DYN + 2) * LANES + l]
-            w[DX * LANES + l] = d0
-            w[(DX + 1) * LANES + l] = d1
-            w[(DX + 2) * LANES + l] = d2
             ferr = w[(FC + 3) * LANES + l] - fd
             term = wp * (d0 * d0 + d1 * d1 + d2 * d2) + wf * (ferr * ferr)
             live = (w[ALIVE * LANES + l] > 0.0) & good
@@ -505,7 +592,8 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
 
 
 @njit(**_INLINE)
-def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps):
+def _lockstep(kind, model, shape, n, reads_force, plan, gains, active, record, rec, objective,
+              status, steps):  # fmt: skip
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
 
     ``kind`` (CLOSED_FORM or GENERIC), the contact ``model`` and the surface
@@ -524,11 +612,12 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
     seeded run must give the same numbers in every process.
     """
     # constants from here on: branches on them fold, joint loops unroll
-    kind, model, shape, n = (
+    kind, model, shape, n, reads_force = (
         as_constant(kind),
         as_constant(model),
         as_constant(shape),
         as_constant(n),
+        as_constant(reads_force),
     )
     task, run = plan.task, plan.run
     S = task.x_d.shape[0]
@@ -550,6 +639,14 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
         np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3),
     )  # fmt: skip
     n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
+    # the sensor's history of true end points, velocities and forces: slot s % H
+    # holds step s's, 9 rows of LANES each
+    MP, _, MF, DP, _, _ = sensor_rows(n)
+    VEL = layout(n)[5]
+    pose_delay, force_delay = plan.sensor.pose_delay, plan.sensor.force_delay
+    delayed = max(pose_delay, force_delay) > 0
+    H = max(pose_delay, force_delay) + 1
+    history = np.zeros(H * 9 * LANES if delayed else 0)
     n_alive = 0
     for l in range(LANES):
         w[ALIVE * LANES + l] = 1.0 if active[l] else 0.0
@@ -561,6 +658,16 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
             break
         # one stage for semi-implicit Euler, four for RK4; stage 0 is the sampled
         # controller's step (its torque is held over the whole step)
+        if delayed and s > 0:
+            # the readings of ``delay`` steps ago (the first reading before that);
+            # a loop of its own: its run-time offsets would keep the lane loops scalar
+            rp = max(s - pose_delay, 0) % H
+            rf = max(s - force_delay, 0) % H
+            for r in range(3):
+                for l in range(LANES):
+                    w[(DP + r) * LANES + l] = history[(rp * 9 + r) * LANES + l]
+                    w[(DP + 3 + r) * LANES + l] = history[(rp * 9 + 3 + r) * LANES + l]
+                    w[(DP + 6 + r) * LANES + l] = history[(rf * 9 + 6 + r) * LANES + l]
         for stage in range(n_stages):
             a = 0.0 if stage == 0 else (0.5 * dt if stage < 3 else dt)
             prev = stage - 1 if stage > 0 else 0
@@ -572,7 +679,14 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
                     w[(YD + i) * LANES + l] = (
                         w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
                     )
-            _stage(kind, model, shape, n, stage == 0, plan, w, gains, Kc, s, scratch)
+            _stage(kind, model, shape, n, reads_force, stage == 0, plan, w, gains, Kc, s, scratch)
+            if stage == 0 and delayed:
+                ws = s % H
+                for r in range(3):
+                    for l in range(LANES):
+                        history[(ws * 9 + r) * LANES + l] = w[(DYN + r) * LANES + l]
+                        history[(ws * 9 + 3 + r) * LANES + l] = w[(VEL + r) * LANES + l]
+                        history[(ws * 9 + 6 + r) * LANES + l] = w[(FC + r) * LANES + l]
             for i in range(n):
                 for l in range(LANES):
                     w[(KQ + stage * n + i) * LANES + l] = w[(YD + i) * LANES + l]
@@ -584,7 +698,9 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
                     rec.tau[s, i] = w[(TAU + i) * LANES]
                 for r in range(3):
                     rec.x[s, r] = w[(DYN + r) * LANES]
-                    rec.xr[s, r] = w[(E + r) * LANES] + w[(DYN + r) * LANES]
+                    rec.xr[s, r] = w[(E + r) * LANES] + w[(MP + r) * LANES]
+                    rec.x_measured[s, r] = w[(MP + r) * LANES]
+                    rec.f_measured[s, r] = w[(MF + r) * LANES]
                     rec.f_contact[s, r] = w[(FC + r) * LANES]
                     rec.f_int[s, r] = w[(FI + r) * LANES]
                 rec.f_normal[s] = w[(FC + 3) * LANES]
@@ -642,21 +758,25 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
 # the one entry point: each (dynamics, contact model, surface shape) it is called
 # with compiles (and is cached) on first use, and only that one
 @njit(**JIT)
-def _block(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps):
+def _block(kind, model, shape, n, reads_force, plan, gains, active, record, rec, objective, status,
+           steps):  # fmt: skip
     # the joint count ``n`` is a constant too: the joint loops unroll, and only
     # then does the lane loop vectorise
     literally(kind)
     literally(model)
     literally(shape)
     literally(n)
-    _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps)
+    literally(reads_force)
+    _lockstep(kind, model, shape, n, reads_force, plan, gains, active, record, rec, objective,
+              status, steps)  # fmt: skip
 
 
-#: the compiled specialisation of ``_block`` for each (kind, model, shape, n) and argument types
+#: the compiled specialisation of ``_block`` for each (kind, model, shape, n, reads_force)
+#: and argument types
 _SPECIALISED: dict[tuple, object] = {}
 
 
-def _call_block(key: tuple[int, int, int, int], args: tuple) -> None:
+def _call_block(key: tuple[int, int, int, int, bool], args: tuple) -> None:
     """``_block(*key, *args)`` without Numba's literal dispatch after the first call.
 
     A call whose arguments must be literal goes through the dispatcher's slow
@@ -719,7 +839,13 @@ def run_block(
     status = np.zeros(LANES, dtype=np.int64)
     steps = np.zeros(LANES, dtype=np.int64)
     rec = record if record is not None else empty_recording(plan.run.q0.shape[0])
-    key = (plan.dynamics, plan.surface.model, plan.surface.shape, plan.run.q0.shape[0])
+    key = (
+        plan.dynamics,
+        plan.surface.model,
+        plan.surface.shape,
+        plan.run.q0.shape[0],
+        bool(plan.sensor.reads_force),
+    )
     _call_block(key, (plan, block, active, record is not None, rec, objective, status, steps))
     return objective[:N], status[:N], steps[:N]
 

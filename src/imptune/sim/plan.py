@@ -15,7 +15,7 @@ from imptune.robot.model import RobotModel
 from imptune.scenario import surfaces
 from imptune.scenario.build import build_robot, reachable_waypoints
 from imptune.scenario.loader import ScenarioError
-from imptune.scenario.schema import PlateSpec, Scenario
+from imptune.scenario.schema import PlateSpec, Scenario, delay_steps
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
 from imptune.sim.joint_path import joint_path, path_torques
@@ -117,6 +117,23 @@ def true_surface(spec: PlateSpec) -> Kn.SurfaceData:
         friction=float(spec.friction),
         friction_speed=float(spec.friction_velocity),
     )
+
+
+def sensor_data(scenario: Scenario, steps: int) -> Kn.SensorData:
+    """The kernel's sensor: delays in steps and the noise record drawn from ``sensor.seed``.
+
+    Noise is ``numpy.random.default_rng(seed).standard_normal((steps, 9))``
+    scaled per column (end point, velocity, force; x, y, z each), so a seed
+    gives the same record on every machine.
+    """
+    sensor, dt = scenario.sensor, scenario.simulation.dt
+    pose = delay_steps(sensor.pose_delay, dt, "sensor.pose_delay")
+    force = delay_steps(sensor.force_delay, dt, "sensor.force_delay")
+    if not sensor.noisy:
+        return Kn.SensorData(pose, force, False, np.zeros((0, 9)))
+    scale = np.repeat([sensor.position_noise, sensor.velocity_noise, sensor.force_noise], 3)
+    noise = np.random.default_rng(sensor.seed).standard_normal((steps, 9)) * scale
+    return Kn.SensorData(pose, force, True, np.ascontiguousarray(noise))
 
 
 def closed_form_constants(robot: Kn.RobotData) -> FloatArray | None:
@@ -224,6 +241,7 @@ def _prepare(scenario: Scenario) -> Prepared:
             max_speed=float(sim.max_joint_speed), penalty=float(sim.divergence_penalty),
             q0=f64(q_d[0]), qd0=np.zeros(n),
         ),
+        sensor=sensor_data(scenario, path.t.shape[0]),
         closed_form=table if table is not None else np.zeros(0),
         dynamics=Kn.CLOSED_FORM if table is not None else Kn.GENERIC,
     )  # fmt: skip
@@ -273,7 +291,7 @@ def prepare(scenario: Scenario) -> Prepared:
 
 
 #: sections a world may change: the plant (plate, payload); the rest is the controller's
-_PLANT = {"plate", "uncertainty", "name", "description"}
+_PLANT = {"plate", "sensor", "uncertainty", "name", "description"}
 
 
 def prepare_world(nominal: Scenario, world: Scenario) -> Prepared:
@@ -283,7 +301,7 @@ def prepare_world(nominal: Scenario, world: Scenario) -> Prepared:
     inverse-dynamics feed-forward, the eq. 16 force direction and the virtual
     trajectory's deflection all come from ``nominal``. The plant simulated is
     ``world``'s: its surface (stiffness, damping, ``true_offset``, normal,
-    friction) and its robot's masses (``robot.payload_mass``). Everything else
+    friction), its robot's masses (``robot.payload_mass``) and its sensors. Everything else
     must be equal.
 
     Raises
@@ -317,6 +335,7 @@ def _prepare_world_cached(nominal_json: str, world_json: str) -> Prepared:
     table = closed_form_constants(robot_data)
     plan = base.plan._replace(
         robot=robot_data,
+        sensor=sensor_data(world, base.n_steps),
         surface=true_surface(world.plate),
         closed_form=table if table is not None else np.zeros(0),
         dynamics=Kn.CLOSED_FORM if table is not None else Kn.GENERIC,

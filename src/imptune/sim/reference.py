@@ -64,9 +64,25 @@ class Step(NamedTuple):
     qd: FloatArray  # (n,) joint speeds after the step [rad/s]
     integral: FloatArray  # (3,) integral of the task-path error after the step [m s]
     p: FloatArray  # (3,) end point at the start of the step [m]
+    p_measured: FloatArray  # (3,) what the controller read of it [m]
     f_plate: FloatArray  # (3,) plate force on the end point at the start [N]
     fn: float  # its normal part [N]
     tau: FloatArray  # (n,) actuator torque held over the step [N m]
+
+
+def sensor_reading(
+    sensor: Kn.SensorData, s: int, history: list[tuple[FloatArray, FloatArray, FloatArray]]
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """What the controller reads at step ``s``: end point, velocity and contact force.
+
+    ``history[j]`` holds the true values at the start of step ``j`` (up to
+    ``s``); a reading is the one ``delay`` steps old (the first one before
+    that) plus step ``s``'s noise.
+    """
+    z = sensor.noise[s] if sensor.noisy else np.zeros(9)
+    p, v, _ = history[max(s - sensor.pose_delay, 0)]
+    f = history[max(s - sensor.force_delay, 0)][2]
+    return p + z[0:3], v + z[3:6], f + z[6:9]
 
 
 def reference_step(
@@ -76,13 +92,17 @@ def reference_step(
     q: FloatArray,
     qd: FloatArray,
     integral: FloatArray,
+    history: list | None = None,
 ) -> Step:
     """Step ``s`` of the closed loop from the state ``(q, qd, integral)``.
 
-    The state is everything the step carries: the control torque is computed
-    from it at the start of the step and held over it, so nothing else
-    passes from one step to the next. :mod:`imptune.sim.stability`
-    differentiates this map.
+    The state is everything the step carries with an ideal sensor: the
+    control torque is computed from it at the start of the step and held over
+    it, so nothing else passes from one step to the next.
+    :mod:`imptune.sim.stability` differentiates this map. With
+    ``history`` (a list, appended to: the true end point, velocity and force
+    of every step so far) the controller acts on the plan's sensor reading
+    instead (:func:`sensor_reading`).
     """
     plan = prepared.plan
     task, surface, ctrl, run = plan.task, plan.surface, plan.controller, plan.run
@@ -105,6 +125,12 @@ def reference_step(
         return np.linalg.solve(M, rhs), fn, f_plate
 
     p, J, v = sense(q, qd)
+    p_m, v_m = p, v
+    if history is not None:
+        fn0 = plate_force(surface, p, v)
+        normal0 = surface_depth_normal(surface, p)[1]
+        history.append((p, v, fn0 * normal0 + plate_friction(surface, normal0, v, fn0)))
+        p_m, v_m, _ = sensor_reading(plan.sensor, s, history)
     offset = 0.0
     force = task.vt_force[s]
     n_d = task.n_d[s]  # the planned surface's normal at the desired point
@@ -112,8 +138,8 @@ def reference_step(
     if force > 0.0:
         # the plan's deflection at that force (sim.laws.plate_deflection), as the kernel reads it
         offset = task.vt_deflection[s] + (force / kn if kn > 0 else 0.0)
-    e = task.x_d[s] - offset * n_d - p
-    F = Kp * e + Bd * (task.xd_d[s] - v) + Ki * integral + task.f_ff[s]  # eqs. 12 and 16
+    e = task.x_d[s] - offset * n_d - p_m
+    F = Kp * e + Bd * (task.xd_d[s] - v_m) + Ki * integral + task.f_ff[s]  # eqs. 12 and 16
     if ctrl.feedforward == Kn.FF_DESIRED:
         tau_id = task.tau_d[s]
     elif ctrl.feedforward == Kn.FF_MEASURED:
@@ -141,8 +167,8 @@ def reference_step(
             kv.append(accelerate(qa, qda, tau, pa, Ja, va)[0])
         q1 = q + run.dt / 6 * (kq[0] + 2 * kq[1] + 2 * kq[2] + kq[3])
         qd1 = qd + run.dt / 6 * (kv[0] + 2 * kv[1] + 2 * kv[2] + kv[3])
-    integral1 = integral + run.dt * (task.x_d[s] - p)  # task-path error, see kernel
-    return Step(q1, qd1, integral1, p, f_plate, float(fn), tau)
+    integral1 = integral + run.dt * (task.x_d[s] - p_m)  # task-path error, see kernel
+    return Step(q1, qd1, integral1, p, p_m, f_plate, float(fn), tau)
 
 
 def reference_rollout(
@@ -151,22 +177,24 @@ def reference_rollout(
     """Simulate ``n_steps`` (default: all) with per-axis ``gains`` (9,).
 
     Returns the objective, the status code and the recorded series
-    (``q, qd, x, f_contact, tau``) with one row per step.
+    (``q, qd, x, x_measured, f_contact, tau``) with one row per step. The
+    controller acts on the plan's sensor readings.
     """
     plan = prepared.plan
     task, obj, run = plan.task, plan.objective, plan.run
     S = task.x_d.shape[0] if n_steps is None else n_steps
     q, qd = run.q0.copy(), run.qd0.copy()
     integral = np.zeros(3)
-    out = {k: [] for k in ("q", "qd", "x", "f_contact", "tau")}
+    out = {k: [] for k in ("q", "qd", "x", "x_measured", "f_contact", "tau")}
     objective, status = 0.0, Kn.OK
+    history: list = []
     for s in range(S):
-        step = reference_step(prepared, gains, s, q, qd, integral)
+        step = reference_step(prepared, gains, s, q, qd, integral, history)
         objective += (
             obj.w_pos[s] * np.sum((task.x_d[s] - step.p) ** 2)
             + obj.w_force[s] * (step.fn - task.f_des[s]) ** 2
         )
-        for key, val in zip(out, (q, qd, step.p, step.f_plate, step.tau)):
+        for key, val in zip(out, (q, qd, step.p, step.p_measured, step.f_plate, step.tau)):
             out[key].append(np.array(val))
         q, qd, integral = step.q, step.qd, step.integral
         finite = np.all(np.isfinite(q)) and np.all(np.isfinite(qd))

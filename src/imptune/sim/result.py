@@ -40,6 +40,8 @@ class SimulationResult:
     diverged: bool
     steps: int
     planned_steps: int
+    #: (S, 3) the end point as the controller read it ([sensor] noise and delay)
+    x_measured: FloatArray | None = None
     metrics: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
@@ -95,6 +97,9 @@ class SimulationResult:
             cols[f"{axis}_m"] = self.x[:, a]
         for a, axis in enumerate("xyz"):
             cols[f"{axis}_desired_m"] = self.x_desired[:, a]
+        if self.x_measured is not None and not np.array_equal(self.x_measured, self.x):
+            for a, axis in enumerate("xyz"):
+                cols[f"{axis}_measured_m"] = self.x_measured[:, a]
         for a, axis in enumerate("xyz"):
             cols[f"f{axis}_plate_n"] = self.contact_force[:, a]
         cols["f_normal_n"] = self.normal_force

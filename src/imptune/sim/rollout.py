@@ -114,6 +114,7 @@ def _result(
         diverged=diverged,
         steps=k,
         planned_steps=prepared.n_steps,
+        x_measured=rec.x_measured[:k],
         metrics=metrics,
         notes=list(prepared.notes),
     )

@@ -357,6 +357,7 @@ def _kernel_step(prepared: Prepared, gains: FloatArray, s: int) -> Callable:
     plan = prepared.plan
     task, obj = plan.task, plan.objective
     n = prepared.robot.n_joints
+    plan = plan._replace(sensor=Kn.ideal_sensor())  # see stability(): the noise-free loop
     rows = slice(s, s + 2) if s + 1 < task.x_d.shape[0] else slice(s, s + 1)
 
     def cut(a: FloatArray) -> FloatArray:
@@ -623,6 +624,13 @@ def stability(
     notes = []
     if result.diverged:
         notes.append(f"the run diverged ({result.status}); points taken before that")
+    sensor = scenario.sensor
+    if sensor.noisy or sensor.pose_delay or sensor.force_delay:
+        notes.append(
+            "the certificate is for the loop with an ideal sensor: the [sensor] table's noise "
+            "and delay are left out (a delay adds states the one-step map does not carry, and "
+            "lowers the margin; check a delayed loop by simulation)"
+        )
     n = prepared.robot.n_joints
     axes = [a for a in range(3) if g[6 + a] != 0.0]
     state = [f"q{j + 1}" for j in range(n)] + [f"qd{j + 1}" for j in range(n)]
