@@ -64,6 +64,7 @@ def test_documented_defaults_are_the_schemas():
         "controller": S.ControllerSpec, "simulation": S.SimulationSpec,
         "objective": S.ObjectiveSpec, "tuning": S.TuningSpec,
         "uncertainty": S.UncertaintySpec, "uncertainty.plate": S.PlateUncertainty,
+        "sensor": S.SensorSpec, "uncertainty.sensor": S.SensorUncertainty,
     }  # fmt: skip
     documented = documented_defaults()
     assert len(documented) > 40
