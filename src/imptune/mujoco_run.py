@@ -1,0 +1,269 @@
+"""The scenario's controller and task run in MuJoCo, and compared with our kernel.
+
+MuJoCo does the physics: kinematics, Jacobian, mass matrix and bias forces
+(``mj_jacSite``, ``mj_fullM``, ``qfrc_bias``), the contact (its soft
+constraint with the parameters of :mod:`imptune.mujoco_bridge`, forces from
+``mj_contactForce``), the torque limits (the motors' ``ctrlrange``) and the
+integration (``mj_step1``/``mj_step2``). The plan supplies what is an input
+and not physics: the desired path, the feed-forward torques along it, the
+force feed-forward and the objective's weights (:mod:`imptune.sim.plan`).
+
+Each step, as our kernel does it (:mod:`imptune.sim.reference`):
+``mj_step1`` evaluates positions, velocities and contacts at the step's
+start; the controller reads them (eqs. 12, 15, 16) and sets the motors;
+``mj_step2`` solves the contact and takes the step. MuJoCo's ``Euler`` is
+semi-implicit like ours but integrates joint damping implicitly, so the model
+here has no joint damping and the loop applies ``-damping * qd``
+explicitly through ``qfrc_applied``, as our kernel adds it to the bias torques.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imptune.errors import InputError
+from imptune.mujoco_bridge import import_mujoco
+from imptune.mujoco_export import SURFACE_GEOM, TOOL_SITE, MujocoScene, export_prepared
+from imptune.robot.redundancy import posture_torque
+from imptune.sim import kernel as Kn
+from imptune.vecmath import SINCOS_LIMIT
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MujocoRun:
+    """One closed-loop run in MuJoCo; series have one row per completed step."""
+
+    objective: float
+    status: str
+    diverged: bool
+    steps: int
+    x: FloatArray  # (S, 3) tool point at each step's start [m]
+    x_desired: FloatArray  # (S, 3)
+    normal_force: FloatArray  # (S,) MuJoCo's contact normal force [N]
+    tau: FloatArray  # (S, n) actuator torque after MuJoCo's ctrlrange [N m]
+    q: FloatArray  # (S, n)
+    scene: MujocoScene
+    notes: list[str] = field(default_factory=list)
+
+
+def _full_mass_matrix(mujoco: Any, model: Any, data: Any, out: FloatArray) -> None:
+    try:  # MuJoCo 4: mj_fullM(m, d, dst)
+        mujoco.mj_fullM(model, data, out)
+    except TypeError:  # MuJoCo 3: mj_fullM(m, dst, qM)
+        mujoco.mj_fullM(model, out, data.qM)
+
+
+def _check_plan(prepared: Any) -> None:
+    if prepared.plan.run.integrator != Kn.SEMI_IMPLICIT_EULER:
+        raise InputError(
+            "simulation.integrator",
+            "must be 'semi-implicit-euler' for the MuJoCo run (MuJoCo's RK4 would also "
+            "re-evaluate the explicit damping and the controller's hold differ)",
+        )
+
+
+def run_mujoco(
+    prepared: Any, gains: ArrayLike, n_steps: int | None = None, scene: MujocoScene | None = None
+) -> MujocoRun:
+    """Run the prepared scenario's controller and task in MuJoCo with 9 per-axis ``gains``.
+
+    Parameters
+    ----------
+    prepared : Prepared (:func:`imptune.sim.plan.prepare`)
+    gains : (9,) ``kx ky kz bx by bz ix iy iz``
+    n_steps : steps to run (default: all)
+    scene : the MJCF scene (default: :func:`~imptune.mujoco_export.export_prepared`
+        without joint damping, which this loop applies explicitly)
+    """
+    mujoco = import_mujoco()
+    _check_plan(prepared)
+    if scene is None:
+        scene = export_prepared(prepared, joint_damping=False)
+    elif scene.joint_damping and np.any(prepared.robot.damping):
+        raise InputError("scene", "export it with joint_damping=False: the loop applies damping")
+    model = scene.compile()
+    data = mujoco.MjData(model)
+    plan = prepared.plan
+    task, ctrl, run, obj = plan.task, plan.controller, plan.run, plan.objective
+    robot = prepared.robot
+    n = robot.n_joints
+    g = np.asarray(gains, dtype=float)
+    if g.shape != (9,):
+        raise InputError("gains", f"expected 9 per-axis values, got shape {g.shape}")
+    Kp, Bd, Ki = g[0:3], g[3:6], g[6:9]
+    S = task.x_d.shape[0] if n_steps is None else int(n_steps)
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TOOL_SITE)
+    surface = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, SURFACE_GEOM)
+    damping = np.asarray(robot.damping, dtype=float)
+    gravity_data = mujoco.MjData(model)  # g(q): MuJoCo's bias forces at zero speed
+
+    data.qpos[:] = run.q0
+    data.qvel[:] = run.qd0
+    integral = np.zeros(3)
+    J = np.zeros((3, model.nv))
+    M = np.zeros((n, n))
+    force6 = np.zeros(6)
+    out_x, out_f = np.zeros((S, 3)), np.zeros(S)
+    out_tau, out_q = np.zeros((S, n)), np.zeros((S, n))
+    objective, status, steps = 0.0, Kn.OK, 0
+    for s in range(S):
+        mujoco.mj_step1(model, data)  # kinematics, M, bias forces and contacts at the start
+        q, qd = data.qpos.copy(), data.qvel.copy()
+        p = data.site_xpos[site].copy()
+        mujoco.mj_jacSite(model, data, J, None, site)
+        v = J @ qd
+        offset = 0.0
+        n_d = task.n_d[s]
+        if task.vt_force[s] > 0.0:  # the virtual trajectory, as sim.reference reads it
+            kn = n_d @ (Kp * n_d)
+            offset = task.vt_deflection[s] + (task.vt_force[s] / kn if kn > 0 else 0.0)
+        e = task.x_d[s] - offset * n_d - p
+        F = Kp * e + Bd * (task.xd_d[s] - v) + Ki * integral + task.f_ff[s]  # eqs. 12, 16
+        if ctrl.feedforward == Kn.FF_DESIRED:
+            tau_id = task.tau_d[s]
+        elif ctrl.feedforward == Kn.FF_MEASURED:
+            _full_mass_matrix(mujoco, model, data, M)
+            tau_id = M @ task.qdd_d[s] + data.qfrc_bias + damping * qd
+        elif ctrl.feedforward == Kn.FF_GRAVITY:
+            gravity_data.qpos[:] = q
+            gravity_data.qvel[:] = 0.0
+            mujoco.mj_forward(model, gravity_data)
+            tau_id = gravity_data.qfrc_bias.copy()
+        else:
+            tau_id = np.zeros(n)
+        null = 0.0
+        if ctrl.null_space:
+            _full_mass_matrix(mujoco, model, data, M)
+            null = posture_torque(M, J, q, qd, task.q_d[s], ctrl.null_stiffness, ctrl.null_damping)
+        data.ctrl[:] = tau_id + null + J.T @ F  # eq. 15; the motors' ctrlrange clips it
+        data.qfrc_applied[:] = -damping * qd  # explicit joint damping, as in our kernel
+        mujoco.mj_step2(model, data)  # the contact solve and the Euler step
+        fn = 0.0
+        for c in range(data.ncon):
+            if surface in (data.contact[c].geom1, data.contact[c].geom2):
+                mujoco.mj_contactForce(model, data, c, force6)
+                fn += force6[0]  # the normal part, in the contact frame
+        objective += (
+            obj.w_pos[s] * np.sum((task.x_d[s] - p) ** 2)
+            + obj.w_force[s] * (fn - task.f_des[s]) ** 2
+        )
+        out_x[s], out_f[s], out_tau[s], out_q[s] = p, fn, data.actuator_force, q
+        integral = integral + run.dt * (task.x_d[s] - p)
+        steps = s + 1
+        q1, qd1 = data.qpos, data.qvel
+        bad_acc = data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+        if bad_acc or not (np.all(np.isfinite(q1)) and np.all(np.isfinite(qd1))):
+            status = Kn.NON_FINITE
+        elif np.abs(q1).max() >= SINCOS_LIMIT:
+            status = Kn.NON_FINITE
+        elif np.abs(qd1).max() > run.max_speed:
+            status = Kn.TOO_FAST
+        if status != Kn.OK:
+            objective = run.penalty * (2.0 - (s + 1) / task.x_d.shape[0])
+            break
+    k = steps
+    return MujocoRun(
+        objective=float(objective),
+        status=Kn.STATUS_TEXT[status],
+        diverged=status != Kn.OK,
+        steps=k,
+        x=out_x[:k],
+        x_desired=task.x_d[:k].copy(),
+        normal_force=out_f[:k],
+        tau=out_tau[:k],
+        q=out_q[:k],
+        scene=scene,
+        notes=list(scene.notes),
+    )
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Our kernel and MuJoCo on the same scenario and gains."""
+
+    ours: dict[str, float]
+    mujoco: dict[str, float]
+    steps: int
+    notes: list[str]
+
+    def relative(self, key: str) -> float:
+        a, b = self.ours[key], self.mujoco[key]
+        return abs(b - a) / abs(a) if a != 0 else abs(b - a)
+
+    def table(self) -> str:
+        lines = [f"{'':24s} {'imptune':>14s} {'MuJoCo':>14s} {'rel. diff':>10s}"]
+        for key, label in LABELS.items():
+            lines.append(
+                f"{label:24s} {self.ours[key]:14.8g} {self.mujoco[key]:14.8g} "
+                f"{100 * self.relative(key):9.4f}%"
+            )
+        return "\n".join(lines)
+
+
+LABELS = {
+    "objective": "objective (eq. 17)",
+    "force_peak": "force peak [N]",
+    "rms_position_error": "RMS position error [m]",
+}
+
+
+def _figures(x: FloatArray, x_desired: FloatArray, fn: FloatArray, objective: float) -> dict:
+    err = np.linalg.norm(x_desired - x, axis=1)
+    return {
+        "objective": float(objective),
+        "force_peak": float(fn.max()) if fn.size else 0.0,
+        "rms_position_error": float(np.sqrt(np.mean(err**2))) if err.size else 0.0,
+    }
+
+
+def compare(
+    scenario: Any, gains: ArrayLike | None = None, duration: float | None = None
+) -> Comparison:
+    """Run ``scenario`` with ``gains`` in our kernel and in MuJoCo; the figures side by side.
+
+    ``duration`` [s] cuts the run short (both sides: the same steps, the same
+    objective weights); both runs must then not diverge for the figures to mean much.
+    """
+    from imptune.scenario import as_scenario
+    from imptune.sim.plan import gains_to_axes, prepare
+    from imptune.sim.rollout import simulate
+
+    scenario = as_scenario(scenario)
+    prepared = prepare(scenario)
+    g = gains_to_axes(scenario.controller.gains if gains is None else gains)[0]
+    ours = simulate(scenario, g)
+    steps = ours.steps
+    if duration is not None:
+        if not duration > 0:
+            raise InputError("duration", f"must be > 0 s, got {duration!r}")
+        steps = min(steps, max(1, round(duration / prepared.plan.run.dt)))
+    theirs = run_mujoco(prepared, g, n_steps=steps)
+    w_pos, w_force = prepared.plan.objective.w_pos, prepared.plan.objective.w_force
+    k = min(steps, theirs.steps)
+    # our objective over the same steps, from our recorded series (eq. 17 as the kernel sums it)
+    fdes = prepared.plan.task.f_des
+    ours_obj = float(
+        np.sum(w_pos[:k] * np.sum((ours.x_desired[:k] - ours.x[:k]) ** 2, axis=1))
+        + np.sum(w_force[:k] * (ours.normal_force[:k] - fdes[:k]) ** 2)
+    )
+    if k == ours.planned_steps and not ours.diverged:
+        ours_obj = ours.objective  # the whole run: the kernel's own sum
+    notes = list(theirs.notes)
+    if ours.diverged:
+        notes.append(f"imptune: {ours.status}")
+    if theirs.diverged:
+        notes.append(f"MuJoCo: {theirs.status}")
+    return Comparison(
+        ours=_figures(ours.x[:k], ours.x_desired[:k], ours.normal_force[:k], ours_obj),
+        mujoco=_figures(
+            theirs.x[:k], theirs.x_desired[:k], theirs.normal_force[:k], theirs.objective
+        ),
+        steps=k,
+        notes=notes,
+    )
