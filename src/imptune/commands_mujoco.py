@@ -1,4 +1,9 @@
-"""Sub-command ``mujoco-params``: MuJoCo contact parameters for a plate (registered on import)."""
+"""Sub-commands ``mujoco-params``, ``mujoco-export`` and ``mujoco-check`` (registered on import).
+
+- ``mujoco-params``: MuJoCo contact parameters for a plate stiffness and damping;
+- ``mujoco-export SCENARIO --out FILE.xml``: the scenario as an MJCF model;
+- ``mujoco-check SCENARIO``: the scenario run in our kernel and in MuJoCo, side by side.
+"""
 
 from __future__ import annotations
 
@@ -54,7 +59,118 @@ def run(args: argparse.Namespace) -> int:
 
 register(
     "mujoco-params",
-    "MuJoCo solref/solimp that make a contact act as a Kelvin-Voigt plate (docs/robots.md)",
+    "MuJoCo solref/solimp that make a contact act as a Kelvin-Voigt plate (docs/mujoco.md)",
     _args,
     run,
+)
+
+
+def _mujoco_flags(**extra: str) -> dict[str, str]:
+    return {"scenario": "SCENARIO", "impedance": "--impedance", **extra}
+
+
+def _scenario_positional(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "scenario", metavar="SCENARIO", help="scenario TOML file, or a bundled one's name (paper)"
+    )
+
+
+def _export_args(p: argparse.ArgumentParser) -> None:
+    _scenario_positional(p)
+    p.add_argument("--out", "-o", required=True, help="the MJCF file to write (FILE.xml)")
+    p.add_argument(
+        "--impedance",
+        type=float,
+        default=None,
+        help="the contact's constant solimp impedance (default 1e-4, MuJoCo's floor)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    p.set_defaults(flag_names=_mujoco_flags(out="--out", overwrite="--overwrite"))
+
+
+def _needs_mujoco() -> None:
+    """MuJoCo missing: one clear error line (the CLI prints ValueErrors as such)."""
+    from imptune.mujoco_bridge import import_mujoco
+
+    try:
+        import_mujoco()
+    except ImportError as err:
+        raise ValueError(str(err)) from None
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from imptune.errors import InputError
+    from imptune.mujoco_bridge import MIN_IMPEDANCE
+    from imptune.mujoco_export import export_scenario
+
+    _needs_mujoco()
+    out = Path(args.out)
+    if out.suffix.lower() != ".xml":
+        raise InputError("out", f"expected an .xml file name, got {args.out!r}")
+    if out.exists() and not args.overwrite:
+        raise InputError("out", f"{out} exists; give --overwrite to replace it")
+    if not out.parent.is_dir():
+        raise InputError("out", f"no such folder: {out.parent}")
+    impedance = MIN_IMPEDANCE if args.impedance is None else args.impedance
+    scene = export_scenario(args.scenario, impedance=impedance)
+    model = scene.compile()
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(scene.xml)
+    tmp.replace(out)  # never a half-written model under the name
+    for note in scene.notes:
+        print(f"note: {note}")
+    print(
+        f"wrote {out}: {model.njnt} joints, {model.nu} motors, tool site 'tool', surface geom "
+        f"'surface' (MuJoCo {_mujoco_version()} compiles it)"
+    )
+    return 0
+
+
+def _mujoco_version() -> str:
+    from imptune.mujoco_bridge import import_mujoco
+
+    return str(import_mujoco().__version__)
+
+
+def _check_args(p: argparse.ArgumentParser) -> None:
+    _scenario_positional(p)
+    p.add_argument("--gains", "-g", help="k,b,i or 9 per-axis values (default: the scenario's)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="simulate only the first DURATION seconds [s] (default: the whole task)",
+    )
+    p.set_defaults(flag_names=_mujoco_flags(gains="--gains", duration="--duration"))
+
+
+def run_check(args: argparse.Namespace) -> int:
+    from imptune.cli import parse_gains
+    from imptune.mujoco_run import compare
+
+    _needs_mujoco()
+    gains = parse_gains(args.gains) if args.gains is not None else None
+    result = compare(args.scenario, gains, duration=args.duration)
+    for note in result.notes:
+        print(f"note: {note}")
+    print(
+        f"{result.steps} steps, same scenario, gains and plan in both (MuJoCo {_mujoco_version()})"
+    )
+    print(result.table())
+    return 1 if any(n.startswith(("imptune:", "MuJoCo:")) for n in result.notes) else 0
+
+
+register(
+    "mujoco-export",
+    "write a scenario as an MJCF model: robot, tool site, surface, contact (docs/mujoco.md)",
+    _export_args,
+    run_export,
+)
+register(
+    "mujoco-check",
+    "run a scenario in our kernel and in MuJoCo; objective, force peak, RMS error side by side",
+    _check_args,
+    run_check,
 )

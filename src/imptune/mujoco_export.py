@@ -49,6 +49,8 @@ TOOL_RADIUS = 0.005
 #: body's moments above 1e-15; a slender rod's axial 0 becomes this (its effect on
 #: the paper arm's dynamics is of order 1e-12 relative)
 MIN_MOMENT = 1e-12
+#: smallest link mass written [kg], for the same reason
+MIN_MASS = 1e-9
 #: half-length of a cylinder surface [m]: MuJoCo's cylinders are finite
 CYLINDER_HALF_LENGTH = 100.0
 _INTEGRATORS = {Kn.SEMI_IMPLICIT_EULER: "Euler", Kn.RK4: "RK4"}
@@ -124,7 +126,12 @@ def _check_surface(surface: Kn.SurfaceData) -> None:
 
 
 def _robot_bodies(
-    parent: ET.Element, robot: RobotModel, qpos0: FloatArray, joint_damping: bool, tool_geom: dict
+    parent: ET.Element,
+    robot: RobotModel,
+    qpos0: FloatArray,
+    joint_damping: bool,
+    tool_geom: dict,
+    notes: list[str],
 ) -> None:
     chain = robot.chain
     n = robot.n_joints
@@ -150,9 +157,24 @@ def _robot_bodies(
         moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
         if np.linalg.det(axes) < 0:
             axes[:, 0] = -axes[:, 0]
+        moments = np.maximum(moments, MIN_MOMENT)
+        mass = float(robot.mass[i])
+        if mass < MIN_MASS:  # MuJoCo refuses a massless moving body (PUMA 560 link 1)
+            notes.append(f"link {i + 1}: mass {mass!r} kg written as {MIN_MASS!r} kg")
+            mass = MIN_MASS
+        if moments[2] > moments[0] + moments[1]:
+            # MuJoCo refuses principal moments against the triangle inequality (published
+            # PUMA 560 data do that); the largest is lowered to the sum, and said so
+            balanced = float(moments[0] + moments[1])
+            notes.append(
+                f"link {i + 1}: principal moments {_vec(moments)} kg m^2 break A + B >= C, "
+                f"which MuJoCo requires; the largest is written as {balanced!r} "
+                f"({moments[2] - balanced:.3g} kg m^2 less)"
+            )
+            moments[2] = moments[0] + moments[1]
         ET.SubElement(body, "inertial", pos=_vec(com), quat=_quat(axes),
-                      mass=_num(robot.mass[i]),
-                      diaginertia=_vec(np.maximum(moments, MIN_MOMENT)))  # fmt: skip
+                      mass=_num(mass),
+                      diaginertia=_vec(moments))  # fmt: skip
         parent, before = body, P
     # the tool point: in F_n, i.e. through the last placement
     tool = before[:3, :3] @ robot.tool + before[:3, 3]
@@ -194,8 +216,12 @@ def scene_xml(
     contact: MujocoContact | None,
     torque_limit: FloatArray,
     joint_damping: bool = True,
-) -> str:
-    """The MJCF text of the scene (``contact=None``: MuJoCo's default contact parameters)."""
+) -> tuple[str, list[str]]:
+    """The MJCF text of the scene and notes on what it changed to suit MuJoCo.
+
+    ``contact=None``: MuJoCo's default contact parameters (the first compile).
+    """
+    notes: list[str] = []
     _check_surface(surface)
     root = ET.Element("mujoco", model=name)
     ET.SubElement(root, "compiler", angle="radian", autolimits="true", inertiafromgeom="false")
@@ -206,7 +232,7 @@ def scene_xml(
         attrs |= {"solref": _vec(contact.solref), "solimp": _vec(contact.solimp)}
     world = ET.SubElement(root, "worldbody")
     _surface_geom(world, surface, attrs)
-    _robot_bodies(world, robot, qpos0, joint_damping, {**attrs, "mass": "0"})
+    _robot_bodies(world, robot, qpos0, joint_damping, {**attrs, "mass": "0"}, notes)
     actuators = ET.SubElement(root, "actuator")
     for i, joint in enumerate(robot.joint_names):
         motor = {"name": f"{joint}_motor", "joint": joint, "gear": "1"}
@@ -214,7 +240,7 @@ def scene_xml(
             motor["ctrlrange"] = _vec([-torque_limit[i], torque_limit[i]])
         ET.SubElement(actuators, "motor", motor)
     ET.indent(root)
-    return ET.tostring(root, encoding="unicode") + "\n"
+    return ET.tostring(root, encoding="unicode") + "\n", notes
 
 
 def tool_body_id(model: Any) -> int:
@@ -250,18 +276,19 @@ def export_prepared(
         raise InputError("qpos0", f"expected {robot.n_joints} finite joint values")
     args = (prepared.scenario.name, robot, plan.surface, plan.run.dt, plan.run.integrator, qpos0)
     limits = np.asarray(plan.controller.torque_limit, dtype=float)
-    first = compile_mjcf(scene_xml(*args, None, limits, joint_damping))
+    first = compile_mjcf(scene_xml(*args, None, limits, joint_damping)[0])
     invweight = float(first.body_invweight0[tool_body_id(first), 0])  # the plate is the world's
     surface = plan.surface
     contact = contact_parameters(surface.stiffness, surface.damping, invweight, impedance)
-    xml = scene_xml(*args, contact, limits, joint_damping)
+    xml, changes = scene_xml(*args, contact, limits, joint_damping)
     model = compile_mjcf(xml)  # MuJoCo's compiler accepts it, and the scaling did not move
     again = float(model.body_invweight0[tool_body_id(model), 0])
     assert again == invweight, (again, invweight)
     notes = [
         f"contact: K = {surface.stiffness:g} N/m, B = {surface.damping:g} N s/m -> "
         f"solref {_vec(contact.solref)}, solimp {_vec(contact.solimp)} "
-        f"(body_invweight0 = {invweight:.6g} 1/kg at qpos0)"
+        f"(body_invweight0 = {invweight:.6g} 1/kg at qpos0)",
+        *changes,
     ]
     return MujocoScene(xml, contact, invweight, qpos0, robot.joint_names, joint_damping, notes)
 

@@ -63,8 +63,8 @@ def _check_plan(prepared: Any) -> None:
     if prepared.plan.run.integrator != Kn.SEMI_IMPLICIT_EULER:
         raise InputError(
             "simulation.integrator",
-            "must be 'semi-implicit-euler' for the MuJoCo run (MuJoCo's RK4 would also "
-            "re-evaluate the explicit damping and the controller's hold differ)",
+            "must be 'semi-implicit-euler' for the MuJoCo run: the controller acts between "
+            "MuJoCo's mj_step1 and mj_step2, a split that takes Euler steps only",
         )
 
 
