@@ -237,13 +237,16 @@ def compare(
     scenario = as_scenario(scenario)
     prepared = prepare(scenario)
     g = gains_to_axes(scenario.controller.gains if gains is None else gains)[0]
+    # what MuJoCo cannot match is refused before our kernel runs (or compiles)
+    _check_plan(prepared)
+    scene = export_prepared(prepared, joint_damping=False)
     ours = simulate(scenario, g)
     steps = ours.steps
     if duration is not None:
         if not duration > 0:
             raise InputError("duration", f"must be > 0 s, got {duration!r}")
         steps = min(steps, max(1, round(duration / prepared.plan.run.dt)))
-    theirs = run_mujoco(prepared, g, n_steps=steps)
+    theirs = run_mujoco(prepared, g, n_steps=steps, scene=scene)
     w_pos, w_force = prepared.plan.objective.w_pos, prepared.plan.objective.w_force
     k = min(steps, theirs.steps)
     # our objective over the same steps, from our recorded series (eq. 17 as the kernel sums it)
