@@ -143,6 +143,12 @@ def _check_args(p: argparse.ArgumentParser) -> None:
         default=None,
         help="simulate only the first DURATION seconds [s] (default: the whole task)",
     )
+    p.add_argument(
+        "--impedance",
+        type=float,
+        default=None,
+        help="the contact's constant solimp impedance (default 1e-4, MuJoCo's floor)",
+    )
     p.set_defaults(flag_names=_mujoco_flags(gains="--gains", duration="--duration"))
 
 
@@ -152,7 +158,10 @@ def run_check(args: argparse.Namespace) -> int:
 
     _needs_mujoco()
     gains = parse_gains(args.gains) if args.gains is not None else None
-    result = compare(args.scenario, gains, duration=args.duration)
+    from imptune.mujoco_bridge import MIN_IMPEDANCE
+
+    impedance = MIN_IMPEDANCE if args.impedance is None else args.impedance
+    result = compare(args.scenario, gains, duration=args.duration, impedance=impedance)
     for note in result.notes:
         print(f"note: {note}")
     print(

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imptune.errors import InputError
-from imptune.mujoco_bridge import import_mujoco
+from imptune.mujoco_bridge import MIN_IMPEDANCE, import_mujoco
 from imptune.mujoco_export import SURFACE_GEOM, TOOL_SITE, MujocoScene, export_prepared
 from imptune.robot.redundancy import posture_torque
 from imptune.sim import kernel as Kn
@@ -223,12 +223,17 @@ def _figures(x: FloatArray, x_desired: FloatArray, fn: FloatArray, objective: fl
 
 
 def compare(
-    scenario: Any, gains: ArrayLike | None = None, duration: float | None = None
+    scenario: Any,
+    gains: ArrayLike | None = None,
+    duration: float | None = None,
+    impedance: float = MIN_IMPEDANCE,
 ) -> Comparison:
     """Run ``scenario`` with ``gains`` in our kernel and in MuJoCo; the figures side by side.
 
     ``duration`` [s] cuts the run short (both sides: the same steps, the same
-    objective weights); both runs must then not diverge for the figures to mean much.
+    objective weights); ``impedance`` is the contact's solimp impedance
+    (:func:`imptune.mujoco_bridge.contact_parameters`; above the floor the
+    MuJoCo contact departs from the plate law, which the figures then show).
     """
     from imptune.scenario import as_scenario
     from imptune.sim.plan import gains_to_axes, prepare
@@ -239,7 +244,7 @@ def compare(
     g = gains_to_axes(scenario.controller.gains if gains is None else gains)[0]
     # what MuJoCo cannot match is refused before our kernel runs (or compiles)
     _check_plan(prepared)
-    scene = export_prepared(prepared, joint_damping=False)
+    scene = export_prepared(prepared, joint_damping=False, impedance=impedance)
     ours = simulate(scenario, g)
     steps = ours.steps
     if duration is not None:
