@@ -25,6 +25,7 @@ from imptune.mujoco_export import (
     export_prepared,
     scene_xml,
 )
+from imptune.mujoco_run import _full_mass_matrix as full_mass_matrix
 from imptune.mujoco_run import compare, run_mujoco
 from imptune.robot.chain import JointChain
 from imptune.robot.model import RobotModel
@@ -102,7 +103,7 @@ def test_mujoco_compiles_our_chain_into_the_same_kinematics_and_dynamics(which):
         data.qpos[:], data.qvel[:] = q, qd
         mujoco.mj_forward(model, data)
         mujoco.mj_jacSite(model, data, J, None, site)
-        mujoco.mj_fullM(model, data, M)
+        full_mass_matrix(mujoco, model, data, M)
         np.testing.assert_allclose(data.site_xpos[site], robot.fk(q), rtol=0, atol=1e-12)
         np.testing.assert_allclose(J, robot.jacobian(q), rtol=0, atol=1e-12)
         np.testing.assert_allclose(M, robot.mass_matrix(q), rtol=0, atol=atol)
@@ -159,9 +160,7 @@ def test_mujoco_contact_distance_and_normal_are_our_depth_and_normal(spec):
 
 def assert_agrees(comparison, objective_tol=0.005, force_tol=0.01):
     """The issue's tolerances: objective within 0.5 %, force peak within 1 %."""
-    assert not comparison.notes or not any(
-        n.startswith(("imptune:", "MuJoCo:")) for n in comparison.notes
-    )  # neither run diverged
+    assert not comparison.diverged
     assert comparison.relative("objective") < objective_tol, comparison.table()
     assert comparison.relative("force_peak") < force_tol, comparison.table()
     assert comparison.relative("rms_position_error") < 1e-3, comparison.table()
@@ -285,3 +284,13 @@ def test_missing_mujoco_is_one_error_line(monkeypatch, capsys):
         'error: MuJoCo is not installed; install the mujoco extra: pip install "imptune[mujoco]"'
         in (capsys.readouterr().err)
     )
+
+
+def test_a_diverging_run_is_reported_on_both_sides(capsys):
+    argv = ["mujoco-check", "paper", "--gains", "1e7,0,0", "--duration", "1"]
+    assert main(argv) == 1
+    out = capsys.readouterr().out
+    assert "note: imptune: a joint exceeded simulation.max_joint_speed" in out
+    assert "note: MuJoCo: a joint exceeded simulation.max_joint_speed at step 5" in out
+    # both at the same step: the same penalty
+    assert "objective (eq. 17)" in out and " 0.0000%" in out.split("objective (eq. 17)")[1][:60]

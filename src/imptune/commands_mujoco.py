@@ -168,7 +168,7 @@ def run_check(args: argparse.Namespace) -> int:
         f"{result.steps} steps, same scenario, gains and plan in both (MuJoCo {_mujoco_version()})"
     )
     print(result.table())
-    return 1 if any(n.startswith(("imptune:", "MuJoCo:")) for n in result.notes) else 0
+    return 1 if result.diverged else 0
 
 
 register(

@@ -191,6 +191,13 @@ class Comparison:
     mujoco: dict[str, float]
     steps: int
     notes: list[str]
+    ours_diverged: bool = False
+    mujoco_diverged: bool = False
+
+    @property
+    def diverged(self) -> bool:
+        """Either run diverged (the notes say which and why)."""
+        return self.ours_diverged or self.mujoco_diverged
 
     def relative(self, key: str) -> float:
         a, b = self.ours[key], self.mujoco[key]
@@ -260,13 +267,15 @@ def compare(
         np.sum(w_pos[:k] * np.sum((ours.x_desired[:k] - ours.x[:k]) ** 2, axis=1))
         + np.sum(w_force[:k] * (ours.normal_force[:k] - fdes[:k]) ** 2)
     )
-    if k == ours.planned_steps and not ours.diverged:
-        ours_obj = ours.objective  # the whole run: the kernel's own sum
+    if ours.diverged or k == ours.planned_steps:
+        ours_obj = ours.objective  # the kernel's own sum, or its divergence penalty
     notes = list(theirs.notes)
     if ours.diverged:
         notes.append(f"imptune: {ours.status}")
     if theirs.diverged:
-        notes.append(f"MuJoCo: {theirs.status}")
+        notes.append(f"MuJoCo: {theirs.status} at step {theirs.steps}")
+    if ours.diverged or theirs.diverged:
+        notes.append("a diverged run's objective is the divergence penalty")
     return Comparison(
         ours=_figures(ours.x[:k], ours.x_desired[:k], ours.normal_force[:k], ours_obj),
         mujoco=_figures(
@@ -274,4 +283,6 @@ def compare(
         ),
         steps=k,
         notes=notes,
+        ours_diverged=ours.diverged,
+        mujoco_diverged=theirs.diverged,
     )
