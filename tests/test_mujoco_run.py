@@ -187,9 +187,16 @@ def test_the_panda_scenario_runs_in_mujoco_as_in_our_kernel():
     assert_agrees(c)
 
 
-@pytest.mark.parametrize("surface", [SPHERE, CYLINDER], ids=["sphere", "cylinder"])
-def test_curved_surfaces_run_in_mujoco_as_in_our_kernel(surface):
-    c = compare(curved(surface, duration=0.3), [238.84, 49.62, 10.66])
+@pytest.mark.parametrize(
+    "surface, values",
+    [
+        (SPHERE, {"controller.feedforward": "measured"}),  # MuJoCo's M qdd_d + bias
+        (CYLINDER, {"task.force_method": "virtual-trajectory", "plate.true_offset": 0.003}),
+    ],
+    ids=["sphere-measured-feedforward", "cylinder-virtual-trajectory-offset"],
+)
+def test_curved_surfaces_run_in_mujoco_as_in_our_kernel(surface, values):
+    c = compare(with_values(curved(surface, duration=0.3), values), [238.84, 49.62, 10.66])
     assert c.ours["force_peak"] > 50.0
     assert_agrees(c)
 
