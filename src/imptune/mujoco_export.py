@@ -283,7 +283,8 @@ def export_prepared(
     xml, changes = scene_xml(*args, contact, limits, joint_damping)
     model = compile_mjcf(xml)  # MuJoCo's compiler accepts it, and the scaling did not move
     again = float(model.body_invweight0[tool_body_id(model), 0])
-    assert again == invweight, (again, invweight)
+    if again != invweight:  # the contact parameters must not change what they are scaled by
+        raise RuntimeError(f"body_invweight0 moved from {invweight!r} to {again!r}")
     notes = [
         f"contact: K = {surface.stiffness:g} N/m, B = {surface.damping:g} N s/m -> "
         f"solref {_vec(contact.solref)}, solimp {_vec(contact.solimp)} "
