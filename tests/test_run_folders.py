@@ -715,7 +715,8 @@ def test_the_library_names_arguments_and_the_cli_names_flags(tmp_path):
     flag = re.compile(r"--(resume|dask|iterations|evals|workers|gains|seeds|grid|out)\b")
     offenders = []
     for path in SRC.rglob("*.py"):
-        if path.name in ("cli.py", "commands.py", "commands_gains.py"):  # the CLI itself
+        # the CLI itself
+        if path.name in ("cli.py", "commands.py", "commands_gains.py", "commands_mujoco.py"):
             continue
         tree = ast.parse(path.read_text())
         docstrings = {
