@@ -185,6 +185,12 @@ def _robot_bodies(
 
 def _surface_geom(world: ET.Element, surface: Kn.SurfaceData, attrs: dict) -> None:
     r = TOOL_RADIUS
+    if surface.shape == Kn.HEIGHTMAP:
+        raise InputError(
+            "surface.shape",
+            "a height map is not exported: MuJoCo's height field touches the grid's triangles "
+            "(a normal that jumps at every edge), not the bicubic surface imptune simulates",
+        )
     if surface.shape == Kn.PLANE:
         normal = np.asarray(surface.normal, dtype=float)
         # MuJoCo's distance n.c - (offset - r) - r of the sphere centre c equals n.p - offset

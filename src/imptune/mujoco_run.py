@@ -66,6 +66,13 @@ def _check_plan(prepared: Any) -> None:
             "must be 'semi-implicit-euler' for the MuJoCo run: the controller acts between "
             "MuJoCo's mj_step1 and mj_step2, a split that takes Euler steps only",
         )
+    sensor = prepared.plan.sensor
+    if sensor.noisy or sensor.pose_delay or sensor.force_delay:
+        raise InputError(
+            "sensor",
+            "the MuJoCo loop reads MuJoCo's true state: remove the [sensor] table's noise and "
+            "delay to compare (docs/mujoco.md)",
+        )
 
 
 def run_mujoco(

@@ -109,10 +109,12 @@ def reachable_waypoints(
         height = -surface_depth_normal(plate, pts)[0]
     except ValueError as err:
         raise ScenarioError(f"task.waypoints: {err}") from None
-    what = "plate" if plate.shape == "plane" else plate.shape
+    what = {"plane": "plate", "heightmap": "height map"}.get(plate.shape, plate.shape)
     hint = (
         "check plate.point and the sign of plate.normal, which points out of the plate"
         if plate.shape == "plane"
+        else "check surface.point, heights and spacing of the height map"
+        if plate.shape == "heightmap"
         else f"check surface.center and surface.radius of the {plate.shape}"
     )
     for k in np.flatnonzero(height < -1e-6):  # 1 um: room for values typed with 6 decimals

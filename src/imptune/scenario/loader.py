@@ -80,6 +80,10 @@ def load_scenario(path: str | Path) -> Scenario:
     if isinstance(robot, dict) and isinstance(robot.get("file"), str):
         # a robot file next to the scenario, wherever the scenario is run from
         robot["file"] = str((path.parent / Path(robot["file"]).expanduser()).resolve())
+    for key in ("surface", "plate"):  # a height map's file likewise
+        table = data.get(key)
+        if isinstance(table, dict) and isinstance(table.get("heights_file"), str):
+            table["heights_file"] = str((path.parent / Path(table["heights_file"])).resolve())
     return scenario_from_dict(data, str(path), strict=True)
 
 

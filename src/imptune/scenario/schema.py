@@ -110,15 +110,24 @@ class PlateSpec(_Spec):
     In a file the table is ``[surface]`` or, as before, ``[plate]``.
     """
 
-    #: plane (``point``, ``normal``), sphere (``center``, ``radius``) or cylinder
-    #: (``center`` on its axis, ``axis``, ``radius``); spheres and cylinders are
-    #: pushed on from outside
-    shape: Literal["plane", "sphere", "cylinder"] = "plane"
-    point: Vec3 = [0.0, 0.0, 0.25]  # plane: a point on it [m]
+    #: plane (``point``, ``normal``), sphere (``center``, ``radius``), cylinder
+    #: (``center`` on its axis, ``axis``, ``radius``) or height map (``heights`` or
+    #: ``heights_file``, ``spacing``, ``point``); spheres and cylinders are pushed on
+    #: from outside, a height map from above
+    shape: Literal["plane", "sphere", "cylinder", "heightmap"] = "plane"
+    #: plane: a point on it; height map: where node [0][0] stands at height 0 [m]
+    point: Vec3 = [0.0, 0.0, 0.25]
     normal: Vec3 = [0.0, 0.0, 1.0]  # plane: outward normal (normalised on load)
     center: Vec3 | None = None  # sphere: centre; cylinder: a point on its axis [m]
     radius: PositiveFloat | None = None  # sphere, cylinder [m]
     axis: Vec3 = [1.0, 0.0, 0.0]  # cylinder: axis direction (normalised on load)
+    #: height map: heights [m] above ``point``, one row per y node, one column per x
+    #: node (at least 2 x 2), node [j][i] at point + (i dx, j dy)
+    heights: list[list[float]] | None = None
+    #: height map: the heights from a .npy or .csv file instead (read on load into
+    #: ``heights``; a relative path is taken from the scenario file's folder)
+    heights_file: str | None = None
+    spacing: Annotated[list[PositiveFloat], Field(min_length=2, max_length=2)] | None = None
     #: where the real surface is, relative to the one the task was planned for:
     #: this far along the outward normal (> 0: it stands out, contact comes early) [m]
     true_offset: float = 0.0
@@ -145,8 +154,38 @@ class PlateSpec(_Spec):
     def _unit_vector(cls, v: list[float]) -> list[float]:
         return _unit(v)
 
+    @model_validator(mode="before")
+    @classmethod
+    def _read_heights_file(cls, data: object) -> object:
+        if not isinstance(data, dict) or not isinstance(data.get("heights_file"), str):
+            return data
+        if data.get("heights") is not None:
+            raise ValueError("heights_file: give heights or heights_file, not both")
+        from imptune.scenario.surfaces import read_heights
+
+        # read once: the scenario then holds the heights (a saved copy needs no file)
+        return {**data, "heights": read_heights(data["heights_file"]), "heights_file": None}
+
     @model_validator(mode="after")
     def _shape_fields(self) -> PlateSpec:
+        mapped = self.shape == "heightmap"
+        for name in ("heights", "spacing"):
+            given = getattr(self, name) is not None
+            if mapped and not given:
+                raise ValueError(f"{name}: needed for shape = 'heightmap'")
+            if not mapped and given:
+                raise ValueError(f"{name}: only for shape = 'heightmap'")
+        if mapped:
+            rows = self.heights
+            if len(rows) < 2 or any(len(r) != len(rows[0]) for r in rows) or len(rows[0]) < 2:
+                raise ValueError(
+                    "heights: needs a rectangular grid of at least 2 x 2 nodes (one row per y "
+                    f"node), got rows of lengths {[len(r) for r in rows]}"
+                )
+            if not all(math.isfinite(h) for r in rows for h in r):
+                raise ValueError("heights: must be finite")
+            if self.normal != [0.0, 0.0, 1.0]:
+                raise ValueError("normal: a height map's up is world +z; leave normal out")
         curved = self.shape in ("sphere", "cylinder")
         for name in ("center", "radius"):
             given = getattr(self, name) is not None

@@ -9,12 +9,134 @@ trajectory act along it).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from numpy.typing import NDArray
 
 from imptune.scenario.schema import PlateSpec
+from imptune.sim.laws import HEIGHTMAP_NEWTON_STEPS
 
 FloatArray = NDArray[np.float64]
+
+
+#: Newton steps of a height map's closest point: the kernel's
+NEWTON_STEPS = HEIGHTMAP_NEWTON_STEPS
+
+
+def read_heights(path: str) -> list[list[float]]:
+    """A height map's nodes from a ``.npy`` or ``.csv`` (comma-separated) file [m]."""
+    file = Path(path)
+    if not file.is_file():
+        raise ValueError(f"no such file {path}")
+    try:
+        if file.suffix == ".npy":
+            h = np.load(file, allow_pickle=False)
+        elif file.suffix == ".csv":
+            h = np.loadtxt(file, delimiter=",", ndmin=2)
+        else:
+            raise ValueError(f"{path}: expected a .npy or .csv file")
+    except (OSError, ValueError) as err:
+        raise ValueError(f"cannot read {path}: {err}") from None
+    if h.ndim != 2 or not np.issubdtype(h.dtype, np.number):
+        raise ValueError(f"{path}: expected a 2-D array of numbers, got shape {h.shape}")
+    return np.asarray(h, dtype=float).tolist()
+
+
+def padded_heights(spec: PlateSpec) -> FloatArray:
+    """The (ny + 2, nx + 2) nodes with one node of linear extrapolation on every side.
+
+    Catmull-Rom needs a node beyond each end of a cell; extrapolated linearly,
+    a map of a plane stays that plane to rounding up to its edges.
+    """
+    h = np.asarray(spec.heights, dtype=float)
+    p = np.zeros((h.shape[0] + 2, h.shape[1] + 2))
+    p[1:-1, 1:-1] = h
+    p[1:-1, 0] = 2 * h[:, 0] - h[:, 1]
+    p[1:-1, -1] = 2 * h[:, -1] - h[:, -2]
+    p[0, :] = 2 * p[1, :] - p[2, :]
+    p[-1, :] = 2 * p[-2, :] - p[-3, :]
+    return p
+
+
+def heightmap_grid(spec: PlateSpec, offset: float = 0.0) -> FloatArray:
+    """``(x0, y0, z0, dx, dy)``: node [0][0]'s position (raised by ``offset``) and the spacing."""
+    x0, y0, z0 = spec.point
+    return np.array([x0, y0, z0 + offset, spec.spacing[0], spec.spacing[1]], dtype=float)
+
+
+def _catmull_rom(t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(m, 4) node weights at ``t`` and their first and second derivatives."""
+    t = t[:, None]
+    w = 0.5 * np.hstack([-t**3 + 2 * t**2 - t, 3 * t**3 - 5 * t**2 + 2, -3 * t**3 + 4 * t**2 + t,
+                         t**3 - t**2])  # fmt: skip
+    d = 0.5 * np.hstack([-3 * t**2 + 4 * t - 1, 9 * t**2 - 10 * t, -9 * t**2 + 8 * t + 1,
+                         3 * t**2 - 2 * t])  # fmt: skip
+    s = 0.5 * np.hstack([-6 * t + 4, 18 * t - 10, -18 * t + 8, 6 * t - 2])
+    return w, d, s
+
+
+def heightmap_height(heights: FloatArray, grid: FloatArray, x: FloatArray, y: FloatArray):
+    """Height and ``h_x, h_y, h_xx, h_xy, h_yy`` of the map at points ``(x, y)`` (arrays).
+
+    Bicubic Catmull-Rom on the padded nodes (:func:`padded_heights`); beyond the
+    grid the surface continues level with its edge.
+    """
+    x0, y0, z0, dx, dy = grid
+    ny, nx = heights.shape[0] - 2, heights.shape[1] - 2
+
+    def cell(g, nodes):
+        g = np.clip(np.nan_to_num(g, nan=-1.0), -1.0, nodes)
+        i = np.clip(np.floor(g).astype(int), 0, nodes - 2)
+        t = g - i
+        inside = ((t >= 0) & (t <= 1)).astype(float)
+        return i, np.clip(t, 0.0, 1.0), inside
+
+    i, tx, inx = cell((np.asarray(x, dtype=float) - x0) / dx, nx)
+    j, ty, iny = cell((np.asarray(y, dtype=float) - y0) / dy, ny)
+    wx, dwx, swx = _catmull_rom(tx)
+    wy, dwy, swy = _catmull_rom(ty)
+    # the 4 x 4 nodes around each point: F[m, b, a] = heights[j + b, i + a]
+    F = heights[j[:, None, None] + np.arange(4)[None, :, None],
+                i[:, None, None] + np.arange(4)[None, None, :]]  # fmt: skip
+
+    def blend(u, v):
+        return np.einsum("mb,ma,mba->m", u, v, F)
+
+    return (
+        z0 + blend(wy, wx),
+        blend(wy, dwx) * inx / dx,
+        blend(dwy, wx) * iny / dy,
+        blend(wy, swx) * inx / dx**2,
+        blend(dwy, dwx) * inx * iny / (dx * dy),
+        blend(swy, wx) * iny / dy**2,
+    )
+
+
+def heightmap_closest(heights: FloatArray, grid: FloatArray, p: FloatArray):
+    """Depth (> 0 below the map) [m], outward normal and closest surface point of points ``p``.
+
+    Newton's method on the squared distance from the vertical projection
+    (:data:`NEWTON_STEPS`); the depth is capped by the vertical depth, and
+    is the vertical depth (negative) above the map.
+    """
+    p = np.atleast_2d(np.asarray(p, dtype=float))
+    vertical = heightmap_height(heights, grid, p[:, 0], p[:, 1])[0] - p[:, 2]
+    u, v = p[:, 0].copy(), p[:, 1].copy()
+    for _ in range(NEWTON_STEPS):
+        h, hx, hy, hxx, hxy, hyy = heightmap_height(heights, grid, u, v)
+        r = h - p[:, 2]
+        g0, g1 = (u - p[:, 0]) + r * hx, (v - p[:, 1]) + r * hy
+        a, b, c = 1 + hx * hx + r * hxx, hx * hy + r * hxy, 1 + hy * hy + r * hyy
+        det = a * c - b * b
+        det = np.where(det != 0.0, det, 1.0)
+        u, v = u - (c * g0 - b * g1) / det, v - (a * g1 - b * g0) / det
+    h, hx, hy = heightmap_height(heights, grid, u, v)[:3]
+    n = np.column_stack([-hx, -hy, np.ones_like(hx)]) / np.sqrt(1 + hx * hx + hy * hy)[:, None]
+    s = np.column_stack([u, v, h])
+    depth = np.sum(n * (s - p), axis=1)
+    depth = np.where(vertical > 0, np.minimum(depth, vertical), vertical)
+    return depth, n, s
 
 
 def _radial(spec: PlateSpec, x: FloatArray) -> FloatArray:
@@ -32,6 +154,9 @@ def depth_normal(spec: PlateSpec, x: FloatArray) -> tuple[FloatArray, FloatArray
     if spec.shape == "plane":
         n = np.asarray(spec.normal)
         return (np.asarray(spec.point) - x) @ n, np.tile(n, (len(x), 1))
+    if spec.shape == "heightmap":
+        depth, n, _ = heightmap_closest(padded_heights(spec), heightmap_grid(spec), x)
+        return depth, n
     r = _radial(spec, x)
     rho = np.linalg.norm(r, axis=1)
     if np.any(rho < 1e-9):
@@ -48,10 +173,23 @@ def project(
     its velocity is exact (the map's Jacobian times ``xd``: for a sphere
     ``(R / rho) (I - n n^T)``, for a cylinder the same across the axis plus the
     motion along it), its acceleration the central difference of that velocity
-    at ``dt`` (one-sided at the ends). Planes need no projection.
+    at ``dt`` (one-sided at the ends). A height map's closest points are
+    Newton's (:func:`heightmap_closest`), their velocity and acceleration
+    central differences of the projected Taylor curve of the path, point by
+    point. Planes need no projection.
     """
     if spec.shape == "plane":
         return x, xd, xdd
+    if spec.shape == "heightmap":
+        # the closest points of the path's local Taylor curve x +- h xd + h^2 / 2 xdd,
+        # h = 1 ms: central differences give the projected velocity and acceleration
+        # point by point (exact for a plane, whose projection is linear)
+        heights, grid = padded_heights(spec), heightmap_grid(spec)
+        xs = heightmap_closest(heights, grid, x)[2]
+        h = 1e-3
+        ahead = heightmap_closest(heights, grid, x + h * xd + 0.5 * h * h * xdd)[2]
+        behind = heightmap_closest(heights, grid, x - h * xd + 0.5 * h * h * xdd)[2]
+        return xs, (ahead - behind) / (2 * h), (ahead - 2 * xs + behind) / (h * h)
     depth, n = depth_normal(spec, x)
     xs = x + depth[:, None] * n
     rho = spec.radius - depth

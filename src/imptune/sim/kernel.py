@@ -62,7 +62,7 @@ STATUS_TEXT = {
 }
 FF_DESIRED, FF_MEASURED, FF_GRAVITY, FF_NONE = 0, 1, 2, 3
 KELVIN_VOIGT, HUNT_CROSSLEY = laws.KELVIN_VOIGT, laws.HUNT_CROSSLEY
-PLANE, SPHERE, CYLINDER = laws.PLANE, laws.SPHERE, laws.CYLINDER
+PLANE, SPHERE, CYLINDER, HEIGHTMAP = laws.PLANE, laws.SPHERE, laws.CYLINDER, laws.HEIGHTMAP
 SEMI_IMPLICIT_EULER, RK4 = 0, 1
 CLOSED_FORM, GENERIC = 0, 1
 
@@ -106,12 +106,14 @@ class TaskData(NamedTuple):
 class SurfaceData(NamedTuple):
     """The true surface (:func:`imptune.sim.laws.surface_contact`) with its contact law."""
 
-    shape: int  # PLANE, SPHERE or CYLINDER
+    shape: int  # PLANE, SPHERE, CYLINDER or HEIGHTMAP
     normal: np.ndarray  # (3,) plane: unit, pointing out of the surface
     offset: float  # plane: n . point [m]
     center: np.ndarray  # (3,) sphere: centre; cylinder: a point on the axis [m]
     axis: np.ndarray  # (3,) cylinder: unit axis
     radius: float  # sphere, cylinder [m]
+    heights: np.ndarray  # height map: (ny + 2, nx + 2) padded nodes [m]; (0, 0) otherwise
+    grid: np.ndarray  # height map: (x0, y0, z0, dx, dy) [m]
     model: int  # KELVIN_VOIGT or HUNT_CROSSLEY
     stiffness: float
     damping: float
@@ -416,9 +418,14 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
 def _contact(n, model, shape, surf, w, l, v0, v1, v2):
     """Plate force on lane ``l`` at its stage state into ``fc``: ``(fx, fy, fz)``."""
     DYN, FC = layout(n)[4], layout(n)[8]
-    geometry, k, c, expo, mu, v_eps = surf
+    geometry, heights, k, c, expo, mu, v_eps = surf
     depth, nx, ny, nz = laws.surface_contact(
-        shape, geometry, w[DYN * LANES + l], w[(DYN + 1) * LANES + l], w[(DYN + 2) * LANES + l]
+        shape,
+        geometry,
+        heights,
+        w[DYN * LANES + l],
+        w[(DYN + 1) * LANES + l],
+        w[(DYN + 2) * LANES + l],
     )
     vn = nx * v0 + ny * v1 + nz * v2
     fn = laws.normal_force(model, k, c, expo, depth, -vn)
@@ -513,9 +520,10 @@ def _stage(kind, model, shape, n, reads_force, control, plan, w, gains, Kc, step
         surface.normal[0], surface.normal[1], surface.normal[2], surface.offset,
         surface.center[0], surface.center[1], surface.center[2],
         surface.axis[0], surface.axis[1], surface.axis[2], surface.radius,
+        surface.grid[0], surface.grid[1], surface.grid[2], surface.grid[3], surface.grid[4],
     )  # fmt: skip
-    surf = (geometry, surface.stiffness, surface.damping, surface.exponent, surface.friction,
-            surface.friction_speed)  # fmt: skip
+    surf = (geometry, surface.heights, surface.stiffness, surface.damping, surface.exponent,
+            surface.friction, surface.friction_speed)  # fmt: skip
     xd = (task.x_d[s, 0], task.x_d[s, 1], task.x_d[s, 2])
     vd = (task.xd_d[s, 0], task.xd_d[s, 1], task.xd_d[s, 2])
     ff = (task.f_ff[s, 0], task.f_ff[s, 1], task.f_ff[s, 2])

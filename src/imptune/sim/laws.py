@@ -17,7 +17,11 @@ from imptune.numba_setup import JIT
 
 KELVIN_VOIGT, HUNT_CROSSLEY = 0, 1
 #: surface shapes (:func:`surface_contact`)
-PLANE, SPHERE, CYLINDER = 0, 1, 2
+PLANE, SPHERE, CYLINDER, HEIGHTMAP = 0, 1, 2, 3
+#: Newton steps of the closest point on a height map from the vertical
+#: projection: the error squares at each; 5 take depths of 4 mm on slopes of
+#: up to 67 deg to rounding (4 leave 1e-11 m; tests/test_heightmap.py)
+HEIGHTMAP_NEWTON_STEPS = 5
 #: Penetration [m] below which the plate does not push. A task that starts on
 #: the surface has a depth of +-1e-16 m from rounding alone, and Kelvin-Voigt
 #: damping turns that sign into a force step of ``c * rate``; 1 pm is far
@@ -28,24 +32,123 @@ _INLINE = {**JIT, "inline": "always"}
 
 
 @njit(**_INLINE)
-def surface_contact(shape, geometry, p0, p1, p2):
+def catmull_rom(t):
+    """Weights of the nodes ``-1, 0, 1, 2`` at ``t`` in [0, 1], and their first and second
+    derivatives in ``t``: the cubic Catmull-Rom spline, C1, exact on straight lines."""
+    t2 = t * t
+    t3 = t2 * t
+    w = (0.5 * (-t3 + 2.0 * t2 - t), 0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
+         0.5 * (-3.0 * t3 + 4.0 * t2 + t), 0.5 * (t3 - t2))  # fmt: skip
+    d = (0.5 * (-3.0 * t2 + 4.0 * t - 1.0), 0.5 * (9.0 * t2 - 10.0 * t),
+         0.5 * (-9.0 * t2 + 8.0 * t + 1.0), 0.5 * (3.0 * t2 - 2.0 * t))  # fmt: skip
+    s = (0.5 * (-6.0 * t + 4.0), 0.5 * (18.0 * t - 10.0), 0.5 * (-18.0 * t + 8.0),
+         0.5 * (6.0 * t - 2.0))  # fmt: skip
+    return w, d, s
+
+
+@njit(**_INLINE)
+def _cell(g, nodes):
+    """Cell index and local coordinate of grid coordinate ``g``; 0 outside (level there)."""
+    # selects that send NaN (a diverged lane) to the edge: no index from garbage
+    g = g if g > -1.0 else -1.0
+    g = g if g < nodes else float(nodes)
+    i = min(max(math.floor(g), 0), nodes - 2)
+    t = g - i
+    inside = (t >= 0.0) & (t <= 1.0)
+    return i, min(max(t, 0.0), 1.0), 1.0 if inside else 0.0
+
+
+@njit(**_INLINE)
+def heightmap_height(heights, grid, x, y):
+    """Height ``h`` of the map at ``(x, y)`` and ``h_x, h_y, h_xx, h_xy, h_yy``.
+
+    ``heights`` is the (ny + 2, nx + 2) grid padded with one node of linear
+    extrapolation on every side; ``grid`` is ``(x0, y0, z0, dx, dy)``, node
+    ``(j, i)`` standing at ``(x0 + i dx, y0 + j dy)``. Bicubic Catmull-Rom
+    between the nodes; beyond the grid the surface continues level with its
+    edge (zero slope across it).
+    """
+    x0, y0, z0, dx, dy = grid
+    ny, nx = heights.shape[0] - 2, heights.shape[1] - 2
+    i, tx, inx = _cell((x - x0) / dx, nx)
+    j, ty, iny = _cell((y - y0) / dy, ny)
+    wx, dwx, swx = catmull_rom(tx)
+    wy, dwy, swy = catmull_rom(ty)
+    h = hx = hy = hxx = hxy = hyy = 0.0
+    for b in range(4):
+        for a in range(4):
+            f = heights[j + b, i + a]
+            h += wy[b] * wx[a] * f
+            hx += wy[b] * dwx[a] * f
+            hy += dwy[b] * wx[a] * f
+            hxx += wy[b] * swx[a] * f
+            hxy += dwy[b] * dwx[a] * f
+            hyy += swy[b] * wx[a] * f
+    hx *= inx / dx
+    hy *= iny / dy
+    return (z0 + h, hx, hy, hxx * inx / (dx * dx), hxy * inx * iny / (dx * dy),
+            hyy * iny / (dy * dy))  # fmt: skip
+
+
+@njit(**_INLINE)
+def heightmap_contact(heights, grid, p0, p1, p2):
+    """Depth [m] below the height map (its closest point) and the outward normal there.
+
+    Inside means below the map, ``p2 < h(p0, p1)``, decided exactly. The
+    closest surface point ``(u, v, h(u, v))`` is found by Newton's method on
+    ``|p - s(u, v)|^2`` from the vertical projection; the depth is
+    ``n . (s - p)``, never more than the vertical depth (a safeguard should
+    Newton stray). Outside, the depth is the vertical one (negative).
+    """
+    h, hx, hy, _, _, _ = heightmap_height(heights, grid, p0, p1)
+    vertical = h - p2
+    u = p0
+    v = p1
+    for _ in range(HEIGHTMAP_NEWTON_STEPS):
+        h, hx, hy, hxx, hxy, hyy = heightmap_height(heights, grid, u, v)
+        r = h - p2
+        g0 = (u - p0) + r * hx
+        g1 = (v - p1) + r * hy
+        a = 1.0 + hx * hx + r * hxx
+        b = hx * hy + r * hxy
+        c = 1.0 + hy * hy + r * hyy
+        det = a * c - b * b
+        det = det if det != 0.0 else 1.0
+        u -= (c * g0 - b * g1) / det
+        v -= (a * g1 - b * g0) / det
+    h, hx, hy, _, _, _ = heightmap_height(heights, grid, u, v)
+    inv = 1.0 / math.sqrt(1.0 + hx * hx + hy * hy)
+    nx, ny, nz = -hx * inv, -hy * inv, inv
+    depth = nx * (u - p0) + ny * (v - p1) + nz * (h - p2)
+    depth = min(depth, vertical) if vertical > 0.0 else vertical
+    return depth, nx, ny, nz
+
+
+@njit(**_INLINE)
+def surface_contact(shape, geometry, heights, p0, p1, p2):
     """Penetration depth [m] and outward unit normal of the surface at the end point.
 
-    ``geometry`` is ``(nx, ny, nz, offset, cx, cy, cz, ax, ay, az, radius)``:
+    ``geometry`` is ``(nx, ny, nz, offset, cx, cy, cz, ax, ay, az, radius,
+    x0, y0, z0, dx, dy)``:
 
     - PLANE ``n . x = offset``: depth ``offset - n . p``, normal ``n``;
     - SPHERE of centre ``c``: the closest surface point lies along ``p - c``,
       depth ``radius - |p - c|``, normal ``(p - c) / |p - c|``;
     - CYLINDER of axis ``c + s a`` (``a`` unit): the same with ``p - c``
-      less its part along ``a``.
+      less its part along ``a``;
+    - HEIGHTMAP ``z = h(x, y)`` on the grid ``(x0, y0, z0, dx, dy)`` of
+      ``heights`` (:func:`heightmap_contact`), pushed on from above.
 
-    Exact for all three (the closest point of a sphere or cylinder is on the
-    radial line). Sphere and cylinder are pushed on from outside. ``shape``
-    is a compile-time constant in the kernel, so only one branch is compiled.
+    Exact for all four (the closest point of a sphere or cylinder is on the
+    radial line; a height map's is Newton's to rounding). Sphere and cylinder
+    are pushed on from outside. ``shape`` is a compile-time constant in the
+    kernel, so only one branch is compiled.
     """
-    nx, ny, nz, offset, cx, cy, cz, ax, ay, az, radius = geometry
+    nx, ny, nz, offset, cx, cy, cz, ax, ay, az, radius, x0, y0, z0, dx, dy = geometry
     if shape == PLANE:
         return offset - (nx * p0 + ny * p1 + nz * p2), nx, ny, nz
+    if shape == HEIGHTMAP:
+        return heightmap_contact(heights, (x0, y0, z0, dx, dy), p0, p1, p2)
     r0 = p0 - cx
     r1 = p1 - cy
     r2 = p2 - cz

@@ -30,7 +30,12 @@ _FF = {
     "none": Kn.FF_NONE,
 }
 _CONTACT = {"kelvin-voigt": Kn.KELVIN_VOIGT, "hunt-crossley": Kn.HUNT_CROSSLEY}
-_SHAPE = {"plane": Kn.PLANE, "sphere": Kn.SPHERE, "cylinder": Kn.CYLINDER}
+_SHAPE = {
+    "plane": Kn.PLANE,
+    "sphere": Kn.SPHERE,
+    "cylinder": Kn.CYLINDER,
+    "heightmap": Kn.HEIGHTMAP,
+}
 _INTEGRATOR = {"semi-implicit-euler": Kn.SEMI_IMPLICIT_EULER, "rk4": Kn.RK4}
 
 
@@ -98,18 +103,24 @@ def plate_deflections(plate: object, force: FloatArray) -> FloatArray:
 
 
 def true_surface(spec: PlateSpec) -> Kn.SurfaceData:
-    """The kernel's surface: the planned one moved ``true_offset`` along its normal."""
+    """The kernel's surface: the planned one moved ``true_offset`` along its normal.
+
+    A height map moves up (world +z) by ``true_offset``.
+    """
     f64 = np.ascontiguousarray
     d = float(spec.true_offset)
     normal = np.asarray(spec.normal, dtype=float)
-    curved = spec.shape != "plane"
+    curved = spec.shape in ("sphere", "cylinder")
+    mapped = spec.shape == "heightmap"
     return Kn.SurfaceData(
         shape=_SHAPE[spec.shape],
         normal=f64(normal),
-        offset=float(normal @ np.asarray(spec.point)) + (0.0 if curved else d),
+        offset=float(normal @ np.asarray(spec.point)) + (d if spec.shape == "plane" else 0.0),
         center=f64(spec.center if curved else np.zeros(3), dtype=float),
         axis=f64(spec.axis, dtype=float),
         radius=float(spec.radius) + d if curved else 0.0,
+        heights=f64(surfaces.padded_heights(spec) if mapped else np.zeros((0, 0))),
+        grid=f64(surfaces.heightmap_grid(spec, d) if mapped else np.zeros(5)),
         model=_CONTACT[spec.model],
         stiffness=float(spec.stiffness),
         damping=float(spec.damping_value),
@@ -259,6 +270,8 @@ def _onto_surface(
     """
     if plate.shape == "plane" or not contact.any():
         return path
+    if plate.shape == "heightmap":
+        _on_the_grid(plate, path.x[contact])
     try:
         xs, vs, acc = surfaces.project(
             plate, path.x[contact], path.xd[contact], path.xdd[contact], dt
@@ -268,6 +281,22 @@ def _onto_surface(
     x, xd, xdd = path.x.copy(), path.xd.copy(), path.xdd.copy()
     x[contact], xd[contact], xdd[contact] = xs, vs, acc
     return dataclasses.replace(path, x=x, xd=xd, xdd=xdd)
+
+
+def _on_the_grid(plate: PlateSpec, x: np.ndarray) -> None:
+    """A contact path must stay over the height map's nodes (beyond them it is level)."""
+    x0, y0, _ = plate.point
+    rows, cols = len(plate.heights), len(plate.heights[0])
+    hi = (x0 + (cols - 1) * plate.spacing[0], y0 + (rows - 1) * plate.spacing[1])
+    tol = 1e-9
+    outside = (x[:, 0] < x0 - tol) | (x[:, 0] > hi[0] + tol)
+    outside |= (x[:, 1] < y0 - tol) | (x[:, 1] > hi[1] + tol)
+    if outside.any():
+        k = int(np.flatnonzero(outside)[0])
+        raise ScenarioError(
+            f"task.waypoints: the contact path leaves the height map's grid at "
+            f"{np.round(x[k], 4).tolist()} (x in [{x0:g}, {hi[0]:g}], y in [{y0:g}, {hi[1]:g}] m)"
+        )
 
 
 def _desired_normals(plate: PlateSpec, x: np.ndarray) -> np.ndarray:

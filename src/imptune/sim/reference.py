@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from imptune.robot import lagrange_euler as le
 from imptune.robot.redundancy import posture_torque
+from imptune.scenario.surfaces import heightmap_closest
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
 from imptune.sim.plan import Prepared
@@ -27,6 +28,9 @@ def surface_depth_normal(surface: Kn.SurfaceData, p: FloatArray) -> tuple[float,
     """Penetration depth [m] of the end point ``p`` and the outward normal there."""
     if surface.shape == Kn.PLANE:
         return surface.offset - surface.normal @ p, surface.normal
+    if surface.shape == Kn.HEIGHTMAP:
+        depth, normal, _ = heightmap_closest(surface.heights, surface.grid, p)
+        return float(depth[0]), normal[0]
     r = p - surface.center
     if surface.shape == Kn.CYLINDER:
         r = r - (r @ surface.axis) * surface.axis  # radial part: the closest point lies along it
