@@ -178,3 +178,13 @@ def test_a_contact_path_off_the_grid_is_refused():
     d["plate"]["heights"] = [row[:5] for row in d["plate"]["heights"]]  # x only to 0.6 m
     with pytest.raises(ScenarioError, match=r"task\.waypoints: the contact path leaves"):
         prepare(scenario_from_dict(d))
+
+
+def test_the_mujoco_export_refuses_a_height_map_by_name():
+    pytest.importorskip("mujoco")
+    from imptune.errors import InputError
+    from imptune.mujoco_export import export_scenario
+
+    sc = with_values(plane_as_heightmap(tilted_plate()), {"plate.friction": 0.0})
+    with pytest.raises(InputError, match=r"surface\.shape: a height map is not exported"):
+        export_scenario(sc)

@@ -111,6 +111,12 @@ def _frame_to_z(normal: FloatArray) -> FloatArray:
 
 
 def _check_surface(surface: Kn.SurfaceData) -> None:
+    if surface.shape == Kn.HEIGHTMAP:
+        raise InputError(
+            "surface.shape",
+            "a height map is not exported: MuJoCo's height field touches the grid's triangles "
+            "(a normal that jumps at every edge), not the bicubic surface imptune simulates",
+        )
     if surface.model != Kn.KELVIN_VOIGT:
         raise InputError(
             "plate.model",
@@ -185,12 +191,6 @@ def _robot_bodies(
 
 def _surface_geom(world: ET.Element, surface: Kn.SurfaceData, attrs: dict) -> None:
     r = TOOL_RADIUS
-    if surface.shape == Kn.HEIGHTMAP:
-        raise InputError(
-            "surface.shape",
-            "a height map is not exported: MuJoCo's height field touches the grid's triangles "
-            "(a normal that jumps at every edge), not the bicubic surface imptune simulates",
-        )
     if surface.shape == Kn.PLANE:
         normal = np.asarray(surface.normal, dtype=float)
         # MuJoCo's distance n.c - (offset - r) - r of the sphere centre c equals n.p - offset
