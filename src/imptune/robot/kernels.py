@@ -306,60 +306,78 @@ def rnea(joints, z, o, c, Iw, mass, armature, gravity, qd, qdd, gravity_scale, t
 
 @njit(**_JIT)
 def mass_matrix(joints, z, o, c, Iw, mass, armature, M, work):
-    """Joint-space mass matrix from the link Jacobians.
+    """Joint-space mass matrix by the composite-rigid-body algorithm, O(n^2).
 
-    ``M = sum_i m_i Jv_i^T Jv_i + Jw_i^T Iw_i Jw_i + diag(armature)``, with
-    ``Jv_i[:, j] = z_j x (c_i - o_j)`` and ``Jw_i[:, j] = z_j`` for a revolute
-    joint ``j <= i``, ``Jv_i[:, j] = z_j`` and ``Jw_i[:, j] = 0`` for a prismatic one.
-    ``work`` is (n, 12) scratch (the RNEA's buffer can be reused): it holds
-    link ``i``'s Jacobian columns, computed once per link.
+    Composite ``k`` is links ``k..n-1`` as one rigid body (mass ``m_k``,
+    centre ``c_k``, inertia ``I_k`` about it, gathered from the tip by the
+    parallel-axis rule). A unit acceleration of joint ``k`` from rest gives it
+    the momentum rate ``f = m_k z_k x (c_k - o_k)`` and ``h = I_k z_k``
+    (revolute) or ``f = m_k z_k``, ``h = 0`` (prismatic); joint ``j <= k``
+    feels ``M[j, k] = z_j . (h + (c_k - o_j) x f)`` (revolute) or
+    ``z_j . f`` (prismatic). Then ``diag(armature)``. ``work`` is (n, 12)
+    scratch (the RNEA's buffer can be reused): row ``k`` holds the composite's
+    mass, centre and the six entries of its symmetric inertia.
     """
     n = mass.shape[0]
-    for j in range(n):
-        for k in range(n):
-            M[j, k] = 0.0
-    for i in range(n):
-        m = mass[i]
-        I = Iw[i]
-        # columns [Jv, Iw Jw, Jw] of link i's Jacobian for joints 0..i
-        for j in range(i + 1):
-            zjx = z[j, 0]
-            zjy = z[j, 1]
-            zjz = z[j, 2]
+    # composites from the tip: [m, cx, cy, cz, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]
+    for k in range(n - 1, -1, -1):
+        m = mass[k]
+        cx, cy, cz = c[k, 0], c[k, 1], c[k, 2]
+        I = Iw[k]
+        ixx, iyy, izz = I[0, 0], I[1, 1], I[2, 2]
+        ixy, ixz, iyz = I[0, 1], I[0, 2], I[1, 2]
+        if k < n - 1:
+            mo = work[k + 1, 0]
+            mt = m + mo
+            inv = 1.0 / mt if mt > 0.0 else 0.0
+            gx = (m * cx + mo * work[k + 1, 1]) * inv if mt > 0.0 else cx
+            gy = (m * cy + mo * work[k + 1, 2]) * inv if mt > 0.0 else cy
+            gz = (m * cz + mo * work[k + 1, 3]) * inv if mt > 0.0 else cz
+            # parallel-axis terms m (|d|^2 1 - d d^T) of this link and of the outer composite
+            ax, ay, az = cx - gx, cy - gy, cz - gz
+            bx, by, bz = work[k + 1, 1] - gx, work[k + 1, 2] - gy, work[k + 1, 3] - gz
+            ixx += work[k + 1, 4] + m * (ay * ay + az * az) + mo * (by * by + bz * bz)
+            iyy += work[k + 1, 5] + m * (ax * ax + az * az) + mo * (bx * bx + bz * bz)
+            izz += work[k + 1, 6] + m * (ax * ax + ay * ay) + mo * (bx * bx + by * by)
+            ixy += work[k + 1, 7] - m * ax * ay - mo * bx * by
+            ixz += work[k + 1, 8] - m * ax * az - mo * bx * bz
+            iyz += work[k + 1, 9] - m * ay * az - mo * by * bz
+            m, cx, cy, cz = mt, gx, gy, gz
+        work[k, 0] = m
+        work[k, 1] = cx
+        work[k, 2] = cy
+        work[k, 3] = cz
+        work[k, 4] = ixx
+        work[k, 5] = iyy
+        work[k, 6] = izz
+        work[k, 7] = ixy
+        work[k, 8] = ixz
+        work[k, 9] = iyz
+    for k in range(n):
+        m, cx, cy, cz = work[k, 0], work[k, 1], work[k, 2], work[k, 3]
+        zx, zy, zz = z[k, 0], z[k, 1], z[k, 2]
+        if joints[k, 0] == 0.0:
+            dx, dy, dz = cx - o[k, 0], cy - o[k, 1], cz - o[k, 2]
+            fx = m * (zy * dz - zz * dy)
+            fy = m * (zz * dx - zx * dz)
+            fz = m * (zx * dy - zy * dx)
+            hx = work[k, 4] * zx + work[k, 7] * zy + work[k, 8] * zz
+            hy = work[k, 7] * zx + work[k, 5] * zy + work[k, 9] * zz
+            hz = work[k, 8] * zx + work[k, 9] * zy + work[k, 6] * zz
+        else:
+            fx, fy, fz = m * zx, m * zy, m * zz
+            hx = hy = hz = 0.0
+        for j in range(k + 1):
+            wx, wy, wz = z[j, 0], z[j, 1], z[j, 2]
             if joints[j, 0] == 0.0:
-                djx = c[i, 0] - o[j, 0]
-                djy = c[i, 1] - o[j, 1]
-                djz = c[i, 2] - o[j, 2]
-                work[j, 0] = zjy * djz - zjz * djy
-                work[j, 1] = zjz * djx - zjx * djz
-                work[j, 2] = zjx * djy - zjy * djx
-                work[j, 3] = I[0, 0] * zjx + I[0, 1] * zjy + I[0, 2] * zjz
-                work[j, 4] = I[1, 0] * zjx + I[1, 1] * zjy + I[1, 2] * zjz
-                work[j, 5] = I[2, 0] * zjx + I[2, 1] * zjy + I[2, 2] * zjz
-                work[j, 6] = zjx
-                work[j, 7] = zjy
-                work[j, 8] = zjz
+                rx, ry, rz = cx - o[j, 0], cy - o[j, 1], cz - o[j, 2]
+                v = (wx * (hx + ry * fz - rz * fy) + wy * (hy + rz * fx - rx * fz)
+                     + wz * (hz + rx * fy - ry * fx))  # fmt: skip
             else:
-                work[j, 0] = zjx
-                work[j, 1] = zjy
-                work[j, 2] = zjz
-                for r in range(3, 9):
-                    work[j, r] = 0.0
-        for j in range(i + 1):
-            vjx = work[j, 0]
-            vjy = work[j, 1]
-            vjz = work[j, 2]
-            Izx = work[j, 3]
-            Izy = work[j, 4]
-            Izz = work[j, 5]
-            for k in range(j + 1):
-                M[j, k] += m * (vjx * work[k, 0] + vjy * work[k, 1] + vjz * work[k, 2]) + (
-                    Izx * work[k, 6] + Izy * work[k, 7] + Izz * work[k, 8]
-                )
-    for j in range(n):
-        M[j, j] += armature[j]
-        for k in range(j):
-            M[k, j] = M[j, k]
+                v = wx * fx + wy * fy + wz * fz
+            M[j, k] = v
+            M[k, j] = v
+        M[k, k] += armature[k]
 
 
 @njit(**_JIT)
