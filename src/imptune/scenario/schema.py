@@ -204,8 +204,21 @@ class TaskSpec(_Spec):
 
 
 class ControllerSpec(_Spec):
-    #: default gains [k, b, i] (or 9 per-axis values kx ky kz bx by bz ix iy iz)
+    #: the control law (docs/controllers.md): the paper's PID impedance, its
+    #: per-segment schedule, admittance, hybrid force/motion or impedance with an
+    #: outer force loop; each has its own gains and defaults for all of them
+    law: Literal["impedance", "variable-impedance", "admittance", "hybrid", "force-tracking"] = (
+        "impedance"
+    )
+    #: the law's gains; impedance: [k, b, i] (or 9 per-axis values kx ky kz bx by bz
+    #: ix iy iz); default: the law's defaults (imptune.controllers)
     gains: list[NonNegFloat] = [238.84, 49.62, 10.66]
+    #: variable-impedance: length of the smoothstep blend into each segment's gains [s]
+    transition: NonNegFloat = 0.1
+    #: hybrid: limit of the force integral (anti-windup) [N]
+    force_integral_limit: PositiveFloat = 100.0
+    #: force-tracking: limit of the integral part of the reference's shift (anti-windup) [m]
+    force_shift_limit: PositiveFloat = 0.1
     #: inverse-dynamics torque of Fig. 2: from the desired trajectory through
     #: inverse kinematics, from the measured state (computed torque), gravity only, or none
     feedforward: Literal["desired", "measured", "gravity", "none"] = "desired"
@@ -218,11 +231,29 @@ class ControllerSpec(_Spec):
     null_space_stiffness: NonNegFloat | list[NonNegFloat] = 0.0  # [N m/rad]
     null_space_damping: NonNegFloat | list[NonNegFloat] = 0.0  # [N m s/rad]
 
-    @field_validator("gains")
+    @model_validator(mode="before")
     @classmethod
-    def _gain_count(cls, v: list[float]) -> list[float]:
-        layout_for(len(v), "gains")
-        return v
+    def _law_defaults(cls, data: object) -> object:
+        # a file naming only the law gets that law's gains
+        if isinstance(data, dict) and "gains" not in data and "law" in data:
+            from imptune.controllers import LAWS
+
+            if data["law"] in LAWS:
+                data = {**data, "gains": LAWS[data["law"]].default_gains(1)}
+        return data
+
+    @model_validator(mode="after")
+    def _gain_count(self) -> ControllerSpec:
+        from imptune.controllers import check_count, law
+
+        if self.law == "impedance":
+            layout_for(len(self.gains), "gains")
+        elif self.law != "variable-impedance":  # its count depends on the task (Scenario)
+            check_count(self.law, len(self.gains), 1, "gains")
+            for name, value in zip(law(self.law).tuned(1).names, self.gains, strict=True):
+                if name in law(self.law).tuned(1).positive and not value > 0:
+                    raise ValueError(f"gains: {name} must be > 0 for law = {self.law!r}")
+        return self
 
 
 class SimulationSpec(_Spec):
@@ -322,7 +353,7 @@ class TuningSpec(_Spec):
     def _bounds(self) -> TuningSpec:
         if len(self.p_min) != len(self.p_max):
             raise ValueError("p_min and p_max: need equally many values")
-        layout_for(len(self.p_min), "p_min and p_max")
+        # how many: the control law's count, checked by Scenario (it knows the law)
         for j, (lo, hi) in enumerate(zip(self.p_min, self.p_max, strict=True)):
             if not lo < hi:
                 raise ValueError(f"p_min[{j}] = {lo} must be < p_max[{j}] = {hi}")
@@ -466,6 +497,57 @@ class Scenario(_Spec):
 
     @model_validator(mode="before")
     @classmethod
+    def _law_defaults(cls, data: object) -> object:
+        """The control law's default bounds, and a variable-impedance schedule per segment.
+
+        Filled in here, so the validated scenario spells them out (and saves and
+        reloads as the same scenario).
+        """
+        if not isinstance(data, dict):
+            return data
+        from imptune.controllers import LAWS
+        from imptune.controllers import variable_impedance as variable
+
+        ctrl, tuning = data.get("controller"), data.get("tuning")
+        get = (lambda t, k: t.get(k)) if isinstance(ctrl, dict) else getattr
+        name = get(ctrl, "law") if ctrl is not None else None
+        if name not in LAWS or name == "impedance":
+            return data
+        task = data.get("task")
+        segments = (
+            task.get("segments") if isinstance(task, dict) else getattr(task, "segments", None)
+        )
+        m = len(segments) if isinstance(segments, list) else 1
+        law = LAWS[name]
+        data = dict(data)
+        if name == variable.NAME:
+            gains = get(ctrl, "gains")
+            if gains is None:
+                gains = law.default_gains(1)
+            if isinstance(gains, list) and len(gains) == 3:
+                expanded = variable.expand(gains, m)
+                if isinstance(ctrl, dict):
+                    data["controller"] = {**ctrl, "gains": expanded}
+                else:
+                    data["controller"] = ctrl.model_copy(update={"gains": expanded})
+        lo, hi = law.default_bounds(m)
+        if tuning is None:
+            data["tuning"] = {"p_min": lo, "p_max": hi}
+        elif isinstance(tuning, dict):
+            t = dict(tuning)
+            for key, value in (("p_min", lo), ("p_max", hi)):
+                given = t.get(key)
+                if given is None:
+                    t[key] = value
+                elif name == variable.NAME and isinstance(given, list) and len(given) == 3:
+                    t[key] = variable.expand(given, m)
+            data["tuning"] = t
+        elif "p_min" not in tuning.model_fields_set:
+            data["tuning"] = tuning.model_copy(update={"p_min": lo, "p_max": hi})
+        return data
+
+    @model_validator(mode="before")
+    @classmethod
     def _one_surface_table(cls, data: object) -> object:
         if isinstance(data, dict) and "plate" in data and "surface" in data:
             raise ValueError("surface: [surface] and [plate] are the same table; give one")
@@ -509,8 +591,35 @@ class Scenario(_Spec):
                     "controller.torque_limits: needs one value per joint "
                     f"({len(self.robot.links)})"
                 )
+        self._law_checks()
         self._uncertainty_checks()
         return self
+
+    def _law_checks(self) -> None:
+        from imptune.controllers import check_count
+
+        c, m = self.controller, len(self.task.segments)
+        if c.law == "variable-impedance":
+            check_count(c.law, len(c.gains), m, "controller.gains")
+        if c.law == "impedance":
+            layout_for(len(self.tuning.p_min), "tuning.p_min and p_max")
+        else:
+            check_count(c.law, len(self.tuning.p_min), m, "tuning.p_min and p_max")
+        if c.law != "impedance":
+            from imptune.controllers import law
+
+            layout = law(c.law).tuned(m)
+            for j, name in enumerate(layout.names):
+                if name in layout.positive and not self.tuning.p_min[j] > 0:
+                    raise ValueError(
+                        f"tuning.p_min[{j}]: {name} must be > 0 for controller.law = {c.law!r}"
+                    )
+            tuned = len(self.controller.gains)
+            if len(self.tuning.p_min) != tuned:
+                raise ValueError(
+                    f"tuning.p_min and p_max: {len(self.tuning.p_min)} values, but "
+                    f"controller.law = {c.law!r} tunes {tuned} gains"
+                )
 
     def _uncertainty_checks(self) -> None:
         u = self.uncertainty

@@ -47,6 +47,9 @@ from typing import NamedTuple
 import numpy as np
 from numba import literally, njit, typeof, types
 
+from imptune import controllers as C
+from imptune.controllers import admittance, force_tracking, hybrid, impedance
+from imptune.controllers import variable_impedance as variable
 from imptune.numba_setup import JIT, announce_compile, as_constant
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot import kernels as K
@@ -68,8 +71,11 @@ CLOSED_FORM, GENERIC = 0, 1
 
 #: Rollouts per compiled block (the SIMD batch width).
 LANES = 16
-#: Gains per rollout: ``kx ky kz bx by bz ix iy iz``.
+#: Gains per rollout of the impedance law: ``kx ky kz bx by bz ix iy iz`` (each law
+#: has its own count: imptune.controllers)
 N_GAINS = 9
+IMPEDANCE, VARIABLE_IMPEDANCE, ADMITTANCE = C.IMPEDANCE, C.VARIABLE_IMPEDANCE, C.ADMITTANCE
+HYBRID, FORCE_TRACKING = C.HYBRID, C.FORCE_TRACKING
 
 
 class RobotData(NamedTuple):
@@ -128,6 +134,16 @@ class ControllerData(NamedTuple):
     null_space: bool
     null_stiffness: np.ndarray  # (n,) [N m/rad]
     null_damping: np.ndarray  # (n,) [N m s/rad]
+    # the control law (imptune.controllers: IMPEDANCE ... FORCE_TRACKING), a compile-time key
+    law: int = 0
+    # variable impedance, per step: the segments whose gains are blended, and how far
+    blend_from: np.ndarray = np.zeros(0, dtype=np.int64)  # (S,)
+    blend_to: np.ndarray = np.zeros(0, dtype=np.int64)  # (S,)
+    blend: np.ndarray = np.zeros(0)  # (S,) in [0, 1]
+    # hybrid and force tracking, per step: 1.0 where the normal is under force control
+    selection: np.ndarray = np.zeros(0)  # (S,)
+    # their integrator's clamp: hybrid [N], force tracking [m]
+    force_limit: float = 0.0
 
 
 class ObjectiveData(NamedTuple):
@@ -230,7 +246,8 @@ def layout(n):
     OBJ = INTEG + 3
     OK_ = OBJ + 1
     ALIVE = OK_ + 1
-    SIZE = (ALIVE + 1) * LANES
+    # then the control law's state (admittance: z, z'; hybrid, force tracking: u)
+    SIZE = (ALIVE + 1 + C.STATE_ROWS) * LANES
     return (Q, QD, Y, YD, DYN, VEL, E, FI, FC, TAU, CH, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
             SIZE)  # fmt: skip
 
@@ -333,8 +350,7 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
     ``null`` (n,) the lane's null-space posture torque, added when ``with_null``
     (a compile-time constant: the closed-form path never reads it).
     """
-    (_, _, _, _, DYN, _, E, FI, _, TAU, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
-    _, J0, M0, H0, G0, _ = dynamics_rows(n)
+    (_, _, _, _, DYN, _, E, FI, _, _, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
     nx, ny, nz = normal
     kn = gains[l] * nx * nx + gains[LANES + l] * ny * ny + gains[2 * LANES + l] * nz * nz
     off = laws.virtual_offset(defl, force, kn)
@@ -353,6 +369,115 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
     w[FI * LANES + l] = f0
     w[(FI + 1) * LANES + l] = f1
     w[(FI + 2) * LANES + l] = f2
+    _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null)
+
+
+@njit(**_INLINE)
+def _measured_force(model, shape, surf, p0, p1, p2, v0, v1, v2, normal):
+    """The contact force on lane ``l`` along the planned normal ``normal`` [N], as sensed.
+
+    The force-reading laws' measurement: the surface's force (normal part and
+    friction, :mod:`imptune.sim.laws`) at the sampled state, projected on
+    ``n_d``. Computed only for those laws (``law`` is a compile-time constant).
+    """
+    geometry, k, c, expo, mu, v_eps = surf
+    depth, nx, ny, nz = laws.surface_contact(shape, geometry, p0, p1, p2)
+    vn = nx * v0 + ny * v1 + nz * v2
+    fn = laws.normal_force(model, k, c, expo, depth, -vn)
+    t0 = v0 - vn * nx
+    t1 = v1 - vn * ny
+    t2 = v2 - vn * nz
+    s = laws.friction_scale(fn, mu, v_eps, t0, t1, t2)
+    return ((fn * nx + s * t0) * normal[0] + (fn * ny + s * t1) * normal[1]
+            + (fn * nz + s * t2) * normal[2])  # fmt: skip
+
+
+@njit(**_INLINE)
+def _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
+                 normal, v0, v1, v2, null, with_null, f_m, f_d, sched, select, flim,
+                 dt):  # fmt: skip
+    """The other control laws for lane ``l`` (:mod:`imptune.controllers`; docs/controllers.md).
+
+    Like :func:`_control`, plus the measured normal force ``f_m``, the desired
+    ``f_d``, the variable-impedance blend ``sched = (from, to, how far)``, the
+    force-control selection ``select`` (1.0 on contact segments), the
+    integrator clamp ``flim`` and the control period ``dt``. A law's state
+    lives in the rows after ``alive``, updated here once per step.
+    """
+    (_, _, _, _, DYN, _, E, FI, _, _, _, _, _, _, _, INTEG, _, _, ALIVE, _) = layout(n)
+    LS = ALIVE + 1
+    nx, ny, nz = normal
+    p0 = w[DYN * LANES + l]
+    p1 = w[(DYN + 1) * LANES + l]
+    p2 = w[(DYN + 2) * LANES + l]
+    if law == VARIABLE_IMPEDANCE or law == FORCE_TRACKING:
+        if law == VARIABLE_IMPEDANCE:
+            a, b, beta = sched
+            k = variable.blended(gains[3 * a * LANES + l], gains[3 * b * LANES + l], beta)
+            bd = variable.blended(gains[(3 * a + 1) * LANES + l], gains[(3 * b + 1) * LANES + l],
+                                  beta)  # fmt: skip
+            ki = variable.blended(gains[(3 * a + 2) * LANES + l], gains[(3 * b + 2) * LANES + l],
+                                  beta)  # fmt: skip
+            delta = 0.0
+        else:
+            k, bd, ki = gains[l], gains[LANES + l], gains[2 * LANES + l]
+            u = w[LS * LANES + l]
+            u1, delta = force_tracking.shift(gains[3 * LANES + l], gains[4 * LANES + l], u, f_d,
+                                             f_m, select, flim, dt)  # fmt: skip
+            w[LS * LANES + l] = u1
+        off = laws.virtual_offset(defl, force, k) + delta
+        e0 = (xd[0] - off * nx) - p0
+        e1 = (xd[1] - off * ny) - p1
+        e2 = (xd[2] - off * nz) - p2
+        f0 = impedance.axis_force(k, bd, ki, e0, vd[0] - v0, w[INTEG * LANES + l], ff[0])
+        f1 = impedance.axis_force(k, bd, ki, e1, vd[1] - v1, w[(INTEG + 1) * LANES + l], ff[1])
+        f2 = impedance.axis_force(k, bd, ki, e2, vd[2] - v2, w[(INTEG + 2) * LANES + l], ff[2])
+    elif law == ADMITTANCE:
+        kp, kd = gains[3 * LANES + l], gains[4 * LANES + l]
+        z0, zd0 = w[LS * LANES + l], w[(LS + 1) * LANES + l]
+        z, zd = admittance.step(gains[l], gains[LANES + l], gains[2 * LANES + l], z0, zd0,
+                                f_m - f_d, dt)  # fmt: skip
+        w[LS * LANES + l] = z
+        w[(LS + 1) * LANES + l] = zd
+        off = laws.virtual_offset(defl, force, kp) - z
+        e0 = (xd[0] - off * nx) - p0
+        e1 = (xd[1] - off * ny) - p1
+        e2 = (xd[2] - off * nz) - p2
+        f0 = kp * e0 + kd * ((vd[0] + zd * nx) - v0) + ff[0]
+        f1 = kp * e1 + kd * ((vd[1] + zd * ny) - v1) + ff[1]
+        f2 = kp * e2 + kd * ((vd[2] + zd * nz) - v2) + ff[2]
+    else:  # HYBRID
+        kp, kd = gains[l], gains[LANES + l]
+        e0 = xd[0] - p0
+        e1 = xd[1] - p1
+        e2 = xd[2] - p2
+        m0 = kp * e0 + kd * (vd[0] - v0)
+        m1 = kp * e1 + kd * (vd[1] - v1)
+        m2 = kp * e2 + kd * (vd[2] - v2)
+        vn = nx * v0 + ny * v1 + nz * v2
+        u1, fn_cmd = hybrid.normal_command(gains[2 * LANES + l], gains[3 * LANES + l],
+                                           gains[4 * LANES + l], w[LS * LANES + l], f_d, f_m, vn,
+                                           select, flim, dt)  # fmt: skip
+        w[LS * LANES + l] = u1
+        # the motion command's normal part replaced by the force command where selected
+        swap = select * (fn_cmd - (nx * m0 + ny * m1 + nz * m2))
+        f0 = m0 + swap * nx
+        f1 = m1 + swap * ny
+        f2 = m2 + swap * nz
+    w[E * LANES + l] = e0
+    w[(E + 1) * LANES + l] = e1
+    w[(E + 2) * LANES + l] = e2
+    w[FI * LANES + l] = f0
+    w[(FI + 1) * LANES + l] = f1
+    w[(FI + 2) * LANES + l] = f2
+    _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null)
+
+
+@njit(**_INLINE)
+def _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null):
+    """Eq. 15 for lane ``l``: ``tau = tau_id + J^T F``, clipped, into ``w``."""
+    (_, _, _, _, DYN, _, _, _, _, TAU, _, _, _, _, _, _, _, _, _, _) = layout(n)
+    _, J0, M0, H0, G0, _ = dynamics_rows(n)
     for i in range(n):
         # every candidate computed and one selected: branches on the mode (which
         # would need masked loads) keep the lane loop from vectorising
@@ -431,7 +556,7 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
 
 
 @njit(**_INLINE)
-def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
+def _stage(kind, model, shape, law, n, control, plan, w, gains, Kc, step, scratch):
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
     With ``control`` (stage 0) the controller acts (eqs. 12, 15, 16) and
@@ -460,6 +585,10 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
     need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
     null = scratch[13]  # stays zero unless null-space posture control runs
+    if law != IMPEDANCE:
+        ctrl = plan.controller
+        sched = (ctrl.blend_from[s], ctrl.blend_to[s], ctrl.blend[s])
+        select, flim, dt = ctrl.selection[s], ctrl.force_limit, plan.run.dt
     for l in range(LANES):
         if kind == CLOSED_FORM:
             _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
@@ -478,9 +607,18 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
         w[VEL * LANES + l] = v0
         w[(VEL + 1) * LANES + l] = v1
         w[(VEL + 2) * LANES + l] = v2
-        if control:
+        if control and law == IMPEDANCE:
             _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal,
                      v0, v1, v2, null, kind == GENERIC)  # fmt: skip
+        elif control:
+            f_m = 0.0
+            if law != VARIABLE_IMPEDANCE:  # the laws that read the contact force
+                f_m = _measured_force(model, shape, surf, w[DYN * LANES + l],
+                                      w[(DYN + 1) * LANES + l], w[(DYN + 2) * LANES + l], v0, v1,
+                                      v2, normal)  # fmt: skip
+            _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
+                         normal, v0, v1, v2, null, kind == GENERIC, f_m, fd, sched, select, flim,
+                         dt)  # fmt: skip
     # a second loop over lanes: one loop holding the whole step is more than the
     # compiler's vectoriser accepts
     for l in range(LANES):
@@ -505,7 +643,8 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
 
 
 @njit(**_INLINE)
-def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps):
+def _lockstep(kind, model, shape, law, n, plan, gains, active, record, rec, objective, status,
+              steps):  # fmt: skip
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
 
     ``kind`` (CLOSED_FORM or GENERIC), the contact ``model`` and the surface
@@ -524,10 +663,11 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
     seeded run must give the same numbers in every process.
     """
     # constants from here on: branches on them fold, joint loops unroll
-    kind, model, shape, n = (
+    kind, model, shape, law, n = (
         as_constant(kind),
         as_constant(model),
         as_constant(shape),
+        as_constant(law),
         as_constant(n),
     )
     task, run = plan.task, plan.run
@@ -550,6 +690,7 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
         np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3),
     )  # fmt: skip
     n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
+    ERR = E if law == FORCE_TRACKING else DX
     n_alive = 0
     for l in range(LANES):
         w[ALIVE * LANES + l] = 1.0 if active[l] else 0.0
@@ -572,7 +713,7 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
                     w[(YD + i) * LANES + l] = (
                         w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
                     )
-            _stage(kind, model, shape, n, stage == 0, plan, w, gains, Kc, s, scratch)
+            _stage(kind, model, shape, law, n, stage == 0, plan, w, gains, Kc, s, scratch)
             for i in range(n):
                 for l in range(LANES):
                     w[(KQ + stage * n + i) * LANES + l] = w[(YD + i) * LANES + l]
@@ -611,9 +752,10 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
                 c = OK if finite else NON_FINITE
                 c = TOO_FAST if (finite and abs(xv) > run.max_speed) else c
                 code = max(code, c)
-            # the integral acts on the task-path error (== e without a virtual trajectory)
+            # the integral acts on the task-path error (== e without a virtual trajectory);
+            # force tracking's on the reference error (imptune.controllers.force_tracking)
             for r in range(3):
-                w[(INTEG + r) * LANES + l] += dt * w[(DX + r) * LANES + l]
+                w[(INTEG + r) * LANES + l] += dt * w[(ERR + r) * LANES + l]
             code = code if w[OK_ * LANES + l] > 0.0 else SINGULAR
             status[l] = code if w[ALIVE * LANES + l] > 0.0 else status[l]
             ended = ended or (w[ALIVE * LANES + l] > 0.0 and code != OK)
@@ -628,6 +770,8 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
                 for i in range(n):  # park the lane on a harmless state
                     w[(Q + i) * LANES + l] = run.q0[i]
                     w[(QD + i) * LANES + l] = run.qd0[i]
+                for r in range(C.STATE_ROWS):
+                    w[(ALIVE + 1 + r) * LANES + l] = 0.0
     for l in range(LANES):
         objective[l] = w[OBJ * LANES + l]
         if w[ALIVE * LANES + l] > 0.0:
@@ -642,21 +786,25 @@ def _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective
 # the one entry point: each (dynamics, contact model, surface shape) it is called
 # with compiles (and is cached) on first use, and only that one
 @njit(**JIT)
-def _block(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps):
+def _block(kind, model, shape, law, n, plan, gains, active, record, rec, objective, status,
+           steps):  # fmt: skip
     # the joint count ``n`` is a constant too: the joint loops unroll, and only
-    # then does the lane loop vectorise
+    # then does the lane loop vectorise; the control law ``law`` compiles only its own step
     literally(kind)
     literally(model)
     literally(shape)
+    literally(law)
     literally(n)
-    _lockstep(kind, model, shape, n, plan, gains, active, record, rec, objective, status, steps)
+    _lockstep(kind, model, shape, law, n, plan, gains, active, record, rec, objective, status,
+              steps)  # fmt: skip
 
 
-#: the compiled specialisation of ``_block`` for each (kind, model, shape, n) and argument types
+#: the compiled specialisation of ``_block`` for each (kind, model, shape, law, n) and
+#: argument types
 _SPECIALISED: dict[tuple, object] = {}
 
 
-def _call_block(key: tuple[int, int, int, int], args: tuple) -> None:
+def _call_block(key: tuple[int, int, int, int, int], args: tuple) -> None:
     """``_block(*key, *args)`` without Numba's literal dispatch after the first call.
 
     A call whose arguments must be literal goes through the dispatcher's slow
@@ -697,7 +845,8 @@ def run_block(
     Parameters
     ----------
     plan : KernelPlan
-    gains : (N, 9) per-axis gains ``kx ky kz bx by bz ix iy iz``, ``1 <= N <= LANES``
+    gains : (N, G) the control law's kernel rows (impedance: (N, 9) per-axis
+        ``kx ky kz bx by bz ix iy iz``; :func:`imptune.sim.plan.gain_rows`), ``1 <= N <= LANES``
     record : fill this :class:`Recording` (S rows) with the series of row 0
 
     Returns
@@ -709,7 +858,7 @@ def run_block(
     N = gains.shape[0]
     if not 1 <= N <= LANES:
         raise ValueError(f"gains: a block holds 1 to {LANES} rows, got {N}")
-    block = np.empty((N_GAINS, LANES))
+    block = np.empty((gains.shape[1], LANES))
     block[:, :N] = gains.T
     block[:, N:] = gains[-1][:, None]  # idle lanes repeat a real row, masked out
     block = block.ravel()  # lanes are the contiguous axis: gain g of lane l at g * LANES + l
@@ -719,7 +868,8 @@ def run_block(
     status = np.zeros(LANES, dtype=np.int64)
     steps = np.zeros(LANES, dtype=np.int64)
     rec = record if record is not None else empty_recording(plan.run.q0.shape[0])
-    key = (plan.dynamics, plan.surface.model, plan.surface.shape, plan.run.q0.shape[0])
+    key = (plan.dynamics, plan.surface.model, plan.surface.shape, plan.controller.law,
+           plan.run.q0.shape[0])  # fmt: skip
     _call_block(key, (plan, block, active, record is not None, rec, objective, status, steps))
     return objective[:N], status[:N], steps[:N]
 

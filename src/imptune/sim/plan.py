@@ -9,6 +9,8 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
+from imptune import controllers
+from imptune.controllers import variable_impedance
 from imptune.gains import to_axes
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot.model import RobotModel
@@ -55,6 +57,36 @@ class Prepared:
 def gains_to_axes(gains: object, field_name: str = "gains") -> FloatArray:
     """(N, 3) scalar ``k, b, i`` or (N, 9) per-axis gains -> (N, 9), validated."""
     return to_axes(gains, field_name)
+
+
+def gain_rows(scenario: Scenario, gains: object, field_name: str = "gains") -> FloatArray:
+    """Gains of the scenario's control law -> the (N, count) rows the kernel reads, validated.
+
+    The impedance law takes (N, 3) ``k, b, i`` or (N, 9) per-axis gains and
+    runs (N, 9); every other law its own layout (:mod:`imptune.controllers`).
+    """
+    return controllers.kernel_rows(
+        scenario.controller.law, gains, len(scenario.task.segments), field_name
+    )
+
+
+def _controller_law(scenario: Scenario, path: SampledPath, contact: np.ndarray) -> dict:
+    """The control law's id and the per-step arrays it reads (ControllerData fields)."""
+    c = scenario.controller
+    law = controllers.law(c.law)
+    S = path.t.shape[0]
+    a = np.zeros(S, dtype=np.int64)
+    b = np.zeros(S, dtype=np.int64)
+    blend = np.ones(S)
+    if law.id == controllers.VARIABLE_IMPEDANCE:
+        durations = [s.duration for s in scenario.task.segments]
+        a, b, blend = variable_impedance.schedule(durations, path.t, path.segment, c.transition)
+    limit = {controllers.HYBRID: c.force_integral_limit}.get(law.id, c.force_shift_limit)
+    return dict(
+        law=law.id, blend_from=np.ascontiguousarray(a), blend_to=np.ascontiguousarray(b),
+        blend=np.ascontiguousarray(blend, dtype=float),
+        selection=np.ascontiguousarray(contact, dtype=float), force_limit=float(limit),
+    )  # fmt: skip
 
 
 def contact_stiffness_notes(scenario: Scenario, robot: RobotModel, q0: FloatArray) -> list[str]:
@@ -214,7 +246,7 @@ def _prepare(scenario: Scenario) -> Prepared:
         controller=Kn.ControllerData(
             feedforward=_FF[c.feedforward], torque_limit=f64(limits),
             null_space=bool(np.any(null_k) or np.any(null_d)), null_stiffness=null_k,
-            null_damping=null_d,
+            null_damping=null_d, **_controller_law(scenario, path, contact),
         ),
         objective=Kn.ObjectiveData(
             w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float))

@@ -13,6 +13,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from imptune import controllers
+from imptune.controllers import admittance, force_tracking, hybrid, impedance
+from imptune.controllers import variable_impedance as variable
 from imptune.robot import lagrange_euler as le
 from imptune.robot.redundancy import posture_torque
 from imptune.sim import kernel as Kn
@@ -67,6 +70,86 @@ class Step(NamedTuple):
     f_plate: FloatArray  # (3,) plate force on the end point at the start [N]
     fn: float  # its normal part [N]
     tau: FloatArray  # (n,) actuator torque held over the step [N m]
+    #: the control law's own state after the step (imptune.controllers.STATE_ROWS values:
+    #: admittance z [m], z' [m/s]; hybrid u [N]; force tracking u [m]; else zeros)
+    law_state: FloatArray = np.zeros(controllers.STATE_ROWS)
+
+
+def virtual_offset(task: Kn.TaskData, s: int, kn: float) -> float:
+    """How far below the surface the virtual trajectory aims at step ``s`` [m] (0 without one)."""
+    force = task.vt_force[s]
+    if force <= 0.0:
+        return 0.0
+    # the plan's deflection at that force (sim.laws.plate_deflection), as the kernel reads it
+    return task.vt_deflection[s] + (force / kn if kn > 0 else 0.0)
+
+
+def measured_force(
+    surface: Kn.SurfaceData, p: FloatArray, v: FloatArray, n_d: FloatArray
+) -> float:
+    """The surface's force on the end point (normal part and friction) along ``n_d`` [N]."""
+    fn = plate_force(surface, p, v)
+    normal = surface_depth_normal(surface, p)[1]
+    return float(n_d @ (fn * normal + plate_friction(surface, normal, v, fn)))
+
+
+def control_force(
+    prepared: Prepared,
+    gains: FloatArray,
+    s: int,
+    p: FloatArray,
+    v: FloatArray,
+    integral: FloatArray,
+    state: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The control law's end-point force at step ``s`` (docs/controllers.md).
+
+    Returns the force ``F`` [N], the reference error ``x_r - p`` [m] and the
+    law's state after the step.
+    """
+    plan, sc = prepared.plan, prepared.scenario
+    task, c, dt = plan.task, sc.controller, plan.run.dt
+    n_d = task.n_d[s]  # the planned surface's normal at the desired point
+    x_d, v_d, f_ff, f_d = task.x_d[s], task.xd_d[s], task.f_ff[s], task.f_des[s]
+    state = state.copy()
+    if c.law == "impedance":
+        Kp, Bd, Ki = gains[0:3], gains[3:6], gains[6:9]
+        e = x_d - virtual_offset(task, s, impedance.normal_stiffness(Kp, n_d)) * n_d - p
+        return (
+            impedance.reference_force(Kp, Bd, Ki, e, v_d - v, integral, f_ff),
+            e,
+            state,
+        )  # eqs. 12, 16
+    # the force-reading laws' measurement at the start of the step
+    f_m = measured_force(plan.surface, p, v, n_d)
+    select = 1.0 if prepared.contact_steps[s] else 0.0
+    if c.law in ("variable-impedance", "force-tracking"):
+        if c.law == "variable-impedance":
+            durations = [seg.duration for seg in sc.task.segments]
+            k, b, i = variable.reference_gains(gains, durations, prepared.path.t[s], c.transition)
+            delta = 0.0
+        else:
+            k, b, i, kf, ki = gains
+            state[0], delta = force_tracking.reference_shift(
+                kf, ki, state[0], f_d, f_m, select, c.force_shift_limit, dt
+            )
+        e = x_d - (virtual_offset(task, s, k) + delta) * n_d - p
+        return impedance.reference_force(k, b, i, e, v_d - v, integral, f_ff), e, state
+    if c.law == "admittance":
+        m_a, d_a, k_a, kp, kd = gains
+        z, zd = admittance.reference_step(m_a, d_a, k_a, state[0], state[1], f_m - f_d, dt)
+        state[0], state[1] = z, zd
+        e = x_d - (virtual_offset(task, s, kp) - z) * n_d - p
+        return kp * e + kd * (v_d + zd * n_d - v) + f_ff, e, state
+    # hybrid: the normal under force control on contact segments, the rest under motion control
+    kp, kd, kf, ki, dn = gains
+    e = x_d - p
+    F_motion = kp * e + kd * (v_d - v)
+    state[0], F_normal = hybrid.reference_normal_command(
+        kf, ki, dn, state[0], f_d, f_m, n_d @ v, select, c.force_integral_limit, dt
+    )
+    F = F_motion - select * n_d * (n_d @ F_motion) + select * n_d * F_normal
+    return F, e, state
 
 
 def reference_step(
@@ -76,18 +159,20 @@ def reference_step(
     q: FloatArray,
     qd: FloatArray,
     integral: FloatArray,
+    law_state: FloatArray | None = None,
 ) -> Step:
-    """Step ``s`` of the closed loop from the state ``(q, qd, integral)``.
+    """Step ``s`` of the closed loop from the state ``(q, qd, integral, law_state)``.
 
     The state is everything the step carries: the control torque is computed
     from it at the start of the step and held over it, so nothing else
     passes from one step to the next. :mod:`imptune.sim.stability`
-    differentiates this map.
+    differentiates this map (impedance law). ``law_state`` is the control
+    law's own (zeros at the start of a run; None: zeros).
     """
     plan = prepared.plan
     task, surface, ctrl, run = plan.task, plan.surface, plan.controller, plan.run
     robot = prepared.robot
-    Kp, Bd, Ki = gains[0:3], gains[3:6], gains[6:9]
+    state = np.zeros(controllers.STATE_ROWS) if law_state is None else np.asarray(law_state)
 
     def sense(q, qd):
         T = le.world_transforms(robot, q)
@@ -105,15 +190,7 @@ def reference_step(
         return np.linalg.solve(M, rhs), fn, f_plate
 
     p, J, v = sense(q, qd)
-    offset = 0.0
-    force = task.vt_force[s]
-    n_d = task.n_d[s]  # the planned surface's normal at the desired point
-    kn = n_d @ (Kp * n_d)
-    if force > 0.0:
-        # the plan's deflection at that force (sim.laws.plate_deflection), as the kernel reads it
-        offset = task.vt_deflection[s] + (force / kn if kn > 0 else 0.0)
-    e = task.x_d[s] - offset * n_d - p
-    F = Kp * e + Bd * (task.xd_d[s] - v) + Ki * integral + task.f_ff[s]  # eqs. 12 and 16
+    F, e, state = control_force(prepared, gains, s, p, v, integral, state)
     if ctrl.feedforward == Kn.FF_DESIRED:
         tau_id = task.tau_d[s]
     elif ctrl.feedforward == Kn.FF_MEASURED:
@@ -141,14 +218,18 @@ def reference_step(
             kv.append(accelerate(qa, qda, tau, pa, Ja, va)[0])
         q1 = q + run.dt / 6 * (kq[0] + 2 * kq[1] + 2 * kq[2] + kq[3])
         qd1 = qd + run.dt / 6 * (kv[0] + 2 * kv[1] + 2 * kv[2] + kv[3])
-    integral1 = integral + run.dt * (task.x_d[s] - p)  # task-path error, see kernel
-    return Step(q1, qd1, integral1, p, f_plate, float(fn), tau)
+    # the task-path error, see kernel; force tracking: the reference error
+    error = e if prepared.scenario.controller.law == "force-tracking" else task.x_d[s] - p
+    integral1 = integral + run.dt * error
+    return Step(q1, qd1, integral1, p, f_plate, float(fn), tau, state)
 
 
 def reference_rollout(
     prepared: Prepared, gains: FloatArray, n_steps: int | None = None
 ) -> dict[str, FloatArray | float | int]:
-    """Simulate ``n_steps`` (default: all) with per-axis ``gains`` (9,).
+    """Simulate ``n_steps`` (default: all) with ``gains``, one row of the law's kernel rows.
+
+    Impedance: the 9 per-axis gains (:func:`imptune.sim.plan.gain_rows`).
 
     Returns the objective, the status code and the recorded series
     (``q, qd, x, f_contact, tau``) with one row per step.
@@ -158,17 +239,18 @@ def reference_rollout(
     S = task.x_d.shape[0] if n_steps is None else n_steps
     q, qd = run.q0.copy(), run.qd0.copy()
     integral = np.zeros(3)
+    state = np.zeros(controllers.STATE_ROWS)
     out = {k: [] for k in ("q", "qd", "x", "f_contact", "tau")}
     objective, status = 0.0, Kn.OK
     for s in range(S):
-        step = reference_step(prepared, gains, s, q, qd, integral)
+        step = reference_step(prepared, gains, s, q, qd, integral, state)
         objective += (
             obj.w_pos[s] * np.sum((task.x_d[s] - step.p) ** 2)
             + obj.w_force[s] * (step.fn - task.f_des[s]) ** 2
         )
         for key, val in zip(out, (q, qd, step.p, step.f_plate, step.tau)):
             out[key].append(np.array(val))
-        q, qd, integral = step.q, step.qd, step.integral
+        q, qd, integral, state = step.q, step.qd, step.integral, step.law_state
         finite = np.all(np.isfinite(q)) and np.all(np.isfinite(qd))
         if not finite or np.abs(q).max() >= SINCOS_LIMIT:  # as the kernel: see vecmath
             status = Kn.NON_FINITE

@@ -23,7 +23,7 @@ class SimulationResult:
     """
 
     scenario: Scenario
-    gains: FloatArray  # (9,) kx ky kz bx by bz ix iy iz
+    gains: FloatArray  # the law's kernel row; impedance: (9,) kx ky kz bx by bz ix iy iz
     t: FloatArray  # (S,)
     q: FloatArray  # (S, n)
     qd: FloatArray  # (S, n)
@@ -67,10 +67,18 @@ class SimulationResult:
         return self.x_desired - self.x
 
     def summary(self) -> str:
-        k, b, i = self.gains[[2, 5, 8]]
+        law = self.scenario.controller.law
+        if law == "impedance":
+            k, b, i = self.gains[[2, 5, 8]]
+            shown = f"k={k:g} b={b:g} i={i:g} (z-axis shown)"
+        else:
+            from imptune.controllers import law as control_law
+
+            layout = control_law(law).tuned(len(self.scenario.task.segments))
+            shown = " ".join(f"{n}={v:g}" for n, v in zip(layout.names, self.gains)) + f" ({law})"
         lines = [
             f"scenario  {self.scenario.name}",
-            f"gains     k={k:g} b={b:g} i={i:g} (z-axis shown)",
+            f"gains     {shown}",
             f"status    {self.status}" + (" (DIVERGED)" if self.diverged else ""),
             f"objective {self.objective:.6g}",
         ]

@@ -13,7 +13,7 @@ from imptune.scenario.loader import as_scenario
 from imptune.scenario.schema import Scenario
 from imptune.sim import kernel as Kn
 from imptune.sim.metrics import limit_metrics, run_metrics, singularity_metrics
-from imptune.sim.plan import Prepared, gains_to_axes, prepare, prepare_world
+from imptune.sim.plan import Prepared, gain_rows, gains_to_axes, prepare, prepare_world
 from imptune.sim.result import SimulationResult
 from imptune.sim.transients import transient_metrics
 
@@ -22,7 +22,7 @@ FloatArray = NDArray[np.float64]
 
 def _resolve_gains(scenario: Scenario, gains: ArrayLike | None) -> FloatArray:
     g = scenario.controller.gains if gains is None else gains
-    arr = gains_to_axes(g)
+    arr = gain_rows(scenario, g)
     if arr.shape[0] != 1:
         raise ValueError(f"gains: simulate takes one gain vector, got {arr.shape[0]}")
     return arr[0]
@@ -40,7 +40,10 @@ def simulate(scenario: Scenario | str, gains: ArrayLike | None = None) -> Simula
 
 
 def simulate_prepared(prepared: Prepared, g: FloatArray) -> SimulationResult:
-    """Simulate a prepared plan (:func:`prepare` or :func:`prepare_world`) with 9 gains."""
+    """Simulate a prepared plan (:func:`prepare` or :func:`prepare_world`) with its law's rows.
+
+    ``g`` is one row of :func:`imptune.sim.plan.gain_rows` (impedance: 9 per-axis gains).
+    """
     n, S = prepared.robot.n_joints, prepared.n_steps
     rec = Kn.empty_recording(n, S)
     objective, status, steps = Kn.rollout(prepared.plan, g, True, rec)
@@ -136,6 +139,24 @@ def _check_workers(workers: object) -> int:
     return w
 
 
+def _batch_rows(plans: Sequence[Prepared], gains: ArrayLike) -> FloatArray:
+    """The kernel rows of ``gains`` for plans that must share one control law's layout."""
+    if not plans:  # nothing to run: the gains are still checked, as impedance gains
+        return gains_to_axes(gains)
+    rows = gain_rows(plans[0].scenario, gains)
+    for p in plans[1:]:
+        c0, c = plans[0].scenario.controller, p.scenario.controller
+        if (c.law, len(p.scenario.task.segments)) != (
+            c0.law,
+            len(plans[0].scenario.task.segments),
+        ):
+            raise ValueError(
+                f"scenarios: one batch of gains needs one control law; got {c0.law!r} and "
+                f"{c.law!r} (or a different number of variable-impedance segments)"
+            )
+    return rows
+
+
 def evaluate_prepared(
     plans: Sequence[Prepared], gains: ArrayLike, workers: int | None = None
 ) -> tuple[FloatArray, NDArray[np.int64]]:
@@ -149,7 +170,7 @@ def evaluate_prepared(
     objective : (S, N) for S plans and N gain vectors
     status : (S, N) kernel status codes
     """
-    g = gains_to_axes(gains)
+    g = _batch_rows(plans, gains)
     w = _check_workers(workers)
     S, N = len(plans), g.shape[0]
     obj = np.zeros((S, N))

@@ -1,0 +1,62 @@
+"""Admittance control: a virtual mass-spring-damper on the normal force error.
+
+The convention of ros2_control's ``admittance_controller``
+(https://control.ros.org/rolling/doc/ros2_controllers/admittance_controller/doc/userdoc.html):
+the measured force drives a virtual mass-spring-damper whose position offsets
+the reference of an inner position loop. Here it acts along the planned
+surface normal ``n`` (the task's ``n_d``), driven by the measured normal
+force ``f_m`` less the desired one ``f_d``; ``z`` > 0 is away from the surface::
+
+    m_a z'' + d_a z' + k_a z = f_m - f_d
+
+integrated once per control step (``dt``) by semi-implicit Euler, as the
+controller would run it (acceleration, then velocity, then position). The
+inner loop is a Cartesian PD on the shifted reference, with the task's
+force feed-forward (eq. 16) and the virtual trajectory's offset as the
+impedance law has them (the offset computed with ``kp``)::
+
+    x_c = x_d - off n + z n,   F = kp (x_c - p) + kd (xd_d + z' n - v) + F_ff
+
+At rest on a Kelvin-Voigt plate of stiffness ``k_s`` the normal force is
+``f_d`` exactly with the virtual trajectory, and
+``f_d (1 + kp/k_a) / (1 + kp/k_a + kp/k_s)`` with the feed-forward
+(``k_a = 0``: ``f_d``).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from imptune.gains import GainLayout
+from imptune.numba_setup import JIT
+
+NAME = "admittance"
+LAYOUT = GainLayout(
+    ("m_a", "d_a", "k_a", "kp", "kd"),
+    ("kg", "N s/m", "N/m", "N/m", "N s/m"),
+    per_axis=True,
+    positive=("m_a",),
+)
+LAYOUTS = (LAYOUT,)
+DEFAULT_GAINS = (2.0, 400.0, 200.0, 2000.0, 100.0)
+DEFAULT_P_MIN = (0.5, 0.0, 0.0, 0.0, 0.0)
+DEFAULT_P_MAX = (20.0, 1000.0, 5000.0, 5000.0, 300.0)
+STATE = 2  # z [m], z' [m/s]
+READS_FORCE = True
+
+_INLINE = {**JIT, "inline": "always"}
+
+
+@njit(**_INLINE)
+def step(m_a, d_a, k_a, z, zd, force_error, dt):
+    """The virtual mass one control step on: ``(z, z')`` after it."""
+    acc = (force_error - d_a * zd - k_a * z) / m_a
+    zd1 = zd + dt * acc
+    return z + dt * zd1, zd1
+
+
+def reference_step(m_a, d_a, k_a, z, zd, force_error, dt):
+    """NumPy twin of :func:`step`."""
+    acc = (force_error - d_a * zd - k_a * z) / m_a
+    zd1 = zd + dt * acc
+    return z + dt * zd1, zd1
