@@ -76,6 +76,12 @@ LANES = 16
 N_GAINS = 9
 IMPEDANCE, VARIABLE_IMPEDANCE, ADMITTANCE = C.IMPEDANCE, C.VARIABLE_IMPEDANCE, C.ADMITTANCE
 HYBRID, FORCE_TRACKING = C.HYBRID, C.FORCE_TRACKING
+#: the compile-time key of the control law: the impedance law compiles on its own
+#: (exactly its code from before the other laws); every other law shares one
+#: kernel and is chosen at run time (one compile instead of four, docs/performance.md)
+IMPEDANCE_FAMILY, OTHER_LAWS = 0, 1
+#: gain rows the other laws' kernel reads at least (zero-padded in run_block)
+_MIN_GAIN_ROWS = 5
 
 
 class RobotData(NamedTuple):
@@ -378,7 +384,7 @@ def _measured_force(model, shape, surf, p0, p1, p2, v0, v1, v2, normal):
 
     The force-reading laws' measurement: the surface's force (normal part and
     friction, :mod:`imptune.sim.laws`) at the sampled state, projected on
-    ``n_d``. Computed only for those laws (``law`` is a compile-time constant).
+    ``n_d``. Computed only in the other laws' kernel, never for impedance.
     """
     geometry, k, c, expo, mu, v_eps = surf
     depth, nx, ny, nz = laws.surface_contact(shape, geometry, p0, p1, p2)
@@ -398,72 +404,82 @@ def _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, def
                  dt):  # fmt: skip
     """The other control laws for lane ``l`` (:mod:`imptune.controllers`; docs/controllers.md).
 
-    Like :func:`_control`, plus the measured normal force ``f_m``, the desired
-    ``f_d``, the variable-impedance blend ``sched = (from, to, how far)``, the
-    force-control selection ``select`` (1.0 on contact segments), the
-    integrator clamp ``flim`` and the control period ``dt``. A law's state
-    lives in the rows after ``alive``, updated here once per step.
+    Like :func:`_control`, plus the law's id ``law`` (read at run time: one
+    compiled kernel serves every law but the impedance one), the measured
+    normal force ``f_m``, the desired ``f_d``, the variable-impedance blend
+    ``sched = (from, to, how far)`` (``(0, 0, 1)`` for the other laws, which
+    then read their first three gains unchanged), the force-control selection
+    ``select`` (1.0 on contact segments), the integrator clamp ``flim`` and
+    the control period ``dt``. Every law's force is computed and the law's
+    one selected, as for the feed-forward mode: a branch on the law would
+    keep the lane loop from vectorising. A law's state lives in the rows
+    after ``alive``, updated here once per step. ``gains`` has at least
+    ``_MIN_GAIN_ROWS`` rows (zero-padded), so no candidate reads past it.
     """
     (_, _, _, _, DYN, _, E, FI, _, _, _, _, _, _, _, INTEG, _, _, ALIVE, _) = layout(n)
     LS = ALIVE + 1
+    is_vi = law == VARIABLE_IMPEDANCE
+    is_ft = law == FORCE_TRACKING
+    is_ad = law == ADMITTANCE
+    is_hy = law == HYBRID
     nx, ny, nz = normal
     p0 = w[DYN * LANES + l]
     p1 = w[(DYN + 1) * LANES + l]
     p2 = w[(DYN + 2) * LANES + l]
-    if law == VARIABLE_IMPEDANCE or law == FORCE_TRACKING:
-        if law == VARIABLE_IMPEDANCE:
-            a, b, beta = sched
-            k = variable.blended(gains[3 * a * LANES + l], gains[3 * b * LANES + l], beta)
-            bd = variable.blended(gains[(3 * a + 1) * LANES + l], gains[(3 * b + 1) * LANES + l],
-                                  beta)  # fmt: skip
-            ki = variable.blended(gains[(3 * a + 2) * LANES + l], gains[(3 * b + 2) * LANES + l],
-                                  beta)  # fmt: skip
-            delta = 0.0
-        else:
-            k, bd, ki = gains[l], gains[LANES + l], gains[2 * LANES + l]
-            u = w[LS * LANES + l]
-            u1, delta = force_tracking.shift(gains[3 * LANES + l], gains[4 * LANES + l], u, f_d,
-                                             f_m, select, flim, dt)  # fmt: skip
-            w[LS * LANES + l] = u1
-        off = laws.virtual_offset(defl, force, k) + delta
-        e0 = (xd[0] - off * nx) - p0
-        e1 = (xd[1] - off * ny) - p1
-        e2 = (xd[2] - off * nz) - p2
-        f0 = impedance.axis_force(k, bd, ki, e0, vd[0] - v0, w[INTEG * LANES + l], ff[0])
-        f1 = impedance.axis_force(k, bd, ki, e1, vd[1] - v1, w[(INTEG + 1) * LANES + l], ff[1])
-        f2 = impedance.axis_force(k, bd, ki, e2, vd[2] - v2, w[(INTEG + 2) * LANES + l], ff[2])
-    elif law == ADMITTANCE:
-        kp, kd = gains[3 * LANES + l], gains[4 * LANES + l]
-        z0, zd0 = w[LS * LANES + l], w[(LS + 1) * LANES + l]
-        z, zd = admittance.step(gains[l], gains[LANES + l], gains[2 * LANES + l], z0, zd0,
-                                f_m - f_d, dt)  # fmt: skip
-        w[LS * LANES + l] = z
-        w[(LS + 1) * LANES + l] = zd
-        off = laws.virtual_offset(defl, force, kp) - z
-        e0 = (xd[0] - off * nx) - p0
-        e1 = (xd[1] - off * ny) - p1
-        e2 = (xd[2] - off * nz) - p2
-        f0 = kp * e0 + kd * ((vd[0] + zd * nx) - v0) + ff[0]
-        f1 = kp * e1 + kd * ((vd[1] + zd * ny) - v1) + ff[1]
-        f2 = kp * e2 + kd * ((vd[2] + zd * nz) - v2) + ff[2]
-    else:  # HYBRID
-        kp, kd = gains[l], gains[LANES + l]
-        e0 = xd[0] - p0
-        e1 = xd[1] - p1
-        e2 = xd[2] - p2
-        m0 = kp * e0 + kd * (vd[0] - v0)
-        m1 = kp * e1 + kd * (vd[1] - v1)
-        m2 = kp * e2 + kd * (vd[2] - v2)
-        vn = nx * v0 + ny * v1 + nz * v2
-        u1, fn_cmd = hybrid.normal_command(gains[2 * LANES + l], gains[3 * LANES + l],
-                                           gains[4 * LANES + l], w[LS * LANES + l], f_d, f_m, vn,
-                                           select, flim, dt)  # fmt: skip
-        w[LS * LANES + l] = u1
-        # the motion command's normal part replaced by the force command where selected
-        swap = select * (fn_cmd - (nx * m0 + ny * m1 + nz * m2))
-        f0 = m0 + swap * nx
-        f1 = m1 + swap * ny
-        f2 = m2 + swap * nz
+    s0 = w[LS * LANES + l]
+    s1 = w[(LS + 1) * LANES + l]
+    # impedance with scheduled gains (variable impedance) or a shifted reference
+    # (force tracking): k, b, i are the blend of two segments' gains, exactly the
+    # first three gains when from == to
+    a, b, beta = sched
+    k = variable.blended(gains[3 * a * LANES + l], gains[3 * b * LANES + l], beta)
+    bd = variable.blended(gains[(3 * a + 1) * LANES + l], gains[(3 * b + 1) * LANES + l], beta)
+    ki = variable.blended(gains[(3 * a + 2) * LANES + l], gains[(3 * b + 2) * LANES + l], beta)
+    u_ft, shift = force_tracking.shift(gains[3 * LANES + l], gains[4 * LANES + l], s0, f_d, f_m,
+                                       select, flim, dt)  # fmt: skip
+    shift = shift if is_ft else 0.0
+    off = laws.virtual_offset(defl, force, k) + shift
+    ei0 = (xd[0] - off * nx) - p0
+    ei1 = (xd[1] - off * ny) - p1
+    ei2 = (xd[2] - off * nz) - p2
+    fi0 = impedance.axis_force(k, bd, ki, ei0, vd[0] - v0, w[INTEG * LANES + l], ff[0])
+    fi1 = impedance.axis_force(k, bd, ki, ei1, vd[1] - v1, w[(INTEG + 1) * LANES + l], ff[1])
+    fi2 = impedance.axis_force(k, bd, ki, ei2, vd[2] - v2, w[(INTEG + 2) * LANES + l], ff[2])
+    # admittance: the virtual mass on the force error shifts the inner PD's reference
+    m_a = gains[l] if is_ad else 1.0  # another law's first gain may be 0
+    z, zd = admittance.step(m_a, gains[LANES + l], gains[2 * LANES + l], s0, s1, f_m - f_d, dt)
+    kp, kd = gains[3 * LANES + l], gains[4 * LANES + l]
+    off = laws.virtual_offset(defl, force, kp) - z
+    ea0 = (xd[0] - off * nx) - p0
+    ea1 = (xd[1] - off * ny) - p1
+    ea2 = (xd[2] - off * nz) - p2
+    fa0 = kp * ea0 + kd * ((vd[0] + zd * nx) - v0) + ff[0]
+    fa1 = kp * ea1 + kd * ((vd[1] + zd * ny) - v1) + ff[1]
+    fa2 = kp * ea2 + kd * ((vd[2] + zd * nz) - v2) + ff[2]
+    # hybrid: motion PD, its normal part replaced by the force command where selected
+    kp, kd = gains[l], gains[LANES + l]
+    eh0 = xd[0] - p0
+    eh1 = xd[1] - p1
+    eh2 = xd[2] - p2
+    m0 = kp * eh0 + kd * (vd[0] - v0)
+    m1 = kp * eh1 + kd * (vd[1] - v1)
+    m2 = kp * eh2 + kd * (vd[2] - v2)
+    vn = nx * v0 + ny * v1 + nz * v2
+    u_hy, fn_cmd = hybrid.normal_command(gains[2 * LANES + l], gains[3 * LANES + l],
+                                         gains[4 * LANES + l], s0, f_d, f_m, vn, select, flim,
+                                         dt)  # fmt: skip
+    swap = select * (fn_cmd - (nx * m0 + ny * m1 + nz * m2))
+    # the law's own, by selects
+    imp = is_vi | is_ft
+    e0 = ei0 if imp else (ea0 if is_ad else eh0)
+    e1 = ei1 if imp else (ea1 if is_ad else eh1)
+    e2 = ei2 if imp else (ea2 if is_ad else eh2)
+    f0 = fi0 if imp else (fa0 if is_ad else m0 + swap * nx)
+    f1 = fi1 if imp else (fa1 if is_ad else m1 + swap * ny)
+    f2 = fi2 if imp else (fa2 if is_ad else m2 + swap * nz)
+    s0 = u_ft if is_ft else (z if is_ad else (u_hy if is_hy else 0.0))
+    w[LS * LANES + l] = s0
+    w[(LS + 1) * LANES + l] = zd if is_ad else 0.0
     w[E * LANES + l] = e0
     w[(E + 1) * LANES + l] = e1
     w[(E + 2) * LANES + l] = e2
@@ -556,7 +572,7 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
 
 
 @njit(**_INLINE)
-def _stage(kind, model, shape, law, n, control, plan, w, gains, Kc, step, scratch):
+def _stage(kind, model, shape, family, n, control, plan, w, gains, Kc, step, scratch):
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
     With ``control`` (stage 0) the controller acts (eqs. 12, 15, 16) and
@@ -585,8 +601,9 @@ def _stage(kind, model, shape, law, n, control, plan, w, gains, Kc, step, scratc
     need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
     null = scratch[13]  # stays zero unless null-space posture control runs
-    if law != IMPEDANCE:
+    if family != IMPEDANCE_FAMILY:
         ctrl = plan.controller
+        law = ctrl.law
         sched = (ctrl.blend_from[s], ctrl.blend_to[s], ctrl.blend[s])
         select, flim, dt = ctrl.selection[s], ctrl.force_limit, plan.run.dt
     for l in range(LANES):
@@ -607,15 +624,14 @@ def _stage(kind, model, shape, law, n, control, plan, w, gains, Kc, step, scratc
         w[VEL * LANES + l] = v0
         w[(VEL + 1) * LANES + l] = v1
         w[(VEL + 2) * LANES + l] = v2
-        if control and law == IMPEDANCE:
+        if control and family == IMPEDANCE_FAMILY:
             _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal,
                      v0, v1, v2, null, kind == GENERIC)  # fmt: skip
         elif control:
-            f_m = 0.0
-            if law != VARIABLE_IMPEDANCE:  # the laws that read the contact force
-                f_m = _measured_force(model, shape, surf, w[DYN * LANES + l],
-                                      w[(DYN + 1) * LANES + l], w[(DYN + 2) * LANES + l], v0, v1,
-                                      v2, normal)  # fmt: skip
+            # what the force-reading laws read (variable impedance ignores it)
+            f_m = _measured_force(model, shape, surf, w[DYN * LANES + l],
+                                  w[(DYN + 1) * LANES + l], w[(DYN + 2) * LANES + l], v0, v1, v2,
+                                  normal)  # fmt: skip
             _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
                          normal, v0, v1, v2, null, kind == GENERIC, f_m, fd, sched, select, flim,
                          dt)  # fmt: skip
@@ -643,7 +659,7 @@ def _stage(kind, model, shape, law, n, control, plan, w, gains, Kc, step, scratc
 
 
 @njit(**_INLINE)
-def _lockstep(kind, model, shape, law, n, plan, gains, active, record, rec, objective, status,
+def _lockstep(kind, model, shape, family, n, plan, gains, active, record, rec, objective, status,
               steps):  # fmt: skip
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
 
@@ -663,11 +679,11 @@ def _lockstep(kind, model, shape, law, n, plan, gains, active, record, rec, obje
     seeded run must give the same numbers in every process.
     """
     # constants from here on: branches on them fold, joint loops unroll
-    kind, model, shape, law, n = (
+    kind, model, shape, family, n = (
         as_constant(kind),
         as_constant(model),
         as_constant(shape),
-        as_constant(law),
+        as_constant(family),
         as_constant(n),
     )
     task, run = plan.task, plan.run
@@ -690,7 +706,8 @@ def _lockstep(kind, model, shape, law, n, plan, gains, active, record, rec, obje
         np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3),
     )  # fmt: skip
     n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
-    ERR = E if law == FORCE_TRACKING else DX
+    tracking = family != IMPEDANCE_FAMILY and plan.controller.law == FORCE_TRACKING
+    ERR = E if tracking else DX
     n_alive = 0
     for l in range(LANES):
         w[ALIVE * LANES + l] = 1.0 if active[l] else 0.0
@@ -713,7 +730,7 @@ def _lockstep(kind, model, shape, law, n, plan, gains, active, record, rec, obje
                     w[(YD + i) * LANES + l] = (
                         w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
                     )
-            _stage(kind, model, shape, law, n, stage == 0, plan, w, gains, Kc, s, scratch)
+            _stage(kind, model, shape, family, n, stage == 0, plan, w, gains, Kc, s, scratch)
             for i in range(n):
                 for l in range(LANES):
                     w[(KQ + stage * n + i) * LANES + l] = w[(YD + i) * LANES + l]
@@ -786,20 +803,21 @@ def _lockstep(kind, model, shape, law, n, plan, gains, active, record, rec, obje
 # the one entry point: each (dynamics, contact model, surface shape) it is called
 # with compiles (and is cached) on first use, and only that one
 @njit(**JIT)
-def _block(kind, model, shape, law, n, plan, gains, active, record, rec, objective, status,
+def _block(kind, model, shape, family, n, plan, gains, active, record, rec, objective, status,
            steps):  # fmt: skip
     # the joint count ``n`` is a constant too: the joint loops unroll, and only
-    # then does the lane loop vectorise; the control law ``law`` compiles only its own step
+    # then does the lane loop vectorise; ``family`` (IMPEDANCE_FAMILY or OTHER_LAWS)
+    # compiles the impedance law alone or the other laws together
     literally(kind)
     literally(model)
     literally(shape)
-    literally(law)
+    literally(family)
     literally(n)
-    _lockstep(kind, model, shape, law, n, plan, gains, active, record, rec, objective, status,
+    _lockstep(kind, model, shape, family, n, plan, gains, active, record, rec, objective, status,
               steps)  # fmt: skip
 
 
-#: the compiled specialisation of ``_block`` for each (kind, model, shape, law, n) and
+#: the compiled specialisation of ``_block`` for each (kind, model, shape, family, n) and
 #: argument types
 _SPECIALISED: dict[tuple, object] = {}
 
@@ -858,9 +876,12 @@ def run_block(
     N = gains.shape[0]
     if not 1 <= N <= LANES:
         raise ValueError(f"gains: a block holds 1 to {LANES} rows, got {N}")
-    block = np.empty((gains.shape[1], LANES))
-    block[:, :N] = gains.T
-    block[:, N:] = gains[-1][:, None]  # idle lanes repeat a real row, masked out
+    law = plan.controller.law
+    family = IMPEDANCE_FAMILY if law == IMPEDANCE else OTHER_LAWS
+    G = gains.shape[1]
+    block = np.zeros((G if law == IMPEDANCE else max(G, _MIN_GAIN_ROWS), LANES))
+    block[:G, :N] = gains.T
+    block[:G, N:] = gains[-1][:, None]  # idle lanes repeat a real row, masked out
     block = block.ravel()  # lanes are the contiguous axis: gain g of lane l at g * LANES + l
     active = np.zeros(LANES, dtype=np.bool_)
     active[:N] = True
@@ -868,8 +889,7 @@ def run_block(
     status = np.zeros(LANES, dtype=np.int64)
     steps = np.zeros(LANES, dtype=np.int64)
     rec = record if record is not None else empty_recording(plan.run.q0.shape[0])
-    key = (plan.dynamics, plan.surface.model, plan.surface.shape, plan.controller.law,
-           plan.run.q0.shape[0])  # fmt: skip
+    key = (plan.dynamics, plan.surface.model, plan.surface.shape, family, plan.run.q0.shape[0])
     _call_block(key, (plan, block, active, record is not None, rec, objective, status, steps))
     return objective[:N], status[:N], steps[:N]
 

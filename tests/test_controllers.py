@@ -1,0 +1,196 @@
+"""The control laws of ``controller.law``: scenario input, kernel against the NumPy reference.
+
+Every law but the paper's impedance shares one compiled kernel (the law is
+chosen at run time, docs/performance.md), so the kernel-vs-reference cases
+below cost one compile of the closed-form path. They run a short press on
+the paper arm's plate (closed form, Kelvin-Voigt plane) with random gains
+around each law's defaults; the reference (:mod:`imptune.sim.reference`)
+computes the same step from the definitions in docs/controllers.md.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import imptune
+from imptune import controllers
+from imptune.scenario import ScenarioError, scenario_from_dict, scenario_to_dict, with_values
+from imptune.sim.plan import gain_rows, prepare
+from imptune.sim.reference import reference_rollout
+
+OTHER_LAWS = ["variable-impedance", "admittance", "hybrid", "force-tracking"]
+
+
+def paper_dict(**controller):
+    d = scenario_to_dict(imptune.paper_scenario())
+    d["controller"] = {k: v for k, v in d["controller"].items() if k != "gains"} | controller
+    d.pop("tuning")
+    return d
+
+
+def short_press(law, method="feedforward", **controller):
+    """The paper arm presses 50 N on its plate along 10 cm, then lifts 10 cm (0.25 s)."""
+    d = paper_dict(law=law, **controller)
+    d["task"] = dict(
+        d["task"],
+        waypoints=[[0.8, 0.8, 0.25], [0.9, 0.8, 0.25], [0.9, 0.8, 0.35]],
+        segments=[{"duration": 0.15, "contact": True, "force": 50.0}, {"duration": 0.1}],
+        unreachable="error",
+        force_method=method,
+    )
+    return scenario_from_dict(d)
+
+
+# ---------------------------------------------------------------- scenario input
+
+
+def test_impedance_is_the_default_and_its_dump_is_unchanged():
+    paper = imptune.paper_scenario()
+    assert paper.controller.law == "impedance"
+    again = scenario_from_dict(scenario_to_dict(paper))
+    assert again == paper
+    assert again.tuning.p_min == [0.0, 0.0, 0.0] and again.controller.gains == [
+        238.84,
+        49.62,
+        10.66,
+    ]
+
+
+@pytest.mark.parametrize("law", OTHER_LAWS)
+def test_a_file_naming_only_the_law_gets_its_defaults(law):
+    sc = scenario_from_dict(paper_dict(law=law))
+    entry = controllers.law(law)
+    m = len(sc.task.segments)
+    assert sc.controller.gains == entry.default_gains(m)
+    assert (sc.tuning.p_min, sc.tuning.p_max) == entry.default_bounds(m)
+    assert len(sc.controller.gains) == entry.tuned(m).count == len(sc.tuning.p_min)
+    # spelled out in the validated scenario: it saves and reloads as itself
+    assert scenario_from_dict(scenario_to_dict(sc)) == sc
+    # and the defaults lie inside the default box
+    assert np.all(np.array(sc.tuning.p_min) <= sc.controller.gains)
+    assert np.all(np.array(sc.controller.gains) <= sc.tuning.p_max)
+
+
+def test_variable_impedance_three_gains_mean_every_segment():
+    sc = scenario_from_dict(
+        paper_dict(law="variable-impedance", gains=[100.0, 20.0, 1.0])
+        | {"tuning": {"p_min": [1.0, 1.0, 0.0], "p_max": [300.0, 60.0, 5.0]}}
+    )
+    assert sc.controller.gains == [100.0, 20.0, 1.0] * 7
+    assert sc.tuning.p_max == [300.0, 60.0, 5.0] * 7
+    assert controllers.law("variable-impedance").tuned(7).names[:4] == ("k1", "b1", "i1", "k2")
+
+
+@pytest.mark.parametrize(
+    ("controller", "tuning", "message"),
+    [
+        ({"law": "pid"}, None, "controller.law"),
+        ({"law": "admittance", "gains": [1.0, 2.0, 3.0]}, None, "takes 5 values (m_a, d_a"),
+        ({"law": "hybrid", "gains": [1.0, 2.0, -3.0, 4.0, 5.0]}, None, "controller.gains[2]: must be >= 0"),
+        ({"law": "admittance", "gains": [0.0, 1, 1, 1, 1]}, None, "m_a must be > 0"),
+        ({"law": "variable-impedance", "gains": [1.0] * 6}, None, "takes 21 values (k1, b1"),
+        ({"law": "hybrid"}, {"p_min": [0, 0, 0], "p_max": [1, 1, 1]}, "tuning.p_min and p_max"),
+        (
+            {"law": "admittance"},
+            {"p_min": [0.0] * 5, "p_max": [1.0] * 5},
+            "tuning.p_min[0]: m_a must be > 0",
+        ),
+    ],
+)
+def test_bad_controller_input_names_the_field(controller, tuning, message):
+    d = paper_dict(**controller)
+    if tuning is not None:
+        d["tuning"] = tuning
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        scenario_from_dict(d)
+
+
+def test_run_time_gains_are_checked_against_the_law():
+    sc = short_press("hybrid")
+    with pytest.raises(ValueError, match=r"gains: expected 5 values \(kp, kd, kf, ki, dn\)"):
+        gain_rows(sc, [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="kd is negative"):
+        imptune.evaluate(sc, [[1.0, -2.0, 3.0, 4.0, 5.0]])
+    with pytest.raises(ValueError, match="m_a must be > 0"):
+        imptune.simulate(short_press("admittance"), [0.0, 1.0, 1.0, 1.0, 1.0])
+
+
+# ---------------------------------------------------------------- kernel = reference
+
+
+def random_gains(sc, seed):
+    """Gains drawn around the law's defaults (0.5x to 1.5x each)."""
+    g = np.array(sc.controller.gains)
+    return g * np.random.default_rng(seed).uniform(0.5, 1.5, g.size)
+
+
+@pytest.mark.parametrize("method", ["feedforward", "virtual-trajectory"])
+@pytest.mark.parametrize("law", OTHER_LAWS)
+def test_kernel_matches_reference(law, method):
+    sc = short_press(law, method)
+    g = random_gains(sc, hash((law, method)) % 1000)
+    res = imptune.simulate(sc, g)
+    ref = reference_rollout(prepare(sc), gain_rows(sc, g)[0])
+    assert not res.diverged and ref["status"] == 0
+    assert res.objective == pytest.approx(ref["objective"], rel=1e-9)
+    scale = np.abs(ref["f_contact"]).max()
+    assert scale > 20.0  # it pressed
+    np.testing.assert_allclose(res.contact_force, ref["f_contact"], rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(res.q, ref["q"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(res.tau, ref["tau"], rtol=0, atol=1e-9 * np.abs(ref["tau"]).max())
+
+
+def test_lanes_are_independent_for_the_other_laws():
+    """A batch through evaluate gives each rollout's simulate objective, bit for bit."""
+    for law in OTHER_LAWS:
+        sc = short_press(law)
+        G = np.array([random_gains(sc, s) for s in range(5)])
+        batch = imptune.evaluate(sc, G, workers=1)
+        single = [imptune.simulate(sc, g).objective for g in G[[0, 4]]]
+        assert batch[[0, 4]].tolist() == single
+
+
+def test_equal_gains_on_every_segment_are_the_impedance_law():
+    """Variable impedance with one schedule for all segments runs the impedance law.
+
+    To rounding: the two laws are different compiled kernels, whose fused
+    multiply-adds may differ in the last bit.
+    """
+    gains = [180.0, 35.0, 4.0]
+    for method in ("feedforward", "virtual-trajectory"):
+        imp = imptune.simulate(short_press("impedance", method), gains)
+        var = imptune.simulate(short_press("variable-impedance", method, gains=gains))
+        assert var.objective == pytest.approx(imp.objective, rel=1e-13)
+        np.testing.assert_allclose(var.tau, imp.tau, rtol=0, atol=1e-12 * np.abs(imp.tau).max())
+
+
+def test_force_tracking_without_its_force_loop_is_the_impedance_law():
+    """kf = ki = 0 leaves the paper's law (feed-forward: reference error = task-path error)."""
+    imp = imptune.simulate(short_press("impedance"), [180.0, 35.0, 4.0])
+    ft = imptune.simulate(short_press("force-tracking"), [180.0, 35.0, 4.0, 0.0, 0.0])
+    assert ft.objective == pytest.approx(imp.objective, rel=1e-13)
+    np.testing.assert_allclose(ft.normal_force, imp.normal_force, rtol=0, atol=1e-10)
+
+
+def test_the_schedule_blends_smoothly_over_the_transition():
+    """The gains the kernel uses equal the definition's smoothstep blend at every step."""
+    from imptune.controllers import variable_impedance as variable
+
+    sc = short_press("variable-impedance", transition=0.04)
+    plan = prepare(sc).plan.controller
+    t = prepare(sc).path.t
+    durations = [s.duration for s in sc.task.segments]
+    g = np.array([100.0, 10.0, 1.0, 300.0, 50.0, 7.0])
+    rows = g.reshape(2, 3)
+    kernel = rows[plan.blend_from] + plan.blend[:, None] * (
+        rows[plan.blend_to] - rows[plan.blend_from]
+    )
+    expected = np.array([variable.reference_gains(g, durations, ti, 0.04) for ti in t])
+    np.testing.assert_allclose(kernel, expected, rtol=1e-14, atol=0)
+    inside = (t > 0.15) & (t < 0.19)
+    assert np.all(np.diff(kernel[inside, 0]) > 0)  # rising through the blend
+    assert kernel[t < 0.15, 0].tolist() == [100.0] * int(np.sum(t < 0.15))
+    assert np.all(kernel[t >= 0.19 - 1e-12, 0] == 300.0)
