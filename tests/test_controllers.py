@@ -17,7 +17,7 @@ import pytest
 
 import imptune
 from imptune import controllers
-from imptune.scenario import ScenarioError, scenario_from_dict, scenario_to_dict, with_values
+from imptune.scenario import ScenarioError, scenario_from_dict, scenario_to_dict
 from imptune.sim.plan import gain_rows, prepare
 from imptune.sim.reference import reference_rollout
 
@@ -89,7 +89,11 @@ def test_variable_impedance_three_gains_mean_every_segment():
     [
         ({"law": "pid"}, None, "controller.law"),
         ({"law": "admittance", "gains": [1.0, 2.0, 3.0]}, None, "takes 5 values (m_a, d_a"),
-        ({"law": "hybrid", "gains": [1.0, 2.0, -3.0, 4.0, 5.0]}, None, "controller.gains[2]: must be >= 0"),
+        (
+            {"law": "hybrid", "gains": [1.0, 2.0, -3.0, 4.0, 5.0]},
+            None,
+            "controller.gains[2]: must be >= 0",
+        ),
         ({"law": "admittance", "gains": [0.0, 1, 1, 1, 1]}, None, "m_a must be > 0"),
         ({"law": "variable-impedance", "gains": [1.0] * 6}, None, "takes 21 values (k1, b1"),
         ({"law": "hybrid"}, {"p_min": [0, 0, 0], "p_max": [1, 1, 1]}, "tuning.p_min and p_max"),
