@@ -67,6 +67,7 @@ class Step(NamedTuple):
     qd: FloatArray  # (n,) joint speeds after the step [rad/s]
     integral: FloatArray  # (3,) integral of the task-path error after the step [m s]
     p: FloatArray  # (3,) end point at the start of the step [m]
+    p_measured: FloatArray  # (3,) what the controller read of it [m]
     f_plate: FloatArray  # (3,) plate force on the end point at the start [N]
     fn: float  # its normal part [N]
     tau: FloatArray  # (n,) actuator torque held over the step [N m]
@@ -84,25 +85,20 @@ def virtual_offset(task: Kn.TaskData, s: int, kn: float) -> float:
     return task.vt_deflection[s] + (force / kn if kn > 0 else 0.0)
 
 
-def measured_force(
-    surface: Kn.SurfaceData, p: FloatArray, v: FloatArray, n_d: FloatArray
-) -> float:
-    """The surface's force on the end point (normal part and friction) along ``n_d`` [N]."""
-    fn = plate_force(surface, p, v)
-    normal = surface_depth_normal(surface, p)[1]
-    return float(n_d @ (fn * normal + plate_friction(surface, normal, v, fn)))
-
-
 def control_force(
     prepared: Prepared,
     gains: FloatArray,
     s: int,
     p: FloatArray,
     v: FloatArray,
+    f: FloatArray,
     integral: FloatArray,
     state: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The control law's end-point force at step ``s`` (docs/controllers.md).
+
+    ``p, v, f`` are what the controller measured: end point, velocity and the
+    contact force on the end point (3,).
 
     Returns the force ``F`` [N], the reference error ``x_r - p`` [m] and the
     law's state after the step.
@@ -120,8 +116,7 @@ def control_force(
             e,
             state,
         )  # eqs. 12, 16
-    # the force-reading laws' measurement at the start of the step
-    f_m = measured_force(plan.surface, p, v, n_d)
+    f_m = float(n_d @ f)  # the force-reading laws' measurement along the normal
     select = 1.0 if prepared.contact_steps[s] else 0.0
     if c.law in ("variable-impedance", "force-tracking"):
         if c.law == "variable-impedance":
@@ -152,6 +147,21 @@ def control_force(
     return F, e, state
 
 
+def sensor_reading(
+    sensor: Kn.SensorData, s: int, history: list[tuple[FloatArray, FloatArray, FloatArray]]
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """What the controller reads at step ``s``: end point, velocity and contact force.
+
+    ``history[j]`` holds the true values at the start of step ``j`` (up to
+    ``s``); a reading is the one ``delay`` steps old (the first one before
+    that) plus step ``s``'s noise.
+    """
+    z = sensor.noise[s] if sensor.noisy else np.zeros(9)
+    p, v, _ = history[max(s - sensor.pose_delay, 0)]
+    f = history[max(s - sensor.force_delay, 0)][2]
+    return p + z[0:3], v + z[3:6], f + z[6:9]
+
+
 def reference_step(
     prepared: Prepared,
     gains: FloatArray,
@@ -159,15 +169,19 @@ def reference_step(
     q: FloatArray,
     qd: FloatArray,
     integral: FloatArray,
+    history: list | None = None,
     law_state: FloatArray | None = None,
 ) -> Step:
     """Step ``s`` of the closed loop from the state ``(q, qd, integral, law_state)``.
 
-    The state is everything the step carries: the control torque is computed
-    from it at the start of the step and held over it, so nothing else
-    passes from one step to the next. :mod:`imptune.sim.stability`
-    differentiates this map (impedance law). ``law_state`` is the control
-    law's own (zeros at the start of a run; None: zeros).
+    The state is everything the step carries with an ideal sensor: the
+    control torque is computed from it at the start of the step and held over
+    it, so nothing else passes from one step to the next.
+    :mod:`imptune.sim.stability` differentiates this map (impedance law). With
+    ``history`` (a list, appended to: the true end point, velocity and force
+    of every step so far) the controller acts on the plan's sensor reading
+    instead (:func:`sensor_reading`). ``law_state`` is the control law's own
+    (zeros at the start of a run; None: zeros).
     """
     plan = prepared.plan
     task, surface, ctrl, run = plan.task, plan.surface, plan.controller, plan.run
@@ -190,7 +204,14 @@ def reference_step(
         return np.linalg.solve(M, rhs), fn, f_plate
 
     p, J, v = sense(q, qd)
-    F, e, state = control_force(prepared, gains, s, p, v, integral, state)
+    fn0 = plate_force(surface, p, v)
+    normal0 = surface_depth_normal(surface, p)[1]
+    f_true = fn0 * normal0 + plate_friction(surface, normal0, v, fn0)
+    p_m, v_m, f_meas = p, v, f_true
+    if history is not None:
+        history.append((p, v, f_true))
+        p_m, v_m, f_meas = sensor_reading(plan.sensor, s, history)
+    F, e, state = control_force(prepared, gains, s, p_m, v_m, f_meas, integral, state)
     if ctrl.feedforward == Kn.FF_DESIRED:
         tau_id = task.tau_d[s]
     elif ctrl.feedforward == Kn.FF_MEASURED:
@@ -219,9 +240,9 @@ def reference_step(
         q1 = q + run.dt / 6 * (kq[0] + 2 * kq[1] + 2 * kq[2] + kq[3])
         qd1 = qd + run.dt / 6 * (kv[0] + 2 * kv[1] + 2 * kv[2] + kv[3])
     # the task-path error, see kernel; force tracking: the reference error
-    error = e if prepared.scenario.controller.law == "force-tracking" else task.x_d[s] - p
+    error = e if prepared.scenario.controller.law == "force-tracking" else task.x_d[s] - p_m
     integral1 = integral + run.dt * error
-    return Step(q1, qd1, integral1, p, f_plate, float(fn), tau, state)
+    return Step(q1, qd1, integral1, p, p_m, f_plate, float(fn), tau, state)
 
 
 def reference_rollout(
@@ -232,7 +253,8 @@ def reference_rollout(
     Impedance: the 9 per-axis gains (:func:`imptune.sim.plan.gain_rows`).
 
     Returns the objective, the status code and the recorded series
-    (``q, qd, x, f_contact, tau``) with one row per step.
+    (``q, qd, x, x_measured, f_contact, tau``) with one row per step. The
+    controller acts on the plan's sensor readings.
     """
     plan = prepared.plan
     task, obj, run = plan.task, plan.objective, plan.run
@@ -240,15 +262,16 @@ def reference_rollout(
     q, qd = run.q0.copy(), run.qd0.copy()
     integral = np.zeros(3)
     state = np.zeros(controllers.STATE_ROWS)
-    out = {k: [] for k in ("q", "qd", "x", "f_contact", "tau")}
+    out = {k: [] for k in ("q", "qd", "x", "x_measured", "f_contact", "tau")}
     objective, status = 0.0, Kn.OK
+    history: list = []
     for s in range(S):
-        step = reference_step(prepared, gains, s, q, qd, integral, state)
+        step = reference_step(prepared, gains, s, q, qd, integral, history, state)
         objective += (
             obj.w_pos[s] * np.sum((task.x_d[s] - step.p) ** 2)
             + obj.w_force[s] * (step.fn - task.f_des[s]) ** 2
         )
-        for key, val in zip(out, (q, qd, step.p, step.f_plate, step.tau)):
+        for key, val in zip(out, (q, qd, step.p, step.p_measured, step.f_plate, step.tau)):
             out[key].append(np.array(val))
         q, qd, integral, state = step.q, step.qd, step.integral, step.law_state
         finite = np.all(np.isfinite(q)) and np.all(np.isfinite(qd))

@@ -357,6 +357,7 @@ def _kernel_step(prepared: Prepared, gains: FloatArray, s: int) -> Callable:
     plan = prepared.plan
     task, obj = plan.task, plan.objective
     n = prepared.robot.n_joints
+    plan = plan._replace(sensor=Kn.ideal_sensor())  # see stability(): the noise-free loop
     rows = slice(s, s + 2) if s + 1 < task.x_d.shape[0] else slice(s, s + 1)
 
     def cut(a: FloatArray) -> FloatArray:
@@ -608,6 +609,12 @@ def stability(
         raise InputError("per_segment", f"must be >= 1, got {per_segment}")
     if backend not in ("reference", "kernel"):
         raise InputError("backend", f"must be 'reference' or 'kernel', got {backend!r}")
+    if scenario.controller.law != "impedance":
+        raise InputError(
+            "controller.law",
+            "the certificate linearises the impedance law only (the other laws carry state "
+            f"of their own), got {scenario.controller.law!r}",
+        )
     if scenario.plate.shape != "plane":
         raise InputError(
             "surface.shape",
@@ -623,6 +630,13 @@ def stability(
     notes = []
     if result.diverged:
         notes.append(f"the run diverged ({result.status}); points taken before that")
+    sensor = scenario.sensor
+    if sensor.noisy or sensor.pose_delay or sensor.force_delay:
+        notes.append(
+            "the certificate is for the loop with an ideal sensor: the [sensor] table's noise "
+            "and delay are left out (a delay adds states the one-step map does not carry, and "
+            "lowers the margin; check a delayed loop by simulation)"
+        )
     n = prepared.robot.n_joints
     axes = [a for a in range(3) if g[6 + a] != 0.0]
     state = [f"q{j + 1}" for j in range(n)] + [f"qd{j + 1}" for j in range(n)]
