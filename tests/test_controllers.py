@@ -198,3 +198,22 @@ def test_the_schedule_blends_smoothly_over_the_transition():
     assert np.all(np.diff(kernel[inside, 0]) > 0)  # rising through the blend
     assert kernel[t < 0.15, 0].tolist() == [100.0] * int(np.sum(t < 0.15))
     assert np.all(kernel[t >= 0.19 - 1e-12, 0] == 300.0)
+
+
+@pytest.mark.parametrize("law", ["admittance", "hybrid", "force-tracking"])
+def test_force_laws_read_the_sensor_as_the_reference_does(law):
+    """Delayed, noisy readings (docs/sensors.md): the force loop acts on what the sensor says."""
+    d = scenario_to_dict(short_press(law))
+    d["sensor"] = {"force_noise": 2.0, "position_noise": 1e-5, "force_delay": 0.003,
+                   "pose_delay": 0.001, "seed": 4}  # fmt: skip
+    sc = scenario_from_dict(d)
+    g = random_gains(sc, 11)
+    res = imptune.simulate(sc, g)
+    ref = reference_rollout(prepare(sc), gain_rows(sc, g)[0])
+    assert not res.diverged and ref["status"] == 0
+    assert res.objective == pytest.approx(ref["objective"], rel=1e-9)
+    scale = np.abs(ref["f_contact"]).max()
+    np.testing.assert_allclose(res.contact_force, ref["f_contact"], rtol=0, atol=1e-9 * scale)
+    # and the reading matters: the ideal sensor's run differs
+    ideal = imptune.simulate(short_press(law), g)
+    assert abs(ideal.objective - res.objective) > 1e-6 * ideal.objective
