@@ -217,3 +217,31 @@ def test_force_laws_read_the_sensor_as_the_reference_does(law):
     # and the reading matters: the ideal sensor's run differs
     ideal = imptune.simulate(short_press(law), g)
     assert abs(ideal.objective - res.objective) > 1e-6 * ideal.objective
+
+
+@pytest.mark.parametrize("law", OTHER_LAWS)
+def test_every_optimizer_path_tunes_the_law(law):
+    """imptune.tune and imptune.minimize search the law's own box and improve on its defaults."""
+    sc = short_press(law)
+    settings = imptune.TuningSettings.from_scenario(sc, optimizer="cmaes", evals=48, seed=3)
+    r = imptune.tune(sc, settings, progress=False, figures=False)
+    lo, hi = np.array(sc.tuning.p_min), np.array(sc.tuning.p_max)
+    assert r.x.shape == lo.shape and np.all((lo <= r.x) & (r.x <= hi))
+    assert r.fun <= imptune.simulate(sc).objective
+    assert r.fun == imptune.simulate(sc, r.x).objective
+    # the optimizers' own entry point on the batch evaluator
+    m = imptune.minimize(
+        lambda X: imptune.evaluate(sc, X), list(zip(lo, hi)), "random", seed=1, max_evals=16,
+        vectorized=True,
+    )  # fmt: skip
+    assert m.x.shape == lo.shape and np.isfinite(m.fun)
+
+
+def test_cli_gains_follow_the_scenario_law():
+    from imptune.cli import parse_gains
+
+    sc = short_press("admittance")
+    assert parse_gains("1,2,3,4,5", scenario=sc).tolist() == [1, 2, 3, 4, 5]
+    with pytest.raises(ValueError, match=r"--gains: controller.law = 'admittance' takes 5"):
+        parse_gains("238.84,49.62,10.66", scenario=sc)
+    assert parse_gains("238.84,49.62,10.66").size == 3  # no scenario: the paper's k, b, i

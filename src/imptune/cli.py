@@ -79,9 +79,18 @@ def read_scenario(spec: str) -> Scenario:
     return as_scenario(spec)
 
 
-def parse_gains(text: str, flag: str = "--gains") -> np.ndarray:
-    """``k,b,i`` or 9 per-axis values; an empty or missing value is an error, never a default."""
+def parse_gains(text: str, flag: str = "--gains", scenario: Scenario | None = None) -> np.ndarray:
+    """``k,b,i`` or 9 per-axis values; an empty or missing value is an error, never a default.
+
+    With ``scenario``: the gains of its ``controller.law`` (imptune.controllers).
+    """
+    law = scenario.controller.law if scenario is not None else "impedance"
     example = "like 238.84,49.62,10.66 (k,b,i) or 9 per-axis values"
+    if law != "impedance":
+        from imptune.controllers import law as control_law
+
+        names = control_law(law).tuned(len(scenario.task.segments)).names
+        example = f"for controller.law = {law!r}: {','.join(names)}"
     parts = [v.strip() for v in text.split(",")]
     if "_" in text:  # float() reads 1_0 as 10: not a number anyone writes by intent
         raise ValueError(f"{flag}: expected numbers {example}, got {text!r}")
@@ -95,7 +104,12 @@ def parse_gains(text: str, flag: str = "--gains") -> np.ndarray:
         raise ValueError(f"{flag}: expected numbers {example}, got {text!r}") from None
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"{flag}: must be finite numbers, got {text!r}")
-    layout_for(vals.size, flag)
+    if law == "impedance":
+        layout_for(vals.size, flag)
+    else:
+        from imptune.controllers import check_count
+
+        check_count(law, vals.size, len(scenario.task.segments), flag)
     if np.any(vals < 0):
         raise ValueError(f"{flag}: must be >= 0 (k, b and i are physical gains), got {text!r}")
     return vals
@@ -103,7 +117,12 @@ def parse_gains(text: str, flag: str = "--gains") -> np.ndarray:
 
 def _simulate_args(p: argparse.ArgumentParser) -> None:
     scenario_arg(p)
-    p.add_argument("--gains", "-g", help="k,b,i (default: the scenario's controller.gains)")
+    p.add_argument(
+        "--gains",
+        "-g",
+        help="k,b,i, or the gains of the scenario's controller.law "
+        "(default: the scenario's controller.gains)",
+    )
     p.add_argument("--out", "-o", default="out/simulate", help="output folder")
     p.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
 
@@ -112,7 +131,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     from imptune.sim import simulate
 
     scenario = read_scenario(args.scenario)
-    gains = parse_gains(args.gains) if args.gains is not None else None
+    gains = parse_gains(args.gains, scenario=scenario) if args.gains is not None else None
     result = simulate(scenario, gains)
     for note in result.notes:
         print(f"note: {note}")

@@ -143,6 +143,13 @@ def run_optimize(args: argparse.Namespace) -> int:
             "--iterations or --evals extends it."
         )
     g = ", ".join(f"{v:.4g}" for v in r.x)
+    law = scenario.controller.law
+    if law != "impedance":  # name them: the other laws' gains are not k, b, i
+        from imptune.controllers import law as control_law
+
+        names = control_law(law).tuned(len(scenario.task.segments)).names
+        if len(names) == len(r.x):
+            g = ", ".join(f"{n} = {v:.4g}" for n, v in zip(names, r.x)) + f" ({law})"
     print(f"optimizer  {settings.optimizer} (seed {settings.seed}), {r.evaluator}")
     print(f"best gains {g}")
     print(
