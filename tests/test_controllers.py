@@ -245,3 +245,14 @@ def test_cli_gains_follow_the_scenario_law():
     with pytest.raises(ValueError, match=r"--gains: controller.law = 'admittance' takes 5"):
         parse_gains("238.84,49.62,10.66", scenario=sc)
     assert parse_gains("238.84,49.62,10.66").size == 3  # no scenario: the paper's k, b, i
+
+
+def test_export_and_the_certificate_say_they_cover_the_impedance_law_only():
+    from imptune.errors import InputError
+    from imptune.export import export_gains
+
+    sc = short_press("hybrid")
+    with pytest.raises(InputError, match=r"controller\.law"):
+        export_gains(sc.controller.gains, "franka", scenario=sc)
+    with pytest.raises(InputError, match="linearises the impedance law only"):
+        imptune.stability(sc)

@@ -482,6 +482,12 @@ def export_gains(
         On an unknown format, bad gains, or a target that cannot express them.
     """
     fmt = _format(format)
+    if scenario is not None and scenario.controller.law != "impedance":
+        raise InputError(
+            "controller.law",
+            "export writes impedance gains (k, b, i) in a target's convention; the "
+            f"scenario's law is {scenario.controller.law!r} (docs/controllers.md)",
+        )
     g = gains if isinstance(gains, Gains) else Gains.from_vector(gains)
     m = None
     if mass is not None:
