@@ -60,6 +60,12 @@ def _full_mass_matrix(mujoco: Any, model: Any, data: Any, out: FloatArray) -> No
 
 
 def _check_plan(prepared: Any) -> None:
+    if prepared.scenario.controller.law != "impedance":
+        raise InputError(
+            "controller.law",
+            "the MuJoCo loop runs the impedance law only, got "
+            f"{prepared.scenario.controller.law!r} (docs/controllers.md)",
+        )
     if prepared.plan.run.integrator != Kn.SEMI_IMPLICIT_EULER:
         raise InputError(
             "simulation.integrator",
@@ -248,9 +254,9 @@ def compare(
 
     scenario = as_scenario(scenario)
     prepared = prepare(scenario)
-    g = gains_to_axes(scenario.controller.gains if gains is None else gains)[0]
     # what MuJoCo cannot match is refused before our kernel runs (or compiles)
     _check_plan(prepared)
+    g = gains_to_axes(scenario.controller.gains if gains is None else gains)[0]
     scene = export_prepared(prepared, joint_damping=False, impedance=impedance)
     ours = simulate(scenario, g)
     steps = ours.steps
