@@ -256,3 +256,23 @@ def test_export_and_the_certificate_say_they_cover_the_impedance_law_only():
         export_gains(sc.controller.gains, "franka", scenario=sc)
     with pytest.raises(InputError, match="linearises the impedance law only"):
         imptune.stability(sc)
+
+
+def test_compare_laws_tunes_each_with_the_same_budget(tmp_path):
+    from imptune.compare_laws import compare_laws
+    from imptune.errors import InputError
+
+    sc = short_press("impedance")
+    table = compare_laws(sc, ["impedance", "hybrid"], "random", seeds=2, evals=8,
+                         out_dir=tmp_path / "cmp", progress=False)  # fmt: skip
+    assert set(table.best) == {"impedance", "hybrid"}
+    assert all(len(v) == 2 for v in table.best.values())
+    # each law's best run is its best seed's gains, simulated
+    for law, run in table.runs.items():
+        assert run.objective == min(table.best[law])
+        assert run.scenario.controller.law == law
+    assert len(table.gains["hybrid"][0]) == 5 and len(table.gains["impedance"][0]) == 3
+    for name in ("compare-laws.json", "compare-laws.md", "forces.png"):
+        assert (tmp_path / "cmp" / name).is_file()
+    with pytest.raises(InputError, match="laws: unknown"):
+        compare_laws(sc, ["impedance", "pid"], out_dir=None, progress=False)

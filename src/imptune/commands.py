@@ -275,8 +275,16 @@ def _compare_args(p: argparse.ArgumentParser) -> None:
     scenario_arg(p)
     p.add_argument(
         "--optimizers",
-        default="bees,pso,de,cmaes,nelder-mead,random",
-        help=f"comma-separated names from: {_optimizer_names()}",
+        default=None,
+        help=f"comma-separated names from: {_optimizer_names()} (default: "
+        f"{_DEFAULT_OPTIMIZERS}; with --laws one name, default the scenario's tuning.optimizer)",
+    )
+    p.add_argument(
+        "--laws",
+        default=None,
+        help="compare control laws instead, each tuned by the same optimizer, budget and "
+        "seeds: comma-separated from impedance, variable-impedance, admittance, hybrid, "
+        "force-tracking (docs/controllers.md)",
     )
     p.add_argument("--seeds", type=int, default=10, help="runs per optimizer (seeds 0..N-1)")
     p.add_argument("--evals", type=int, default=640, help="evaluation budget per run")
@@ -285,14 +293,23 @@ def _compare_args(p: argparse.ArgumentParser) -> None:
     _scale_args(p)
 
 
+_DEFAULT_OPTIMIZERS = "bees,pso,de,cmaes,nelder-mead,random"
+
+
+def _names(text: str, flag: str) -> list[str]:
+    names = [n.strip() for n in text.split(",")]
+    if any(not n for n in names) and any(names):
+        raise ValueError(f"{flag}: an empty name in {text!r}")
+    return [n for n in names if n]
+
+
 def run_compare(args: argparse.Namespace) -> int:
     from imptune.compare import compare
 
     scenario = read_scenario(args.scenario)
-    names = [n.strip() for n in args.optimizers.split(",")]
-    if any(not n for n in names) and any(names):
-        raise ValueError(f"--optimizers: an empty name in {args.optimizers!r}")
-    names = [n for n in names if n]
+    if args.laws is not None:
+        return _run_compare_laws(args, scenario)
+    names = _names(args.optimizers or _DEFAULT_OPTIMIZERS, "--optimizers")
     table = compare(
         scenario,
         names,
@@ -305,6 +322,31 @@ def run_compare(args: argparse.Namespace) -> int:
     )
     print(table.markdown())
     print(f"\nwrote {args.out}/compare.json, compare.md and convergence.png")
+    return 0
+
+
+def _run_compare_laws(args: argparse.Namespace, scenario) -> int:
+    from imptune.compare_laws import compare_laws
+
+    optimizers = _names(args.optimizers, "--optimizers") if args.optimizers else [None]
+    if len(optimizers) != 1:
+        raise ValueError(
+            f"--optimizers: --laws compares laws under one optimizer, got {optimizers}"
+        )
+    if args.dask is not None:
+        raise ValueError("--dask: not with --laws (the laws are tuned locally)")
+    table = compare_laws(
+        scenario,
+        _names(args.laws, "--laws"),
+        optimizer=optimizers[0],
+        seeds=args.seeds,
+        evals=args.evals,
+        out_dir=args.out,
+        workers=args.workers,
+        progress=not args.no_progress,
+    )
+    print(table.markdown())
+    print(f"\nwrote {args.out}/compare-laws.json, compare-laws.md and forces.png")
     return 0
 
 

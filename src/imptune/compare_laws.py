@@ -1,0 +1,203 @@
+"""``imptune compare --laws``: control laws side by side, each tuned with the same budget.
+
+Every law is tuned on the same scenario (its task, surface, sensor and
+objective) by the same optimizer with the same seeds 0..N-1 and the same
+evaluation budget, in its own gain box (docs/controllers.md); the table
+gives the spread over seeds and the best run's contact metrics, the figure
+overlays the best runs' normal forces.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from imptune import controllers, jsonio
+from imptune.errors import InputError
+from imptune.optim import available_optimizers, minimize
+from imptune.runfolder import locked, staged
+from imptune.scenario import scenario_from_dict, scenario_to_dict
+from imptune.scenario.schema import Scenario
+from imptune.sim.result import SimulationResult
+from imptune.sim.rollout import simulate
+from imptune.tuning.evaluators import check_workers, make_evaluator
+
+#: the metrics of each law's best run the table shows
+SHOWN = (
+    ("rms_force_error_n", "RMS force error [N]", 1.0),
+    ("force_peak_max_n", "max force [N]", 1.0),
+    ("rms_position_error_m", "RMS position error [mm]", 1000.0),
+)
+
+
+def law_scenario(scenario: Scenario, law: str) -> Scenario:
+    """``scenario`` under ``law``: its own gains and box, the law's defaults for another law."""
+    controllers.law(law)  # an unknown name is refused with the choices
+    if scenario.controller.law == law:
+        return scenario
+    d = scenario_to_dict(scenario)
+    d["controller"] = {k: v for k, v in d["controller"].items() if k != "gains"} | {"law": law}
+    d["tuning"] = {k: v for k, v in d["tuning"].items() if k not in ("p_min", "p_max")}
+    if law == "impedance":  # the impedance law's defaults are the schema's
+        d["controller"]["gains"] = list(controllers.impedance.DEFAULT_GAINS)
+        d["tuning"]["p_min"] = list(controllers.impedance.DEFAULT_P_MIN)
+        d["tuning"]["p_max"] = list(controllers.impedance.DEFAULT_P_MAX)
+    return scenario_from_dict(d, f"controller.law = {law!r}")
+
+
+@dataclass
+class LawTable:
+    optimizer: str
+    evals: int
+    seeds: int
+    best: dict[str, list[float]] = field(default_factory=dict)
+    gains: dict[str, list[list[float]]] = field(default_factory=dict)
+    names: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    seconds: dict[str, list[float]] = field(default_factory=dict)
+    #: the best run of each law (over the seeds)
+    runs: dict[str, SimulationResult] = field(default_factory=dict)
+
+    def markdown(self) -> str:
+        head = ["law", "median best", "IQR", "min", "max"] + [h for _, h, _ in SHOWN]
+        md = [
+            f"Each law tuned by {self.optimizer}, {self.evals} evaluations, seeds "
+            f"0..{self.seeds - 1} (objective: the scenario's eq. 17); metrics of each law's "
+            "best run.",
+            "",
+            "| " + " | ".join(head) + " |",
+            "|" + "---|" * len(head),
+        ]
+        for law in sorted(self.best, key=lambda n: float(np.median(self.best[n]))):
+            b = np.array(self.best[law])
+            q1, q3 = np.percentile(b, [25, 75])
+            m = self.runs[law].metrics
+            cells = [law, f"{np.median(b):.4g}", f"{q1:.4g} - {q3:.4g}", f"{b.min():.4g}"]
+            cells += [f"{b.max():.4g}"] + [f"{scale * m[key]:.3g}" for key, _, scale in SHOWN]
+            md.append("| " + " | ".join(cells) + " |")
+        md.append("")
+        for law in self.best:
+            k = int(np.argmin(self.best[law]))
+            values = ", ".join(
+                f"{n} = {v:.4g}" for n, v in zip(self.names[law], self.gains[law][k], strict=True)
+            )
+            md.append(f"- {law}: best gains {values}")
+        return "\n".join(md)
+
+    def payload(self) -> dict:
+        return {
+            "optimizer": self.optimizer,
+            "evals": self.evals,
+            "seeds": self.seeds,
+            "best": self.best,
+            "gains": self.gains,
+            "gain_names": {k: list(v) for k, v in self.names.items()},
+            "seconds": self.seconds,
+            "metrics_of_best": {law: r.metrics for law, r in self.runs.items()},
+        }
+
+
+def compare_laws(
+    scenario: Scenario,
+    laws: list[str],
+    optimizer: str | None = None,
+    seeds: int = 5,
+    evals: int = 640,
+    out_dir: str | Path | None = "out/compare-laws",
+    workers: int | None = None,
+    progress: bool = True,
+) -> LawTable:
+    """Tune each of ``laws`` on ``scenario`` with ``optimizer`` (default: the scenario's).
+
+    Writes ``compare-laws.json``, ``compare-laws.md`` and ``forces.png`` (the best
+    run of each law, normal force against time) to ``out_dir``.
+    """
+    if not laws:
+        raise InputError("laws", f"none given; known: {', '.join(controllers.NAMES)}")
+    unknown = [n for n in laws if n not in controllers.LAWS]
+    if unknown:
+        raise InputError("laws", f"unknown {unknown}; known: {', '.join(controllers.NAMES)}")
+    if len(set(laws)) != len(laws):
+        raise InputError("laws", f"a law is given twice in {laws}")
+    name = optimizer or scenario.tuning.optimizer
+    if name not in available_optimizers():
+        raise InputError(
+            "optimizer", f"unknown {name!r}; known: {', '.join(available_optimizers())}"
+        )
+    for arg, value in (("seeds", seeds), ("evals", evals)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise InputError(arg, f"must be an integer >= 1, got {value!r}")
+    check_workers(workers)
+    scenarios = {law: law_scenario(scenario, law) for law in laws}  # all checked first
+    table = LawTable(name, evals, seeds)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(laws) * seeds, unit="run", desc="compare laws")
+    try:
+        with locked(out_dir, "compare"):
+            for law, sc in scenarios.items():
+                _tune_law(table, law, sc, name, seeds, evals, workers, bar)
+            if out_dir is not None:
+                with staged(out_dir) as stage:
+                    (stage / "compare-laws.json").write_text(jsonio.dumps(table.payload()))
+                    (stage / "compare-laws.md").write_text(table.markdown() + "\n")
+                    plot_forces(table.runs, stage / "forces.png")
+    finally:
+        if bar is not None:
+            bar.close()
+    return table
+
+
+def _tune_law(table, law, sc, name, seeds, evals, workers, bar) -> None:
+    t = sc.tuning
+    bounds = list(zip(t.p_min, t.p_max, strict=True))
+    options = dict(t.options) if name == t.optimizer else {}
+    table.names[law] = controllers.law(law).tuned(len(sc.task.segments)).names
+    if law == "impedance" and len(t.p_min) == 3:
+        table.names[law] = ("k", "b", "i")
+    elif law == "impedance":
+        table.names[law] = tuple(f"{g}{a}" for g in "kbi" for a in "xyz")
+    table.best[law], table.gains[law], table.seconds[law] = [], [], []
+    evaluator = make_evaluator(sc, workers=workers)
+    try:
+        for seed in range(seeds):
+            t0 = time.perf_counter()
+            r = minimize(
+                None, bounds, name, seed=seed, max_evals=evals, options=options,
+                evaluator=evaluator,
+            )  # fmt: skip
+            table.seconds[law].append(time.perf_counter() - t0)
+            table.best[law].append(float(r.fun))
+            table.gains[law].append(np.asarray(r.x).tolist())
+            if bar is not None:
+                bar.set_postfix(law=law, refresh=False)
+                bar.update(1)
+    finally:
+        evaluator.close()
+    k = int(np.argmin(table.best[law]))
+    table.runs[law] = simulate(sc, table.gains[law][k])
+
+
+def plot_forces(runs: dict[str, SimulationResult], path: str | Path) -> Path:
+    """The normal force of each law's best run against time, with the desired force."""
+    import matplotlib.pyplot as plt
+
+    from imptune.plotting import STYLE
+
+    with plt.rc_context(STYLE):
+        fig, ax = plt.subplots(figsize=(7.0, 3.6))
+        first = next(iter(runs.values()))
+        ax.plot(first.t, first.force_desired, "k--", lw=1.0, label="desired")
+        for k, (law, r) in enumerate(runs.items()):
+            ax.plot(r.t, r.normal_force, lw=1.0, color=f"C{k}", label=law)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("normal force [N]")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(path, dpi=150)
+        plt.close(fig)
+    return Path(path)
