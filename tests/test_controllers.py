@@ -269,7 +269,7 @@ def test_compare_laws_tunes_each_with_the_same_budget(tmp_path):
     assert all(len(v) == 2 for v in table.best.values())
     # each law's best run is its best seed's gains, simulated
     for law, run in table.runs.items():
-        assert run.objective == min(table.best[law])
+        assert run.objective == min(table.best[law])  # unconstrained: the least objective
         assert run.scenario.controller.law == law
     assert len(table.gains["hybrid"][0]) == 5 and len(table.gains["impedance"][0]) == 3
     for name in ("compare-laws.json", "compare-laws.md", "forces.png"):

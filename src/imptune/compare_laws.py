@@ -57,11 +57,15 @@ class LawTable:
     gains: dict[str, list[list[float]]] = field(default_factory=dict)
     names: dict[str, tuple[str, ...]] = field(default_factory=dict)
     seconds: dict[str, list[float]] = field(default_factory=dict)
-    #: the best run of each law (over the seeds)
+    #: whether each run's best gains meet the scenario's [[objective.constraints]]
+    feasible: dict[str, list[bool]] = field(default_factory=dict)
+    constrained: bool = False
+    #: the best run of each law (over the seeds; feasible first)
     runs: dict[str, SimulationResult] = field(default_factory=dict)
 
     def markdown(self) -> str:
         head = ["law", "median best", "IQR", "min", "max"] + [h for _, h, _ in SHOWN]
+        head += ["feasible runs"] if self.constrained else []
         md = [
             f"Each law tuned by {self.optimizer}, {self.evals} evaluations, seeds "
             f"0..{self.seeds - 1} (objective: the scenario's eq. 17); metrics of each law's "
@@ -76,15 +80,25 @@ class LawTable:
             m = self.runs[law].metrics
             cells = [law, f"{np.median(b):.4g}", f"{q1:.4g} - {q3:.4g}", f"{b.min():.4g}"]
             cells += [f"{b.max():.4g}"] + [f"{scale * m[key]:.3g}" for key, _, scale in SHOWN]
+            if self.constrained:
+                cells.append(f"{sum(self.feasible[law])} of {len(b)}")
             md.append("| " + " | ".join(cells) + " |")
         md.append("")
         for law in self.best:
-            k = int(np.argmin(self.best[law]))
+            k = self.best_seed(law)
             values = ", ".join(
                 f"{n} = {v:.4g}" for n, v in zip(self.names[law], self.gains[law][k], strict=True)
             )
             md.append(f"- {law}: best gains {values}")
         return "\n".join(md)
+
+    def best_seed(self, law: str) -> int:
+        """The seed whose run is best by Deb's rules (feasible first, then objective)."""
+        b = np.array(self.best[law])
+        ok = np.array(self.feasible[law], dtype=bool)
+        if self.constrained and ok.any():
+            return int(np.flatnonzero(ok)[np.argmin(b[ok])])
+        return int(np.argmin(b))
 
     def payload(self) -> dict:
         return {
@@ -95,6 +109,7 @@ class LawTable:
             "gains": self.gains,
             "gain_names": {k: list(v) for k, v in self.names.items()},
             "seconds": self.seconds,
+            "feasible": self.feasible if self.constrained else None,
             "metrics_of_best": {law: r.metrics for law, r in self.runs.items()},
         }
 
@@ -132,6 +147,7 @@ def compare_laws(
     check_workers(workers)
     scenarios = {law: law_scenario(scenario, law) for law in laws}  # all checked first
     table = LawTable(name, evals, seeds)
+    table.constrained = bool(scenario.objective.constraints)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -162,6 +178,7 @@ def _tune_law(table, law, sc, name, seeds, evals, workers, bar) -> None:
     elif law == "impedance":
         table.names[law] = tuple(f"{g}{a}" for g in "kbi" for a in "xyz")
     table.best[law], table.gains[law], table.seconds[law] = [], [], []
+    table.feasible[law] = []
     evaluator = make_evaluator(sc, workers=workers)
     try:
         for seed in range(seeds):
@@ -173,13 +190,13 @@ def _tune_law(table, law, sc, name, seeds, evals, workers, bar) -> None:
             table.seconds[law].append(time.perf_counter() - t0)
             table.best[law].append(float(r.fun))
             table.gains[law].append(np.asarray(r.x).tolist())
+            table.feasible[law].append(bool(r.feasible))
             if bar is not None:
                 bar.set_postfix(law=law, refresh=False)
                 bar.update(1)
     finally:
         evaluator.close()
-    k = int(np.argmin(table.best[law]))
-    table.runs[law] = simulate(sc, table.gains[law][k])
+    table.runs[law] = simulate(sc, table.gains[law][table.best_seed(law)])
 
 
 def plot_forces(runs: dict[str, SimulationResult], path: str | Path) -> Path:
