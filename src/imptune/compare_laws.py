@@ -28,7 +28,7 @@ from imptune.tuning.evaluators import check_workers, make_evaluator
 #: the metrics of each law's best run the table shows
 SHOWN = (
     ("rms_force_error_n", "RMS force error [N]", 1.0),
-    ("force_peak_max_n", "max force [N]", 1.0),
+    ("force_peak_max_n", "max force in contact segments [N]", 1.0),
     ("rms_position_error_m", "RMS position error [mm]", 1000.0),
 )
 
@@ -65,6 +65,7 @@ class LawTable:
 
     def markdown(self) -> str:
         head = ["law", "median best", "IQR", "min", "max"] + [h for _, h, _ in SHOWN]
+        head += ["max force anywhere [N]"]  # impacts on free legs count nowhere else
         head += ["feasible runs"] if self.constrained else []
         md = [
             f"Each law tuned by {self.optimizer}, {self.evals} evaluations, seeds "
@@ -80,6 +81,7 @@ class LawTable:
             m = self.runs[law].metrics
             cells = [law, f"{np.median(b):.4g}", f"{q1:.4g} - {q3:.4g}", f"{b.min():.4g}"]
             cells += [f"{b.max():.4g}"] + [f"{scale * m[key]:.3g}" for key, _, scale in SHOWN]
+            cells.append(f"{float(np.max(self.runs[law].normal_force, initial=0.0)):.4g}")
             if self.constrained:
                 cells.append(f"{sum(self.feasible[law])} of {len(b)}")
             md.append("| " + " | ".join(cells) + " |")
@@ -211,6 +213,11 @@ def plot_forces(runs: dict[str, SimulationResult], path: str | Path) -> Path:
         ax.plot(first.t, first.force_desired, "k--", lw=1.0, label="desired")
         for k, (law, r) in enumerate(runs.items()):
             ax.plot(r.t, r.normal_force, lw=1.0, color=f"C{k}", label=law)
+        # impacts can be 100x the target: the scale is the target's, the peaks clipped
+        top = 2.5 * max(float(np.max(first.force_desired)), 1.0)
+        if max(float(np.max(r.normal_force, initial=0.0)) for r in runs.values()) > top:
+            ax.set_ylim(-0.05 * top, top)
+            ax.set_title(f"forces above {top:.0f} N clipped", fontsize=8)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("normal force [N]")
         ax.legend(fontsize=8)
