@@ -33,6 +33,14 @@ KERNEL_SOURCES = (
     "vecmath.py",
     "sim/kernel.py",
     "sim/joint_path.py",
+    # the control laws, compiled inline into the kernel
+    "controllers/__init__.py",
+    "controllers/common.py",
+    "controllers/impedance.py",
+    "controllers/variable_impedance.py",
+    "controllers/admittance.py",
+    "controllers/hybrid.py",
+    "controllers/force_tracking.py",
 )
 
 
