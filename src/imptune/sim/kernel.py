@@ -47,6 +47,9 @@ from typing import NamedTuple
 import numpy as np
 from numba import literally, njit, typeof, types
 
+from imptune import controllers as C
+from imptune.controllers import admittance, force_tracking, hybrid, impedance
+from imptune.controllers import variable_impedance as variable
 from imptune.numba_setup import JIT, announce_compile, as_constant
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot import kernels as K
@@ -68,8 +71,17 @@ CLOSED_FORM, GENERIC = 0, 1
 
 #: Rollouts per compiled block (the SIMD batch width).
 LANES = 16
-#: Gains per rollout: ``kx ky kz bx by bz ix iy iz``.
+#: Gains per rollout of the impedance law: ``kx ky kz bx by bz ix iy iz`` (each law
+#: has its own count: imptune.controllers)
 N_GAINS = 9
+IMPEDANCE, VARIABLE_IMPEDANCE, ADMITTANCE = C.IMPEDANCE, C.VARIABLE_IMPEDANCE, C.ADMITTANCE
+HYBRID, FORCE_TRACKING = C.HYBRID, C.FORCE_TRACKING
+#: the compile-time key of the control law: the impedance law compiles on its own
+#: (exactly its code from before the other laws); every other law shares one
+#: kernel and is chosen at run time (one compile instead of four, docs/performance.md)
+IMPEDANCE_FAMILY, OTHER_LAWS = 0, 1
+#: gain rows the other laws' kernel reads at least (zero-padded in run_block)
+_MIN_GAIN_ROWS = 5
 
 
 class RobotData(NamedTuple):
@@ -130,6 +142,16 @@ class ControllerData(NamedTuple):
     null_space: bool
     null_stiffness: np.ndarray  # (n,) [N m/rad]
     null_damping: np.ndarray  # (n,) [N m s/rad]
+    # the control law (imptune.controllers: IMPEDANCE ... FORCE_TRACKING), a compile-time key
+    law: int = 0
+    # variable impedance, per step: the segments whose gains are blended, and how far
+    blend_from: np.ndarray = np.zeros(0, dtype=np.int64)  # (S,)
+    blend_to: np.ndarray = np.zeros(0, dtype=np.int64)  # (S,)
+    blend: np.ndarray = np.zeros(0)  # (S,) in [0, 1]
+    # hybrid and force tracking, per step: 1.0 where the normal is under force control
+    selection: np.ndarray = np.zeros(0)  # (S,)
+    # their integrator's clamp: hybrid [N], force tracking [m]
+    force_limit: float = 0.0
 
 
 class ObjectiveData(NamedTuple):
@@ -239,7 +261,7 @@ def layout(n):
     its normal part); torque; Cholesky factor; ``qdd``; integrator slopes
     ``kq, kv`` (4 stages); task-path error ``dx``; its integral; objective;
     flags ``ok`` and ``alive`` (1.0 or 0.0); then the sensor's rows
-    (:func:`sensor_rows`).
+    (:func:`sensor_rows`) and the control law's state (:func:`law_rows`).
     """
     Q = 0
     QD = Q + n
@@ -260,7 +282,7 @@ def layout(n):
     OBJ = INTEG + 3
     OK_ = OBJ + 1
     ALIVE = OK_ + 1
-    SIZE = (ALIVE + 1 + SENSOR_ROWS) * LANES
+    SIZE = (ALIVE + 1 + SENSOR_ROWS + C.STATE_ROWS) * LANES
     return (Q, QD, Y, YD, DYN, VEL, E, FI, FC, TAU, CH, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
             SIZE)  # fmt: skip
 
@@ -274,6 +296,12 @@ def sensor_rows(n):
     and of the delayed true values ``DP, DV, DF`` copied in from the history."""
     MP = layout(n)[18] + 1
     return MP, MP + 3, MP + 6, MP + 9, MP + 12, MP + 15
+
+
+@njit(**_INLINE)
+def law_rows(n):
+    """First of the control law's ``controllers.STATE_ROWS`` state rows (after the sensor's)."""
+    return layout(n)[18] + 1 + SENSOR_ROWS
 
 
 @njit(**_INLINE)
@@ -375,8 +403,7 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
     ``null`` (n,) the lane's null-space posture torque, added when ``with_null``
     (a compile-time constant: the closed-form path never reads it).
     """
-    (_, _, _, _, DYN, _, E, FI, _, TAU, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
-    _, J0, M0, H0, G0, _ = dynamics_rows(n)
+    (_, _, _, _, _, _, E, FI, _, _, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
     nx, ny, nz = normal
     kn = gains[l] * nx * nx + gains[LANES + l] * ny * ny + gains[2 * LANES + l] * nz * nz
     off = laws.virtual_offset(defl, force, kn)
@@ -395,6 +422,104 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
     w[FI * LANES + l] = f0
     w[(FI + 1) * LANES + l] = f1
     w[(FI + 2) * LANES + l] = f2
+    _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null)
+
+
+@njit(**_INLINE)
+def _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
+                 normal, p0, p1, p2, v0, v1, v2, null, with_null, f_m, f_d, sched, select, flim,
+                 dt):  # fmt: skip
+    """The other control laws for lane ``l`` (:mod:`imptune.controllers`; docs/controllers.md).
+
+    Like :func:`_control` (``p0..p2``, ``v0..v2`` the measured end point and
+    velocity), plus the law's id ``law`` (read at run time: one
+    compiled kernel serves every law but the impedance one), the measured
+    normal force ``f_m`` (the force sensor's reading along ``normal``), the
+    desired ``f_d``, the variable-impedance blend
+    ``sched = (from, to, how far)`` (``(0, 0, 1)`` for the other laws, which
+    then read their first three gains unchanged), the force-control selection
+    ``select`` (1.0 on contact segments), the integrator clamp ``flim`` and
+    the control period ``dt``. Every law's force is computed and the law's
+    one selected, as for the feed-forward mode: a branch on the law would
+    keep the lane loop from vectorising. A law's state lives in the rows
+    :func:`law_rows`, updated here once per step. ``gains`` has at least
+    ``_MIN_GAIN_ROWS`` rows (zero-padded), so no candidate reads past it.
+    """
+    (_, _, _, _, _, _, E, FI, _, _, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
+    LS = law_rows(n)
+    is_vi = law == VARIABLE_IMPEDANCE
+    is_ft = law == FORCE_TRACKING
+    is_ad = law == ADMITTANCE
+    is_hy = law == HYBRID
+    nx, ny, nz = normal
+    s0 = w[LS * LANES + l]
+    s1 = w[(LS + 1) * LANES + l]
+    # impedance with scheduled gains (variable impedance) or a shifted reference
+    # (force tracking): k, b, i are the blend of two segments' gains, exactly the
+    # first three gains when from == to
+    a, b, beta = sched
+    k = variable.blended(gains[3 * a * LANES + l], gains[3 * b * LANES + l], beta)
+    bd = variable.blended(gains[(3 * a + 1) * LANES + l], gains[(3 * b + 1) * LANES + l], beta)
+    ki = variable.blended(gains[(3 * a + 2) * LANES + l], gains[(3 * b + 2) * LANES + l], beta)
+    u_ft, shift = force_tracking.shift(gains[3 * LANES + l], gains[4 * LANES + l], s0, f_d, f_m,
+                                       select, flim, dt)  # fmt: skip
+    shift = shift if is_ft else 0.0
+    off = laws.virtual_offset(defl, force, k) + shift
+    ei0 = (xd[0] - off * nx) - p0
+    ei1 = (xd[1] - off * ny) - p1
+    ei2 = (xd[2] - off * nz) - p2
+    fi0 = impedance.axis_force(k, bd, ki, ei0, vd[0] - v0, w[INTEG * LANES + l], ff[0])
+    fi1 = impedance.axis_force(k, bd, ki, ei1, vd[1] - v1, w[(INTEG + 1) * LANES + l], ff[1])
+    fi2 = impedance.axis_force(k, bd, ki, ei2, vd[2] - v2, w[(INTEG + 2) * LANES + l], ff[2])
+    # admittance: the virtual mass on the force error shifts the inner PD's reference
+    m_a = gains[l] if is_ad else 1.0  # another law's first gain may be 0
+    z, zd = admittance.step(m_a, gains[LANES + l], gains[2 * LANES + l], s0, s1, f_m - f_d, dt)
+    kp, kd = gains[3 * LANES + l], gains[4 * LANES + l]
+    off = laws.virtual_offset(defl, force, kp) - z
+    ea0 = (xd[0] - off * nx) - p0
+    ea1 = (xd[1] - off * ny) - p1
+    ea2 = (xd[2] - off * nz) - p2
+    fa0 = kp * ea0 + kd * ((vd[0] + zd * nx) - v0) + ff[0]
+    fa1 = kp * ea1 + kd * ((vd[1] + zd * ny) - v1) + ff[1]
+    fa2 = kp * ea2 + kd * ((vd[2] + zd * nz) - v2) + ff[2]
+    # hybrid: motion PD, its normal part replaced by the force command where selected
+    kp, kd = gains[l], gains[LANES + l]
+    eh0 = xd[0] - p0
+    eh1 = xd[1] - p1
+    eh2 = xd[2] - p2
+    m0 = kp * eh0 + kd * (vd[0] - v0)
+    m1 = kp * eh1 + kd * (vd[1] - v1)
+    m2 = kp * eh2 + kd * (vd[2] - v2)
+    vn = nx * v0 + ny * v1 + nz * v2
+    u_hy, fn_cmd = hybrid.normal_command(gains[2 * LANES + l], gains[3 * LANES + l],
+                                         gains[4 * LANES + l], s0, f_d, f_m, vn, select, flim,
+                                         dt)  # fmt: skip
+    swap = select * (fn_cmd - (nx * m0 + ny * m1 + nz * m2))
+    # the law's own, by selects
+    imp = is_vi | is_ft
+    e0 = ei0 if imp else (ea0 if is_ad else eh0)
+    e1 = ei1 if imp else (ea1 if is_ad else eh1)
+    e2 = ei2 if imp else (ea2 if is_ad else eh2)
+    f0 = fi0 if imp else (fa0 if is_ad else m0 + swap * nx)
+    f1 = fi1 if imp else (fa1 if is_ad else m1 + swap * ny)
+    f2 = fi2 if imp else (fa2 if is_ad else m2 + swap * nz)
+    s0 = u_ft if is_ft else (z if is_ad else (u_hy if is_hy else 0.0))
+    w[LS * LANES + l] = s0
+    w[(LS + 1) * LANES + l] = zd if is_ad else 0.0
+    w[E * LANES + l] = e0
+    w[(E + 1) * LANES + l] = e1
+    w[(E + 2) * LANES + l] = e2
+    w[FI * LANES + l] = f0
+    w[(FI + 1) * LANES + l] = f1
+    w[(FI + 2) * LANES + l] = f2
+    _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null)
+
+
+@njit(**_INLINE)
+def _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null):
+    """Eq. 15 for lane ``l``: ``tau = tau_id + J^T F``, clipped, into ``w``."""
+    (_, _, _, _, DYN, _, _, _, _, TAU, _, _, _, _, _, _, _, _, _, _) = layout(n)
+    _, J0, M0, H0, G0, _ = dynamics_rows(n)
     for i in range(n):
         # every candidate computed and one selected: branches on the mode (which
         # would need masked loads) keep the lane loop from vectorising
@@ -486,7 +611,8 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
 
 
 @njit(**_INLINE)
-def _stage(kind, model, shape, n, reads_force, control, plan, w, gains, Kc, step, scratch):
+def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, Kc, step,
+           scratch):  # fmt: skip
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
     With ``control`` (stage 0) the sensor reads (:class:`SensorData`; the
@@ -533,6 +659,11 @@ def _stage(kind, model, shape, n, reads_force, control, plan, w, gains, Kc, step
     need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
     null = scratch[13]  # stays zero unless null-space posture control runs
+    if family != IMPEDANCE_FAMILY:
+        ctrl = plan.controller
+        law = ctrl.law
+        sched = (ctrl.blend_from[s], ctrl.blend_to[s], ctrl.blend[s])
+        select, flim, dt = ctrl.selection[s], ctrl.force_limit, plan.run.dt
     for l in range(LANES):
         if kind == CLOSED_FORM:
             _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
@@ -573,8 +704,16 @@ def _stage(kind, model, shape, n, reads_force, control, plan, w, gains, Kc, step
                     w[(MF + r) * LANES + l] = (
                         w[(DF + r) * LANES + l] if late_force else now
                     ) + ef[r]
-            _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal,
-                     m0, m1, m2, u0, u1, u2, null, kind == GENERIC)  # fmt: skip
+            if family == IMPEDANCE_FAMILY:
+                _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
+                         normal, m0, m1, m2, u0, u1, u2, null, kind == GENERIC)  # fmt: skip
+            else:
+                # the measured contact force along the planned normal
+                f_m = (w[MF * LANES + l] * normal[0] + w[(MF + 1) * LANES + l] * normal[1]
+                       + w[(MF + 2) * LANES + l] * normal[2])  # fmt: skip
+                _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
+                             force, normal, m0, m1, m2, u0, u1, u2, null, kind == GENERIC, f_m,
+                             fd, sched, select, flim, dt)  # fmt: skip
     # a second loop over lanes: one loop holding the whole step is more than the
     # compiler's vectoriser accepts
     for l in range(LANES):
@@ -600,8 +739,8 @@ def _stage(kind, model, shape, n, reads_force, control, plan, w, gains, Kc, step
 
 
 @njit(**_INLINE)
-def _lockstep(kind, model, shape, n, reads_force, plan, gains, active, record, rec, objective,
-              status, steps):  # fmt: skip
+def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, record, rec,
+              objective, status, steps):  # fmt: skip
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
 
     ``kind`` (CLOSED_FORM or GENERIC), the contact ``model`` and the surface
@@ -620,12 +759,13 @@ def _lockstep(kind, model, shape, n, reads_force, plan, gains, active, record, r
     seeded run must give the same numbers in every process.
     """
     # constants from here on: branches on them fold, joint loops unroll
-    kind, model, shape, n, reads_force = (
+    kind, model, shape, n, reads_force, family = (
         as_constant(kind),
         as_constant(model),
         as_constant(shape),
         as_constant(n),
         as_constant(reads_force),
+        as_constant(family),
     )
     task, run = plan.task, plan.run
     S = task.x_d.shape[0]
@@ -655,6 +795,9 @@ def _lockstep(kind, model, shape, n, reads_force, plan, gains, active, record, r
     delayed = max(pose_delay, force_delay) > 0
     H = max(pose_delay, force_delay) + 1
     history = np.zeros(H * 9 * LANES if delayed else 0)
+    # the integral's error: the task path's, force tracking's the reference's
+    tracking = family != IMPEDANCE_FAMILY and plan.controller.law == FORCE_TRACKING
+    ERR = E if tracking else DX
     n_alive = 0
     for l in range(LANES):
         w[ALIVE * LANES + l] = 1.0 if active[l] else 0.0
@@ -687,7 +830,8 @@ def _lockstep(kind, model, shape, n, reads_force, plan, gains, active, record, r
                     w[(YD + i) * LANES + l] = (
                         w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
                     )
-            _stage(kind, model, shape, n, reads_force, stage == 0, plan, w, gains, Kc, s, scratch)
+            _stage(kind, model, shape, n, reads_force, family, stage == 0, plan, w, gains, Kc, s,
+                   scratch)  # fmt: skip
             if stage == 0 and delayed:
                 ws = s % H
                 for r in range(3):
@@ -735,9 +879,10 @@ def _lockstep(kind, model, shape, n, reads_force, plan, gains, active, record, r
                 c = OK if finite else NON_FINITE
                 c = TOO_FAST if (finite and abs(xv) > run.max_speed) else c
                 code = max(code, c)
-            # the integral acts on the task-path error (== e without a virtual trajectory)
+            # the integral acts on the task-path error (== e without a virtual trajectory);
+            # force tracking's on the reference error (imptune.controllers.force_tracking)
             for r in range(3):
-                w[(INTEG + r) * LANES + l] += dt * w[(DX + r) * LANES + l]
+                w[(INTEG + r) * LANES + l] += dt * w[(ERR + r) * LANES + l]
             code = code if w[OK_ * LANES + l] > 0.0 else SINGULAR
             status[l] = code if w[ALIVE * LANES + l] > 0.0 else status[l]
             ended = ended or (w[ALIVE * LANES + l] > 0.0 and code != OK)
@@ -752,6 +897,8 @@ def _lockstep(kind, model, shape, n, reads_force, plan, gains, active, record, r
                 for i in range(n):  # park the lane on a harmless state
                     w[(Q + i) * LANES + l] = run.q0[i]
                     w[(QD + i) * LANES + l] = run.qd0[i]
+                for r in range(C.STATE_ROWS):
+                    w[(law_rows(n) + r) * LANES + l] = 0.0
     for l in range(LANES):
         objective[l] = w[OBJ * LANES + l]
         if w[ALIVE * LANES + l] > 0.0:
@@ -766,25 +913,27 @@ def _lockstep(kind, model, shape, n, reads_force, plan, gains, active, record, r
 # the one entry point: each (dynamics, contact model, surface shape) it is called
 # with compiles (and is cached) on first use, and only that one
 @njit(**JIT)
-def _block(kind, model, shape, n, reads_force, plan, gains, active, record, rec, objective, status,
-           steps):  # fmt: skip
+def _block(kind, model, shape, n, reads_force, family, plan, gains, active, record, rec,
+           objective, status, steps):  # fmt: skip
     # the joint count ``n`` is a constant too: the joint loops unroll, and only
-    # then does the lane loop vectorise
+    # then does the lane loop vectorise; ``family`` (IMPEDANCE_FAMILY or OTHER_LAWS)
+    # compiles the impedance law alone or the other laws together
     literally(kind)
     literally(model)
     literally(shape)
+    literally(family)
     literally(n)
     literally(reads_force)
-    _lockstep(kind, model, shape, n, reads_force, plan, gains, active, record, rec, objective,
-              status, steps)  # fmt: skip
+    _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, record, rec,
+              objective, status, steps)  # fmt: skip
 
 
-#: the compiled specialisation of ``_block`` for each (kind, model, shape, n, reads_force)
-#: and argument types
+#: the compiled specialisation of ``_block`` for each (kind, model, shape, n, reads_force,
+#: family) and argument types
 _SPECIALISED: dict[tuple, object] = {}
 
 
-def _call_block(key: tuple[int, int, int, int, bool], args: tuple) -> None:
+def _call_block(key: tuple[int, int, int, int, bool, int], args: tuple) -> None:
     """``_block(*key, *args)`` without Numba's literal dispatch after the first call.
 
     A call whose arguments must be literal goes through the dispatcher's slow
@@ -825,7 +974,8 @@ def run_block(
     Parameters
     ----------
     plan : KernelPlan
-    gains : (N, 9) per-axis gains ``kx ky kz bx by bz ix iy iz``, ``1 <= N <= LANES``
+    gains : (N, G) the control law's kernel rows (impedance: (N, 9) per-axis
+        ``kx ky kz bx by bz ix iy iz``; :func:`imptune.sim.plan.gain_rows`), ``1 <= N <= LANES``
     record : fill this :class:`Recording` (S rows) with the series of row 0
 
     Returns
@@ -837,9 +987,12 @@ def run_block(
     N = gains.shape[0]
     if not 1 <= N <= LANES:
         raise ValueError(f"gains: a block holds 1 to {LANES} rows, got {N}")
-    block = np.empty((N_GAINS, LANES))
-    block[:, :N] = gains.T
-    block[:, N:] = gains[-1][:, None]  # idle lanes repeat a real row, masked out
+    law = plan.controller.law
+    family = IMPEDANCE_FAMILY if law == IMPEDANCE else OTHER_LAWS
+    G = gains.shape[1]
+    block = np.zeros((G if law == IMPEDANCE else max(G, _MIN_GAIN_ROWS), LANES))
+    block[:G, :N] = gains.T
+    block[:G, N:] = gains[-1][:, None]  # idle lanes repeat a real row, masked out
     block = block.ravel()  # lanes are the contiguous axis: gain g of lane l at g * LANES + l
     active = np.zeros(LANES, dtype=np.bool_)
     active[:N] = True
@@ -853,6 +1006,7 @@ def run_block(
         plan.surface.shape,
         plan.run.q0.shape[0],
         bool(plan.sensor.reads_force),
+        family,
     )
     _call_block(key, (plan, block, active, record is not None, rec, objective, status, steps))
     return objective[:N], status[:N], steps[:N]

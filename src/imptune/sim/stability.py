@@ -609,6 +609,12 @@ def stability(
         raise InputError("per_segment", f"must be >= 1, got {per_segment}")
     if backend not in ("reference", "kernel"):
         raise InputError("backend", f"must be 'reference' or 'kernel', got {backend!r}")
+    if scenario.controller.law != "impedance":
+        raise InputError(
+            "controller.law",
+            "the certificate linearises the impedance law only (the other laws carry state "
+            f"of their own), got {scenario.controller.law!r}",
+        )
     if scenario.plate.shape != "plane":
         raise InputError(
             "surface.shape",
