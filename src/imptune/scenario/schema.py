@@ -25,6 +25,7 @@ from imptune.gains import layout_for
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Vec3Pos = Annotated[list[NonNegFloat], Field(min_length=3, max_length=3)]
 
 
 class _Spec(BaseModel):
@@ -217,6 +218,26 @@ class ControllerSpec(_Spec):
     #: for every joint or one per joint; 0 is off
     null_space_stiffness: NonNegFloat | list[NonNegFloat] = 0.0  # [N m/rad]
     null_space_damping: NonNegFloat | list[NonNegFloat] = 0.0  # [N m s/rad]
+    #: orientation impedance of the tool frame (generic path; docs/robots.md):
+    #: "off" (position only), "fixed" (hold the start orientation), "surface-normal"
+    #: (tool z along the surface's inward normal at the desired point, the start's
+    #: turn about z kept), "rpy" (the world rotation orientation_rpy_deg)
+    orientation: Literal["off", "fixed", "surface-normal", "rpy"] = "off"
+    orientation_rpy_deg: Vec3 | None = None  # roll, pitch, yaw about world x, y, z (Rz Ry Rx)
+    #: about the tool frame's x, y, z axes: one value for all three or three
+    orientation_stiffness: NonNegFloat | Vec3Pos = 10.0  # [N m/rad]
+    #: direct damping [N m s/rad]; None: orientation_damping_ratio
+    orientation_damping: NonNegFloat | Vec3Pos | None = None
+    #: D = 2 zeta sqrt(K) per axis (franka_ros' convention: a unit inertia)
+    orientation_damping_ratio: NonNegFloat = 1.0
+
+    @model_validator(mode="after")
+    def _orientation_target(self) -> ControllerSpec:
+        if (self.orientation == "rpy") != (self.orientation_rpy_deg is not None):
+            raise ValueError(
+                "orientation_rpy_deg: give it with orientation = 'rpy' (and only then)"
+            )
+        return self
 
     @field_validator("gains")
     @classmethod

@@ -51,6 +51,7 @@ from imptune.numba_setup import JIT, announce_compile, as_constant
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot import kernels as K
 from imptune.sim import laws
+from imptune.sim import orientation as OR
 from imptune.vecmath import SINCOS_LIMIT
 
 OK, NON_FINITE, TOO_FAST, SINGULAR = 0, 1, 2, 3
@@ -128,6 +129,12 @@ class ControllerData(NamedTuple):
     null_space: bool
     null_stiffness: np.ndarray  # (n,) [N m/rad]
     null_damping: np.ndarray  # (n,) [N m s/rad]
+    # orientation impedance of the tool frame (generic path), see imptune.sim.orientation;
+    # off: one identity row and zero gains, never read
+    orientation: bool
+    orientation_target: np.ndarray  # (1 or S, 3, 3) desired tool rotation (world)
+    orientation_stiffness: np.ndarray  # (3,) about the tool axes [N m/rad]
+    orientation_damping: np.ndarray  # (3,) [N m s/rad]
 
 
 class ObjectiveData(NamedTuple):
@@ -324,6 +331,21 @@ def _null_space(ctrl, q_d, n, w, Y, YD, l, scratch):
 
 
 @njit(**_INLINE)
+def _orientation(plan, n, s, scratch):
+    """Lane's orientation-impedance torque added to the posture torque ``scratch[13]``.
+
+    Reads the frames, joint axes and speeds :func:`_dynamics_generic` just left
+    in ``scratch``; ``_control`` adds ``scratch[13]`` on the generic path.
+    """
+    ctrl = plan.controller
+    target = ctrl.orientation_target
+    R_d = target[s] if target.shape[0] > 1 else target[0]
+    OR.add_orientation_torque(plan.robot.joints, scratch[0], scratch[12], scratch[11], R_d,
+                              ctrl.orientation_stiffness, ctrl.orientation_damping,
+                              ctrl.null_space, scratch[13])  # fmt: skip
+
+
+@njit(**_INLINE)
 def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal, v0,
              v1, v2, null, with_null):  # fmt: skip
     """Eqs. 12, 15, 16 for lane ``l``: interaction force and clipped torque into ``w``.
@@ -459,7 +481,7 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
     mode = plan.controller.feedforward
     need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
-    null = scratch[13]  # stays zero unless null-space posture control runs
+    null = scratch[13]  # posture + orientation torques; stays zero when both are off
     for l in range(LANES):
         if kind == CLOSED_FORM:
             _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
@@ -467,6 +489,8 @@ def _stage(kind, model, shape, n, control, plan, w, gains, Kc, step, scratch):
             _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
             if control and plan.controller.null_space:
                 _null_space(plan.controller, task.q_d[s], n, w, Y, YD, l, scratch)
+            if control and plan.controller.orientation:
+                _orientation(plan, n, s, scratch)
         v0 = 0.0
         v1 = 0.0
         v2 = 0.0

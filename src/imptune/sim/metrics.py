@@ -39,6 +39,8 @@ METRIC_NAMES = (
     "time_over_velocity_limit_s",
     "max_velocity_limit_ratio",
     "time_at_torque_limit_s",
+    "max_orientation_error_rad",
+    "rms_orientation_error_rad",
     "min_manipulability",
     "elbow_flips",
     *TRANSIENT_METRICS,
@@ -93,6 +95,26 @@ def limit_metrics(
         "time_over_velocity_limit_s": float(np.count_nonzero(np.any(ratio > 1.0, axis=1)) * dt),
         "max_velocity_limit_ratio": float(ratio.max(initial=0.0)),
         "time_at_torque_limit_s": float(np.count_nonzero(np.any(clipped, axis=1)) * dt),
+    }
+
+
+def orientation_metrics(model: RobotModel, q: FloatArray, target: FloatArray) -> dict[str, float]:
+    """How far the tool frame turned from its desired rotation along ``q`` (S, n).
+
+    The angle of ``R^T R_d`` (the norm of the SO(3) logarithm, in [0, pi]) at
+    each step, ``R`` the tool frame's world rotation and ``R_d`` the row of
+    ``target`` (1 or S, 3, 3): ``controller.orientation``'s target, or the
+    start orientation when orientation control is off (then the figures
+    measure the drift). ``max_orientation_error_rad``, ``rms_orientation_error_rad``.
+    """
+    from imptune.sim.orientation import orientation_errors
+
+    err = orientation_errors(model, q, target)
+    if err.size == 0:
+        return {"max_orientation_error_rad": 0.0, "rms_orientation_error_rad": 0.0}
+    return {
+        "max_orientation_error_rad": float(err.max()),
+        "rms_orientation_error_rad": float(np.sqrt(np.mean(err**2))),
     }
 
 

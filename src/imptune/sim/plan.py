@@ -13,12 +13,14 @@ from imptune.gains import to_axes
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot.model import RobotModel
 from imptune.scenario import surfaces
-from imptune.scenario.build import build_robot, reachable_waypoints
+from imptune.scenario.build import _rpy, build_robot, reachable_waypoints
 from imptune.scenario.loader import ScenarioError
 from imptune.scenario.schema import PlateSpec, Scenario
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
 from imptune.sim.joint_path import joint_path, path_torques
+from imptune.sim.orientation import align_z
+from imptune.sim.pose_path import pose_joint_path
 from imptune.sim.trajectory import SampledPath, sample_path
 
 FloatArray = NDArray[np.float64]
@@ -46,6 +48,9 @@ class Prepared:
     plan: Kn.KernelPlan
     notes: list[str] = field(default_factory=list)
     contact_steps: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+    #: desired tool rotation (1 or S, 3, 3); with orientation control off, the start's
+    #: (what the orientation metrics measure against)
+    orientation_target: FloatArray = field(default_factory=lambda: np.eye(3)[None])
 
     @property
     def n_steps(self) -> int:
@@ -153,6 +158,53 @@ def _per_joint(value: float | list[float], n: int, field_name: str) -> FloatArra
     return np.full(n, float(value))
 
 
+def _three(value: float | list[float]) -> FloatArray:
+    return np.array(value if isinstance(value, list) else [value] * 3, dtype=float)
+
+
+def orientation_target(
+    scenario: Scenario, robot: RobotModel, q0: FloatArray, n_d: FloatArray
+) -> FloatArray:
+    """Desired tool rotation (1 or S, 3, 3) of ``controller.orientation`` (world frame).
+
+    "off" and "fixed": the tool frame at the start pose ``q0``; "rpy": the world
+    rotation ``Rz(yaw) Ry(pitch) Rx(roll)``; "surface-normal": the start's tool
+    frame turned by the smallest rotation that takes its z axis onto the surface's
+    inward normal ``-n_d`` (one row for a plane, one per step on a curved surface).
+    """
+    c = scenario.controller
+    R0 = robot.tip_pose(q0)[:3, :3]
+    if c.orientation == "rpy":
+        return _rpy(*np.radians(c.orientation_rpy_deg))[None]
+    if c.orientation == "surface-normal":
+        rows = n_d[:1] if scenario.plate.shape == "plane" else n_d
+        return np.array([align_z(R0, -normal) for normal in rows])
+    return R0[None]
+
+
+def orientation_data(scenario: Scenario, target: FloatArray) -> dict[str, object]:
+    """The kernel's orientation fields (:class:`imptune.sim.kernel.ControllerData`).
+
+    Damping: ``controller.orientation_damping`` if given, else
+    ``D = 2 zeta sqrt(K)`` per axis with ``zeta = controller.orientation_damping_ratio``
+    (franka_ros' convention: a unit rotational inertia).
+    """
+    c = scenario.controller
+    on = c.orientation != "off"
+    K = _three(c.orientation_stiffness) if on else np.zeros(3)
+    if c.orientation_damping is not None:
+        D = _three(c.orientation_damping) if on else np.zeros(3)
+    else:
+        D = 2.0 * c.orientation_damping_ratio * np.sqrt(K)
+    target = target if on else np.eye(3)[None]
+    return {
+        "orientation": on,
+        "orientation_target": np.ascontiguousarray(target),
+        "orientation_stiffness": K,
+        "orientation_damping": D,
+    }
+
+
 def _prepare(scenario: Scenario) -> Prepared:
     robot = build_robot(scenario.robot)
     n = robot.n_joints
@@ -173,11 +225,17 @@ def _prepare(scenario: Scenario) -> Prepared:
         q_d, qd_d, qdd_d = joint_path(robot, path.x, path.xd, path.xdd, sim.dt, task.elbow)
     except ValueError as err:
         raise ScenarioError(str(err)) from None
+    n_d = _desired_normals(scenario.plate, path.x)
+    R_target = orientation_target(scenario, robot, q_d[0], n_d)
+    if c.orientation != "off":  # the joint path takes the desired rotation too
+        try:
+            q_d, qd_d, qdd_d = pose_joint_path(robot, path.x, R_target, q_d[0], sim.dt)
+        except ValueError as err:
+            raise ScenarioError(str(err)) from None
     tau_d = path_torques(robot, q_d, qd_d, qdd_d)
 
     force = np.array([s.force for s in segs])[seg] * contact
     counts = np.array([s.counts_force for s in segs])[seg] & moving
-    n_d = _desired_normals(scenario.plate, path.x)
     use_ff = c.force_feedforward and scenario.task.force_method == "feedforward"
     f_ff = -(force * use_ff)[:, None] * n_d
     vt_force = force * (scenario.task.force_method == "virtual-trajectory")
@@ -202,6 +260,8 @@ def _prepare(scenario: Scenario) -> Prepared:
     plate = scenario.plate
     robot_data = _robot_data(robot)
     table = closed_form_constants(robot_data)
+    if c.orientation != "off":
+        table = None  # the closed form has no tool rotation: the generic path runs
     plan = Kn.KernelPlan(
         robot=robot_data,
         task=Kn.TaskData(
@@ -214,7 +274,7 @@ def _prepare(scenario: Scenario) -> Prepared:
         controller=Kn.ControllerData(
             feedforward=_FF[c.feedforward], torque_limit=f64(limits),
             null_space=bool(np.any(null_k) or np.any(null_d)), null_stiffness=null_k,
-            null_damping=null_d,
+            null_damping=null_d, **orientation_data(scenario, R_target),
         ),
         objective=Kn.ObjectiveData(
             w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float))
@@ -228,7 +288,7 @@ def _prepare(scenario: Scenario) -> Prepared:
         dynamics=Kn.CLOSED_FORM if table is not None else Kn.GENERIC,
     )  # fmt: skip
     notes = notes + contact_stiffness_notes(scenario, robot, q_d[0])
-    return Prepared(scenario, robot, waypoints, path, q_d, plan, notes, contact)
+    return Prepared(scenario, robot, waypoints, path, q_d, plan, notes, contact, R_target)
 
 
 def _onto_surface(
@@ -315,6 +375,8 @@ def _prepare_world_cached(nominal_json: str, world_json: str) -> Prepared:
     robot = build_robot(world.robot)
     robot_data = _robot_data(robot)
     table = closed_form_constants(robot_data)
+    if world.controller.orientation != "off":
+        table = None  # as in _prepare
     plan = base.plan._replace(
         robot=robot_data,
         surface=true_surface(world.plate),
@@ -324,4 +386,4 @@ def _prepare_world_cached(nominal_json: str, world_json: str) -> Prepared:
     notes = [n for n in base.notes if not n.startswith("plate contact is stiff")]
     notes += contact_stiffness_notes(world, robot, base.q_d[0])
     return Prepared(world, robot, base.waypoints, base.path, base.q_d, plan, notes,
-                    base.contact_steps)  # fmt: skip
+                    base.contact_steps, base.orientation_target)  # fmt: skip

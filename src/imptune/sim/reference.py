@@ -17,6 +17,7 @@ from imptune.robot import lagrange_euler as le
 from imptune.robot.redundancy import posture_torque
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
+from imptune.sim.orientation import orientation_torque
 from imptune.sim.plan import Prepared
 from imptune.vecmath import SINCOS_LIMIT
 
@@ -55,6 +56,15 @@ def plate_friction(
         return np.zeros(3)
     v_t = v - (normal @ v) * normal
     return -surface.friction * fn * v_t / np.sqrt(v_t @ v_t + surface.friction_speed**2)
+
+
+def angular_jacobian(robot: object, T: FloatArray) -> FloatArray:
+    """World angular Jacobian (3, n) of the last link: revolute joints' world axes."""
+    cols = [
+        np.zeros(3) if robot.chain.kind[j] == le.PRISMATIC else T[j][:3, :3] @ robot.chain.axis[j]
+        for j in range(robot.n_joints)
+    ]
+    return np.column_stack(cols)
 
 
 class Step(NamedTuple):
@@ -127,6 +137,14 @@ def reference_step(
     if ctrl.null_space:  # posture control in the null space of the end-point task
         M = le.lagrange_euler_terms(robot, q, qd)[0]
         null = posture_torque(M, J, q, qd, task.q_d[s], ctrl.null_stiffness, ctrl.null_damping)
+    if ctrl.orientation:  # orientation impedance of the tool frame (sim.orientation)
+        target = ctrl.orientation_target
+        R_d = target[s] if target.shape[0] > 1 else target[0]
+        T = le.world_transforms(robot, q)
+        null = null + orientation_torque(
+            T[-1][:3, :3], angular_jacobian(robot, T), qd, R_d, ctrl.orientation_stiffness,
+            ctrl.orientation_damping,
+        )  # fmt: skip
     tau = np.clip(tau_id + null + J.T @ F, -ctrl.torque_limit, ctrl.torque_limit)  # eq. 15
     qdd, fn, f_plate = accelerate(q, qd, tau, p, J, v)
     if run.integrator == Kn.SEMI_IMPLICIT_EULER:

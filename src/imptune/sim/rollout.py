@@ -12,7 +12,12 @@ from numpy.typing import ArrayLike, NDArray
 from imptune.scenario.loader import as_scenario
 from imptune.scenario.schema import Scenario
 from imptune.sim import kernel as Kn
-from imptune.sim.metrics import limit_metrics, run_metrics, singularity_metrics
+from imptune.sim.metrics import (
+    limit_metrics,
+    orientation_metrics,
+    run_metrics,
+    singularity_metrics,
+)
 from imptune.sim.plan import Prepared, gains_to_axes, prepare, prepare_world
 from imptune.sim.result import SimulationResult
 from imptune.sim.transients import transient_metrics
@@ -91,6 +96,7 @@ def _result(
         )
     )  # fmt: skip
     metrics.update(singularity_metrics(prepared.robot, rec.q[:k]))
+    metrics.update(orientation_metrics(robot, rec.q[:k], prepared.orientation_target))
     diverged = status != Kn.OK
     text = Kn.STATUS_TEXT[status]
     if diverged:
