@@ -74,8 +74,12 @@ def test_every_metric_on_a_hand_computed_series():
         "time_at_torque_limit_s",
     }
     singular = {"min_manipulability", "elbow_flips"}  # singularity_metrics (test_singularity)
+    # orientation_metrics (test_orientation)
+    orientation = {"max_orientation_error_rad", "rms_orientation_error_rad"}
     transients = set(TRANSIENT_METRICS)
-    assert set(m) == set(METRIC_NAMES) - objective - effort - limits - singular - transients
+    assert set(m) == (
+        set(METRIC_NAMES) - objective - effort - limits - singular - transients - orientation
+    )
 
 
 def test_limit_metrics_on_a_hand_computed_series():

@@ -1,0 +1,247 @@
+"""Full-pose impedance: the tool frame's orientation held on SO(3) (imptune.sim.orientation)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from imptune.sim import orientation as OR
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def test_rotation_log_matches_scipy_everywhere_including_near_0_and_pi():
+    """The compiled logarithm against SciPy's rotation vector (an independent implementation)."""
+    rng = np.random.default_rng(1)
+    rotations = list(Rotation.random(400, random_state=2))
+    axes = rng.normal(size=(8, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    for angle in (0.0, 1e-12, 1e-7, 1e-3, 3.0, np.pi - 1e-6, np.pi - 1e-9):
+        rotations += [Rotation.from_rotvec(angle * a) for a in axes]
+    for r in rotations:
+        E = r.as_matrix()
+        ours = np.array(OR.rotation_log(*E.ravel()))
+        np.testing.assert_allclose(ours, r.as_rotvec(), rtol=0, atol=2e-12)
+        # and it is a logarithm: exp(log E) = E
+        np.testing.assert_allclose(Rotation.from_rotvec(ours).as_matrix(), E, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def panda():
+    pytest.importorskip("pinocchio")
+    import imptune
+
+    return imptune.robot_preset("panda")
+
+
+def compiled_torque(robot, q, qd, R_d, K, D, start=None):
+    from imptune.robot import kernels as Kk
+
+    n = robot.n_joints
+    R, o, z = np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3)), np.zeros((n, 3))
+    Kk.forward_kinematics(robot.packed_joints, robot.base_R, robot.base_p, q, R, o, z)
+    out = np.zeros(n) if start is None else start.copy()
+    OR.add_orientation_torque(robot.packed_joints, R, z, qd, R_d, K, D, start is not None, out)
+    return out
+
+
+def test_compiled_torque_matches_its_numpy_twin_and_the_6d_jacobian(panda):
+    rng = np.random.default_rng(3)
+    lo, hi = panda.position_limits.T
+    K, D = np.array([30.0, 40.0, 5.0]), np.array([2.0, 3.0, 0.5])
+    for _ in range(20):
+        q, qd = rng.uniform(lo, hi), rng.normal(size=7)
+        R_d = Rotation.random(random_state=rng.integers(1 << 30)).as_matrix()
+        R = panda.tip_pose(q)[:3, :3]
+        Jw = panda.spatial_jacobian(q)[3:]  # Pinocchio-checked (test_robot_files)
+        twin = OR.orientation_torque(R, Jw, qd, R_d, K, D)
+        np.testing.assert_allclose(compiled_torque(panda, q, qd, R_d, K, D), twin, atol=1e-12)
+        base = rng.normal(size=7)  # accumulate: added to what is there (the posture torque)
+        np.testing.assert_allclose(
+            compiled_torque(panda, q, qd, R_d, K, D, start=base), base + twin, atol=1e-12
+        )
+        # by hand: tool-frame error and moment, mapped to the world and through J_w^T
+        e = Rotation.from_matrix(R.T @ R_d).as_rotvec()
+        m = R @ (K * e - D * (R.T @ Jw @ qd))
+        np.testing.assert_allclose(twin, Jw.T @ m, atol=1e-12)
+
+
+def test_a_constant_moment_is_balanced_at_the_rotation_k_inverse_m(panda):
+    """Statics: the arm at rest under an external moment ``m`` (world) settles turned by ``m / k``.
+
+    Solved for the equilibrium joint angles (7 torque equations) independently
+    of the law's derivation; with the log map the rotation is ``exp([m / k]) R_d``
+    exactly, at 0.9 rad (a quaternion-vector law ``2 sin(theta / 2)`` would be 3 % off).
+    """
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    R_d = panda.tip_pose(q0)[:3, :3]
+    zero = np.zeros(7)
+    for K, m in ((np.full(3, 20.0), np.array([0.0, 18.0, 0.0])),
+                 (np.full(3, 20.0), np.array([6.0, -9.0, 12.0])),
+                 (np.array([15.0, 25.0, 40.0]), np.array([5.0, 4.0, -3.0]))):  # fmt: skip
+
+        def residual(q, K=K, m=m):
+            Jw = panda.spatial_jacobian(q)[3:]
+            return compiled_torque(panda, q, zero, R_d, K, zero) + Jw.T @ m
+
+        # the moment ramped up in steps, each solve from the last: the equilibrium the
+        # arm would follow (one jump could land on a singular pose, where J_w^T has a null space)
+        q = q0
+        for scale in np.linspace(0.1, 1.0, 10):
+            sol = least_squares(lambda q, s=scale, K=K, m=m: residual(q, K, s * m), q,
+                                xtol=1e-15, ftol=1e-15, gtol=1e-15)  # fmt: skip
+            q = sol.x
+        assert np.abs(sol.fun).max() < 1e-10
+        assert np.linalg.svd(panda.spatial_jacobian(q)[3:], compute_uv=False).min() > 0.1
+        R = panda.tip_pose(q)[:3, :3]
+        # K e = -R^T m in the tool frame: the tool is turned by R K^-1 R^T m from R_d
+        e = Rotation.from_matrix(R.T @ R_d).as_rotvec()
+        np.testing.assert_allclose(K * e, -R.T @ m, atol=1e-9)
+        if np.all(K == K[0]):
+            predicted = Rotation.from_rotvec(m / K[0]).as_matrix() @ R_d
+            np.testing.assert_allclose(R, predicted, atol=1e-9)
+            assert np.linalg.norm(m / K[0]) > 0.8
+
+
+@pytest.fixture(scope="module")
+def press():
+    pytest.importorskip("pinocchio")
+    import imptune
+
+    return imptune.load_scenario(EXAMPLES / "panda-press.toml")
+
+
+def test_kernel_with_orientation_matches_the_numpy_reference(press):
+    import imptune
+    from imptune.gains import to_axes
+    from imptune.scenario import with_values
+    from imptune.sim.plan import prepare
+    from imptune.sim.reference import reference_rollout
+
+    for null in (20.0, 0.0):
+        short = with_values(
+            press,
+            {
+                "task.segments[0].duration": 0.15, "task.segments[1].duration": 0.05,
+                "controller.orientation": "surface-normal",
+                "controller.orientation_stiffness": [30.0, 40.0, 5.0],
+                "controller.orientation_damping": [2.0, 3.0, 0.5],
+                "controller.null_space_stiffness": null,
+            },
+        )  # fmt: skip
+        prepared = prepare(short)
+        assert prepared.plan.controller.orientation
+        gains = to_axes(short.controller.gains, "gains")[0]
+        ref = reference_rollout(prepared, gains, n_steps=150)
+        res = imptune.simulate(short)
+        np.testing.assert_allclose(res.q[:150], ref["q"], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.qd[:150], ref["qd"], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(res.tau[:150], ref["tau"], rtol=0, atol=1e-7)
+        assert res.metrics["max_orientation_error_rad"] > 1e-3  # the law had work to do
+
+
+def test_posture_torque_still_leaves_the_end_point_alone_with_orientation_on(press):
+    """One kernel step from a disturbed pose, posture control on and off, orientation on both.
+
+    The joint accelerations differ by the posture torque; the end point's do not
+    (``J dqdd`` is zero to rounding), so the orientation torque added to the
+    same buffer did not spoil the projection.
+    """
+    from imptune.scenario import with_values
+    from imptune.sim import kernel as Kn
+    from imptune.sim.plan import gains_to_axes, prepare
+
+    runs = []
+    for null in (20.0, 0.0):
+        sc = with_values(
+            press,
+            {"controller.orientation": "fixed", "controller.orientation_stiffness": 30.0,
+             "controller.orientation_damping": 2.0, "controller.null_space_stiffness": null,
+             "controller.null_space_damping": 0.0},
+        )  # fmt: skip
+        prepared = prepare(sc)
+        plan = prepared.plan
+        q0 = plan.run.q0 + np.array([0.05, -0.04, 0.06, 0.03, -0.05, 0.04, 0.02])
+        plan = plan._replace(run=plan.run._replace(q0=q0))
+        rec = Kn.empty_recording(7, prepared.n_steps)
+        Kn.rollout(plan, gains_to_axes([sc.controller.gains])[0], True, rec)
+        runs.append(rec.qd[1].copy())
+    J = prepared.robot.jacobian(q0)
+    dqd = runs[0] - runs[1]  # dt * M^-1 tau_null
+    assert np.linalg.norm(dqd) > 1e-4
+    assert np.abs(J @ dqd).max() < 1e-12 * max(1.0, np.abs(dqd).max())
+
+
+def test_panda_keeps_its_orientation_while_pushing_and_drifts_without(press):
+    """examples/panda-press.toml (20 N, 25 cm slide): the tool's angle from its start rotation."""
+    import imptune
+    from imptune.scenario import with_values
+
+    held = imptune.simulate(
+        with_values(
+            press,
+            {
+                "controller.orientation": "fixed",
+                "controller.orientation_stiffness": 50.0,
+                "controller.orientation_damping": 3.0,
+            },
+        )
+    )
+    free = imptune.simulate(press)
+    assert not held.diverged and not free.diverged
+    # measured: 0.012 rad held, 0.50 rad without orientation control
+    assert held.metrics["max_orientation_error_rad"] < 0.02
+    assert free.metrics["max_orientation_error_rad"] > 0.3
+    pressing = held.force_desired > 0
+    assert np.median(held.normal_force[pressing]) == pytest.approx(20.0, rel=0.05)
+
+
+def test_targets_and_damping_conventions(press):
+    from imptune.scenario import with_values
+    from imptune.sim.plan import prepare
+
+    base = prepare(press)
+    R0 = base.robot.tip_pose(base.q_d[0])[:3, :3]
+    rpy = Rotation.from_matrix(R0).as_euler("xyz", degrees=True)  # extrinsic x, y, z
+    given = prepare(
+        with_values(
+            press,
+            {
+                "controller.orientation": "rpy",
+                "controller.orientation_rpy_deg": rpy.tolist(),
+                "controller.orientation_stiffness": [4.0, 9.0, 16.0],
+                "controller.orientation_damping_ratio": 0.5,
+            },
+        )
+    )
+    ctrl = given.plan.controller
+    np.testing.assert_allclose(ctrl.orientation_target[0], R0, atol=1e-12)
+    np.testing.assert_allclose(ctrl.orientation_damping, [2.0, 3.0, 4.0])  # 2 zeta sqrt(K)
+    vertical = prepare(with_values(press, {"controller.orientation": "surface-normal"}))
+    R_d = vertical.orientation_target[0]
+    np.testing.assert_allclose(R_d[:, 2], [0.0, 0.0, -1.0], atol=1e-12)  # into the table
+    # the desired joint path takes that rotation at every step
+    errors = OR.orientation_errors(vertical.robot, vertical.q_d, vertical.orientation_target)
+    assert errors.max() < 1e-8
+    assert not base.plan.controller.orientation
+    np.testing.assert_allclose(base.orientation_target[0], R0)  # what the metrics measure from
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"controller.orientation_rpy_deg": [0.0, 0.0, 0.0]}, r"orientation_rpy_deg"),
+        ({"controller.orientation": "rpy"}, r"orientation_rpy_deg"),
+        ({"controller.orientation_stiffness": [1.0, 2.0]}, r"orientation_stiffness"),
+        ({"controller.orientation": "sideways"}, r"controller\.orientation"),
+    ],
+)
+def test_bad_orientation_input_names_the_field(press, values, message):
+    from imptune.scenario import ScenarioError, with_values
+
+    with pytest.raises(ScenarioError, match=message):
+        with_values(press, values)
