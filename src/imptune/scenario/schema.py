@@ -231,6 +231,14 @@ class ControllerSpec(_Spec):
     #: D = 2 zeta sqrt(K) per axis (franka_ros' convention: a unit inertia)
     orientation_damping_ratio: NonNegFloat = 1.0
 
+    #: joint limits of the description file honoured by the controller (generic path):
+    #: within joint_limit_margin of a position limit a spring [N m/rad] and a damper
+    #: [N m s/rad] push the joint back; beyond a velocity limit a damper; 0 is off
+    joint_limit_stiffness: NonNegFloat = 0.0  # [N m/rad]
+    joint_limit_damping: NonNegFloat = 0.0  # [N m s/rad]
+    joint_limit_margin: NonNegFloat = 0.05  # [rad] (m for a prismatic joint)
+    velocity_limit_damping: NonNegFloat = 0.0  # [N m s/rad]
+
     @model_validator(mode="after")
     def _orientation_target(self) -> ControllerSpec:
         if (self.orientation == "rpy") != (self.orientation_rpy_deg is not None):

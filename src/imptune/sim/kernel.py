@@ -135,6 +135,16 @@ class ControllerData(NamedTuple):
     orientation_target: np.ndarray  # (1 or S, 3, 3) desired tool rotation (world)
     orientation_stiffness: np.ndarray  # (3,) about the tool axes [N m/rad]
     orientation_damping: np.ndarray  # (3,) [N m s/rad]
+    # joint-limit spring/damper and velocity damper (generic path), see
+    # imptune.sim.orientation.add_limit_torque
+    joint_limits: bool
+    limit_lo: np.ndarray  # (n,) lower position limits [rad or m], -inf for none
+    limit_hi: np.ndarray  # (n,) upper
+    limit_margin: float  # [rad or m] band inside each limit where the spring acts
+    limit_stiffness: float  # [N m/rad]
+    limit_damping: float  # [N m s/rad]
+    velocity_limit: np.ndarray  # (n,) [rad/s], inf for none
+    velocity_damping: float  # [N m s/rad]
 
 
 class ObjectiveData(NamedTuple):
@@ -546,7 +556,7 @@ def _stage(kind, model, shape, n, reads_force, control, plan, w, gains, Kc, step
     mode = plan.controller.feedforward
     need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
-    null = scratch[13]  # posture + orientation torques; stays zero when both are off
+    null = scratch[13]  # posture, orientation, joint-limit torques; zero when all are off
     for l in range(LANES):
         if kind == CLOSED_FORM:
             _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
@@ -556,6 +566,12 @@ def _stage(kind, model, shape, n, reads_force, control, plan, w, gains, Kc, step
                 _null_space(plan.controller, task.q_d[s], n, w, Y, YD, l, scratch)
             if control and plan.controller.orientation:
                 _orientation(plan, n, s, scratch)
+            if control and plan.controller.joint_limits:
+                ct = plan.controller
+                OR.add_limit_torque(scratch[10], scratch[11], ct.limit_lo, ct.limit_hi,
+                                    ct.limit_margin, ct.limit_stiffness, ct.limit_damping,
+                                    ct.velocity_limit, ct.velocity_damping,
+                                    ct.null_space | ct.orientation, null)  # fmt: skip
         v0 = 0.0
         v1 = 0.0
         v2 = 0.0

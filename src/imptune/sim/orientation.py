@@ -1,5 +1,8 @@
 """Orientation impedance on SO(3): the tool frame's rotation pulled to a desired rotation.
 
+(Also the joint-limit torques of :func:`add_limit_torque`: the other per-joint
+term the generic path adds beside the posture torque.)
+
 The law (docs/robots.md, "Full-pose impedance"), with ``R`` the tool frame's
 world rotation, ``R_d`` the desired one and ``omega`` the tool's world angular
 velocity ``J_w qd``:
@@ -194,3 +197,41 @@ def orientation_errors(model: object, q: FloatArray, R_d: FloatArray) -> FloatAr
     _tool_rotations(model.packed_joints, model.base_R, model.base_p, q, R)
     targets = R_d[: R.shape[0]] if R_d.shape[0] > 1 else np.broadcast_to(R_d, R.shape)
     return np.linalg.norm(rotation_error(R, targets), axis=-1)
+
+
+@njit(**_JIT)
+def add_limit_torque(q, qd, lo, hi, margin, stiffness, damping, v_limit, v_damping, accumulate,
+                     out):  # fmt: skip
+    """Joint-limit torques into ``out`` (n,): a spring and damper near each position limit
+    and a damper on speed beyond the velocity limit (see :func:`limit_torque`)."""
+    n = q.shape[0]
+    for i in range(n):
+        below = (lo[i] + margin) - q[i]  # > 0 inside the lower band
+        above = q[i] - (hi[i] - margin)  # > 0 inside the upper band
+        u = 0.0
+        if below > 0.0:
+            u = stiffness * below - damping * qd[i]
+        elif above > 0.0:
+            u = -stiffness * above - damping * qd[i]
+        excess = qd[i] - v_limit[i] if qd[i] > v_limit[i] else 0.0
+        excess = qd[i] + v_limit[i] if qd[i] < -v_limit[i] else excess
+        u -= v_damping * excess
+        out[i] = out[i] + u if accumulate else u
+
+
+def limit_torque(
+    q: FloatArray, qd: FloatArray, lo: FloatArray, hi: FloatArray, margin: float,
+    stiffness: float, damping: float, v_limit: FloatArray, v_damping: float,
+) -> FloatArray:  # fmt: skip
+    """NumPy twin of :func:`add_limit_torque` [N m].
+
+    Within ``margin`` of a position limit (and past it) a spring
+    ``stiffness * depth`` pushes the joint back and a damper ``-damping * qd``
+    acts; beyond the velocity limit ``v_limit`` a damper
+    ``-v_damping * (qd - clip(qd, -v_limit, v_limit))``. Joints without limits
+    (``inf``) never feel them.
+    """
+    below, above = (lo + margin) - q, q - (hi - margin)
+    u = np.where(below > 0, stiffness * below - damping * qd, 0.0)
+    u = np.where((below <= 0) & (above > 0), -stiffness * above - damping * qd, u)
+    return u - v_damping * (qd - np.clip(qd, -v_limit, v_limit))

@@ -222,6 +222,22 @@ def orientation_data(scenario: Scenario, target: FloatArray) -> dict[str, object
     }
 
 
+def limit_data(c: object, robot: RobotModel) -> dict[str, object]:
+    """The kernel's joint-limit fields from ``controller.joint_limit_*`` and the robot's limits."""
+    f64 = np.ascontiguousarray
+    on = c.joint_limit_stiffness > 0 or c.joint_limit_damping > 0 or c.velocity_limit_damping > 0
+    return {
+        "joint_limits": bool(on),
+        "limit_lo": f64(robot.position_limits[:, 0], dtype=float),
+        "limit_hi": f64(robot.position_limits[:, 1], dtype=float),
+        "limit_margin": float(c.joint_limit_margin),
+        "limit_stiffness": float(c.joint_limit_stiffness),
+        "limit_damping": float(c.joint_limit_damping),
+        "velocity_limit": f64(robot.velocity_limit, dtype=float),
+        "velocity_damping": float(c.velocity_limit_damping),
+    }
+
+
 def _prepare(scenario: Scenario) -> Prepared:
     robot = build_robot(scenario.robot)
     n = robot.n_joints
@@ -292,6 +308,7 @@ def _prepare(scenario: Scenario) -> Prepared:
             feedforward=_FF[c.feedforward], torque_limit=f64(limits),
             null_space=bool(np.any(null_k) or np.any(null_d)), null_stiffness=null_k,
             null_damping=null_d, **orientation_data(scenario, R_target),
+            **limit_data(c, robot),
         ),
         objective=Kn.ObjectiveData(
             w_pos=f64(w_pos.astype(float)), w_force=f64(w_force.astype(float))

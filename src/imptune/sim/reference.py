@@ -17,7 +17,7 @@ from imptune.robot import lagrange_euler as le
 from imptune.robot.redundancy import posture_torque
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
-from imptune.sim.orientation import orientation_torque
+from imptune.sim.orientation import limit_torque, orientation_torque
 from imptune.sim.plan import Prepared
 from imptune.vecmath import SINCOS_LIMIT
 
@@ -170,6 +170,11 @@ def reference_step(
         null = null + orientation_torque(
             T[-1][:3, :3], angular_jacobian(robot, T), qd, R_d, ctrl.orientation_stiffness,
             ctrl.orientation_damping,
+        )  # fmt: skip
+    if ctrl.joint_limits:  # the description's limits honoured (sim.orientation.limit_torque)
+        null = null + limit_torque(
+            q, qd, ctrl.limit_lo, ctrl.limit_hi, ctrl.limit_margin, ctrl.limit_stiffness,
+            ctrl.limit_damping, ctrl.velocity_limit, ctrl.velocity_damping,
         )  # fmt: skip
     tau = np.clip(tau_id + null + J.T @ F, -ctrl.torque_limit, ctrl.torque_limit)  # eq. 15
     qdd, fn, f_plate = accelerate(q, qd, tau, p, J, v)
