@@ -15,6 +15,9 @@ joint-limit springs on.
 Usage::
 
     python benchmarks/bench_pose_step.py --baseline /tmp/imptune-base --rounds 3
+
+The first round compiles the kernel of each checkout into its cache (minutes);
+the timings exclude it (each child runs a block before timing).
 """
 
 from __future__ import annotations
@@ -73,14 +76,23 @@ def main() -> None:
     ap.add_argument("--baseline", type=Path, required=True)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--cache", default="/tmp/imptune-bench-cache")
+    ap.add_argument(
+        "--cache-base",
+        default="/tmp/imptune-bench-cache-base",
+        help="IMPTUNE_CACHE_DIR of the baseline's children",
+    )
+    ap.add_argument(
+        "--cache-new",
+        default="/tmp/imptune-bench-cache-new",
+        help="IMPTUNE_CACHE_DIR of this checkout's children",
+    )
     args = ap.parse_args()
     runs = [(args.baseline, "as-given"), (ROOT, "as-given"), (ROOT, "orientation"),
             (ROOT, "limits")]  # fmt: skip
     times: dict[tuple[str, str], list[float]] = {}
     for r in range(args.rounds):
         for tree, config in runs:
-            cache = f"{args.cache}-{'base' if tree == args.baseline else 'new'}"
+            cache = args.cache_base if tree == args.baseline else args.cache_new
             t = child(tree, config, args.repeats, cache)
             times.setdefault((str(tree), config), []).append(t)
             print(f"round {r + 1}: {tree} {config}: {t * 1e6:.3f} us/step", flush=True)
