@@ -33,6 +33,8 @@ KERNEL_SOURCES = (
     "vecmath.py",
     "sim/kernel.py",
     "sim/joint_path.py",
+    # orientation and joint-limit torques of the generic path, compiled inline too
+    "sim/orientation.py",
     # the control laws, compiled inline into the kernel
     "controllers/__init__.py",
     "controllers/common.py",

@@ -54,6 +54,7 @@ from imptune.numba_setup import JIT, announce_compile, as_constant
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot import kernels as K
 from imptune.sim import laws
+from imptune.sim import orientation as OR
 from imptune.vecmath import SINCOS_LIMIT
 
 OK, NON_FINITE, TOO_FAST, SINGULAR = 0, 1, 2, 3
@@ -142,6 +143,22 @@ class ControllerData(NamedTuple):
     null_space: bool
     null_stiffness: np.ndarray  # (n,) [N m/rad]
     null_damping: np.ndarray  # (n,) [N m s/rad]
+    # orientation impedance of the tool frame (generic path), see imptune.sim.orientation;
+    # off: one identity row and zero gains, never read
+    orientation: bool
+    orientation_target: np.ndarray  # (1 or S, 3, 3) desired tool rotation (world)
+    orientation_stiffness: np.ndarray  # (3,) about the tool axes [N m/rad]
+    orientation_damping: np.ndarray  # (3,) [N m s/rad]
+    # joint-limit spring/damper and velocity damper (generic path), see
+    # imptune.sim.orientation.add_limit_torque
+    joint_limits: bool
+    limit_lo: np.ndarray  # (n,) lower position limits [rad or m], -inf for none
+    limit_hi: np.ndarray  # (n,) upper
+    limit_margin: float  # [rad or m] band inside each limit where the spring acts
+    limit_stiffness: float  # [N m/rad]
+    limit_damping: float  # [N m s/rad]
+    velocity_limit: np.ndarray  # (n,) [rad/s], inf for none
+    velocity_damping: float  # [N m s/rad]
     # the control law (imptune.controllers: IMPEDANCE ... FORCE_TRACKING), a compile-time key
     law: int = 0
     # variable impedance, per step: the segments whose gains are blended, and how far
@@ -390,6 +407,21 @@ def _null_space(ctrl, q_d, n, w, Y, YD, l, scratch):
         qd = w[(YD + i) * LANES + l]
         tau0[i] = ctrl.null_stiffness[i] * (q_d[i] - q) - ctrl.null_damping[i] * qd
     K.null_space_torque(M, J, tau0, L, X, y, A, LA, b, null)
+
+
+@njit(**_INLINE)
+def _orientation(plan, n, s, scratch):
+    """Lane's orientation-impedance torque added to the posture torque ``scratch[13]``.
+
+    Reads the frames, joint axes and speeds :func:`_dynamics_generic` just left
+    in ``scratch``; ``_control`` adds ``scratch[13]`` on the generic path.
+    """
+    ctrl = plan.controller
+    target = ctrl.orientation_target
+    R_d = target[s] if target.shape[0] > 1 else target[0]
+    OR.add_orientation_torque(plan.robot.joints, scratch[0], scratch[12], scratch[11], R_d,
+                              ctrl.orientation_stiffness, ctrl.orientation_damping,
+                              ctrl.null_space, scratch[13])  # fmt: skip
 
 
 @njit(**_INLINE)
@@ -658,7 +690,7 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
     mode = plan.controller.feedforward
     need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
-    null = scratch[13]  # stays zero unless null-space posture control runs
+    null = scratch[13]  # posture, orientation, joint-limit torques; zero when all are off
     if family != IMPEDANCE_FAMILY:
         ctrl = plan.controller
         law = ctrl.law
@@ -671,6 +703,14 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
             _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
             if control and plan.controller.null_space:
                 _null_space(plan.controller, task.q_d[s], n, w, Y, YD, l, scratch)
+            if control and plan.controller.orientation:
+                _orientation(plan, n, s, scratch)
+            if control and plan.controller.joint_limits:
+                ct = plan.controller
+                OR.add_limit_torque(scratch[10], scratch[11], ct.limit_lo, ct.limit_hi,
+                                    ct.limit_margin, ct.limit_stiffness, ct.limit_damping,
+                                    ct.velocity_limit, ct.velocity_damping,
+                                    ct.null_space | ct.orientation, null)  # fmt: skip
         v0 = 0.0
         v1 = 0.0
         v2 = 0.0
