@@ -125,7 +125,7 @@ class SurfaceData(NamedTuple):
     center: np.ndarray  # (3,) sphere: centre; cylinder: a point on the axis [m]
     axis: np.ndarray  # (3,) cylinder: unit axis
     radius: float  # sphere, cylinder [m]
-    heights: np.ndarray  # height map: (ny + 2, nx + 2) padded nodes [m]; (0, 0) otherwise
+    heights: np.ndarray  # height map: (ny + 2, nx + 2) padded nodes [m]; (0,) otherwise
     grid: np.ndarray  # height map: (x0, y0, z0, dx, dy) [m]
     model: int  # KELVIN_VOIGT or HUNT_CROSSLEY
     stiffness: float

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from imptune.numba_setup import JIT
 
@@ -124,6 +125,32 @@ def heightmap_contact(heights, grid, p0, p1, p2):
     return depth, nx, ny, nz
 
 
+def map_contact(heights, grid, p0, p1, p2):
+    """:func:`heightmap_contact` where ``heights`` is a map (2-D), a stub otherwise.
+
+    Chosen by the type of ``heights`` when the kernel is typed: a plan without a
+    height map holds a 1-D placeholder, so its kernel never types or compiles the
+    map's Newton iteration (which doubled every kernel's first compile when it
+    was only a branch folded away later).
+    """
+    raise NotImplementedError("compiled code only (imptune.sim.laws.heightmap_contact)")
+
+
+@overload(map_contact, jit_options=JIT, inline="always")
+def _map_contact(heights, grid, p0, p1, p2):
+    if isinstance(heights, types.Array) and heights.ndim == 2:
+
+        def on_the_map(heights, grid, p0, p1, p2):
+            return heightmap_contact(heights, grid, p0, p1, p2)
+
+        return on_the_map
+
+    def no_map(heights, grid, p0, p1, p2):
+        return -1.0, 0.0, 0.0, 1.0
+
+    return no_map
+
+
 @njit(**_INLINE)
 def surface_contact(shape, geometry, heights, p0, p1, p2):
     """Penetration depth [m] and outward unit normal of the surface at the end point.
@@ -137,7 +164,8 @@ def surface_contact(shape, geometry, heights, p0, p1, p2):
     - CYLINDER of axis ``c + s a`` (``a`` unit): the same with ``p - c``
       less its part along ``a``;
     - HEIGHTMAP ``z = h(x, y)`` on the grid ``(x0, y0, z0, dx, dy)`` of
-      ``heights`` (:func:`heightmap_contact`), pushed on from above.
+      ``heights`` (:func:`heightmap_contact`; 1-D for the other shapes, see
+      :func:`map_contact`), pushed on from above.
 
     Exact for all four (the closest point of a sphere or cylinder is on the
     radial line; a height map's is Newton's to rounding). Sphere and cylinder
@@ -148,7 +176,7 @@ def surface_contact(shape, geometry, heights, p0, p1, p2):
     if shape == PLANE:
         return offset - (nx * p0 + ny * p1 + nz * p2), nx, ny, nz
     if shape == HEIGHTMAP:
-        return heightmap_contact(heights, (x0, y0, z0, dx, dy), p0, p1, p2)
+        return map_contact(heights, (x0, y0, z0, dx, dy), p0, p1, p2)
     r0 = p0 - cx
     r1 = p1 - cy
     r2 = p2 - cz

@@ -156,7 +156,8 @@ def true_surface(spec: PlateSpec) -> Kn.SurfaceData:
         center=f64(spec.center if curved else np.zeros(3), dtype=float),
         axis=f64(spec.axis, dtype=float),
         radius=float(spec.radius) + d if curved else 0.0,
-        heights=f64(surfaces.padded_heights(spec) if mapped else np.zeros((0, 0))),
+        # 1-D without a map: its kernel then compiles no map code (sim.laws.map_contact)
+        heights=f64(surfaces.padded_heights(spec) if mapped else np.zeros(0)),
         grid=f64(surfaces.heightmap_grid(spec, d) if mapped else np.zeros(5)),
         model=_CONTACT[spec.model],
         stiffness=float(spec.stiffness),
