@@ -987,7 +987,8 @@ def _call_block(key: tuple[int, int, int, int, bool, int], args: tuple) -> None:
     if direct is not None:
         direct(*key, *args)
         return
-    announce_compile(_block, "the simulation kernel", 30.0)
+    # 124 s of CPU measured on a busy machine for the paper's (docs/performance.md)
+    announce_compile(_block, "the simulation kernel", 100.0)
     # compiled (or loaded from the cache) for the literal signature itself: a call
     # through the dispatcher would first try, and fail, to compile it non-literal
     signature = tuple(types.literal(v) for v in key) + tuple(typeof(a) for a in args)
