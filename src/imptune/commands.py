@@ -309,7 +309,9 @@ def run_compare(args: argparse.Namespace) -> int:
     scenario = read_scenario(args.scenario)
     if args.laws is not None:
         return _run_compare_laws(args, scenario)
-    names = _names(args.optimizers or _DEFAULT_OPTIMIZERS, "--optimizers")
+    # an empty --optimizers is refused (compare names none given), not taken as the default
+    given = _DEFAULT_OPTIMIZERS if args.optimizers is None else args.optimizers
+    names = _names(given, "--optimizers")
     table = compare(
         scenario,
         names,
