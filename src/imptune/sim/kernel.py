@@ -46,6 +46,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import literally, njit, typeof, types
+from numba.extending import overload
 
 from imptune import controllers as C
 from imptune.controllers import admittance, force_tracking, hybrid, impedance
@@ -642,6 +643,134 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
     return ok
 
 
+# -- chosen by the kernel's compile-time key ----------------------------------
+# Numba types every branch of a function before the optimiser folds the ones a
+# constant rules out, and typing the branches not taken (the generic dynamics
+# in the closed-form kernel, the other laws in the impedance kernel, a second
+# contact for a force sensor nobody reads) tripled the first compile. Each is
+# therefore an ``@overload`` chosen by the literal type of its key, so a
+# kernel types only its own code (docs/performance.md).
+
+
+def _dynamics(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l, s, scratch):
+    """Lane ``l``'s ``p, J, M, h, g`` into ``w``; on the generic path (``kind``) with
+    ``control``, also its posture, orientation and joint-limit torques into ``scratch[13]``."""
+    raise NotImplementedError("compiled code only (imptune.sim.kernel)")
+
+
+@overload(_dynamics, prefer_literal=True, jit_options=JIT, inline="always")
+def _dynamics_of_kind(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l, s, scratch):
+    if not isinstance(kind, types.IntegerLiteral):
+        return None
+    if kind.literal_value == CLOSED_FORM:
+
+        def closed_form(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l, s, scratch):
+            _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
+
+        return closed_form
+
+    def generic(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l, s, scratch):
+        _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
+        ct = plan.controller
+        if control and ct.null_space:
+            _null_space(ct, plan.task.q_d[s], n, w, Y, YD, l, scratch)
+        if control and ct.orientation:
+            _orientation(plan, n, s, scratch)
+        if control and ct.joint_limits:
+            OR.add_limit_torque(scratch[10], scratch[11], ct.limit_lo, ct.limit_hi,
+                                ct.limit_margin, ct.limit_stiffness, ct.limit_damping,
+                                ct.velocity_limit, ct.velocity_damping,
+                                ct.null_space | ct.orientation, scratch[13])  # fmt: skip
+
+    return generic
+
+
+def _read_force(reads_force, n, model, shape, surf, w, l, v0, v1, v2, late, noise):
+    """The force sensor's reading of lane ``l`` into rows ``MF`` when the law reads one."""
+    raise NotImplementedError("compiled code only (imptune.sim.kernel)")
+
+
+@overload(_read_force, prefer_literal=True, jit_options=JIT, inline="always")
+def _read_force_if_read(reads_force, n, model, shape, surf, w, l, v0, v1, v2, late, noise):
+    if not isinstance(reads_force, types.BooleanLiteral):
+        return None
+    if not reads_force.literal_value:
+
+        def unread(reads_force, n, model, shape, surf, w, l, v0, v1, v2, late, noise):
+            return None
+
+        return unread
+
+    def read(reads_force, n, model, shape, surf, w, l, v0, v1, v2, late, noise):
+        FC = layout(n)[8]
+        MF, DF = sensor_rows(n)[2], sensor_rows(n)[5]
+        # the force sensor samples with the encoders: the contact at this state
+        _contact(n, model, shape, surf, w, l, v0, v1, v2)
+        for r in range(3):
+            now = w[(FC + r) * LANES + l]
+            w[(MF + r) * LANES + l] = (w[(DF + r) * LANES + l] if late else now) + noise[r]
+
+    return read
+
+
+def _law_inputs(family, ctrl, s, dt):
+    """Step ``s``'s inputs of the other laws: ``(law, sched, select, flim, dt)``."""
+    raise NotImplementedError("compiled code only (imptune.sim.kernel)")
+
+
+@overload(_law_inputs, prefer_literal=True, jit_options=JIT, inline="always")
+def _law_inputs_of_family(family, ctrl, s, dt):
+    if not isinstance(family, types.IntegerLiteral):
+        return None
+    if family.literal_value == IMPEDANCE_FAMILY:
+
+        def none(family, ctrl, s, dt):  # the impedance law's arrays are empty: never read
+            return IMPEDANCE, (0, 0, 1.0), 0.0, 0.0, dt
+
+        return none
+
+    def scheduled(family, ctrl, s, dt):
+        sched = (ctrl.blend_from[s], ctrl.blend_to[s], ctrl.blend[s])
+        return ctrl.law, sched, ctrl.selection[s], ctrl.force_limit, dt
+
+    return scheduled
+
+
+def _act(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
+         normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
+    """The control law of lane ``l``: :func:`_control` or :func:`_control_law` by ``family``."""
+    raise NotImplementedError("compiled code only (imptune.sim.kernel)")
+
+
+@overload(_act, prefer_literal=True, jit_options=JIT, inline="always")
+def _act_of_family(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
+                   force, normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
+    if not isinstance(family, types.IntegerLiteral):
+        return None
+    if family.literal_value == IMPEDANCE_FAMILY:
+
+        def impedance_law(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit,
+                          defl, force, normal, p0, p1, p2, v0, v1, v2, null, with_null,
+                          fd):  # fmt: skip
+            _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal,
+                     p0, p1, p2, v0, v1, v2, null, with_null)  # fmt: skip
+
+        return impedance_law
+
+    def other_laws(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
+                   force, normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
+        law, sched, select, flim, dt = inputs
+        MF = sensor_rows(n)[2]
+        # the measured contact force along the planned normal
+        f_m = (w[MF * LANES + l] * normal[0] + w[(MF + 1) * LANES + l] * normal[1]
+               + w[(MF + 2) * LANES + l] * normal[2])  # fmt: skip
+        _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
+                     normal, p0, p1, p2, v0, v1, v2, null, with_null, f_m, fd, sched, select,
+                     flim, dt)  # fmt: skip
+
+    return other_laws
+
+
 @njit(**_INLINE)
 def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, Kc, step,
            scratch):  # fmt: skip
@@ -656,8 +785,7 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
     task, surface, obj = plan.task, plan.surface, plan.objective
     (_, _, Y, YD, DYN, VEL, _, _, FC, _, _, _, _, _, DX, _, OBJ, OK_, ALIVE, _) = layout(n)
     J0 = dynamics_rows(n)[1]
-    MP, MV, MF, DP, DV, DF = sensor_rows(n)
-    FC0 = layout(n)[8]
+    MP, MV, _, DP, DV, _ = sensor_rows(n)
     s = step
     sensor = plan.sensor
     # the first reading stands in for the ones before it
@@ -691,26 +819,10 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
     need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
     null = scratch[13]  # posture, orientation, joint-limit torques; zero when all are off
-    if family != IMPEDANCE_FAMILY:
-        ctrl = plan.controller
-        law = ctrl.law
-        sched = (ctrl.blend_from[s], ctrl.blend_to[s], ctrl.blend[s])
-        select, flim, dt = ctrl.selection[s], ctrl.force_limit, plan.run.dt
+    law_inputs = _law_inputs(family, plan.controller, s, plan.run.dt)
+    with_null = as_constant(kind) == GENERIC
     for l in range(LANES):
-        if kind == CLOSED_FORM:
-            _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
-        else:
-            _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
-            if control and plan.controller.null_space:
-                _null_space(plan.controller, task.q_d[s], n, w, Y, YD, l, scratch)
-            if control and plan.controller.orientation:
-                _orientation(plan, n, s, scratch)
-            if control and plan.controller.joint_limits:
-                ct = plan.controller
-                OR.add_limit_torque(scratch[10], scratch[11], ct.limit_lo, ct.limit_hi,
-                                    ct.limit_margin, ct.limit_stiffness, ct.limit_damping,
-                                    ct.velocity_limit, ct.velocity_damping,
-                                    ct.null_space | ct.orientation, null)  # fmt: skip
+        _dynamics(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l, s, scratch)
         v0 = 0.0
         v1 = 0.0
         v2 = 0.0
@@ -736,24 +848,9 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
             w[MV * LANES + l] = u0
             w[(MV + 1) * LANES + l] = u1
             w[(MV + 2) * LANES + l] = u2
-            if reads_force:
-                # the force sensor samples with the encoders: the contact at this state
-                _contact(n, model, shape, surf, w, l, v0, v1, v2)
-                for r in range(3):
-                    now = w[(FC0 + r) * LANES + l]
-                    w[(MF + r) * LANES + l] = (
-                        w[(DF + r) * LANES + l] if late_force else now
-                    ) + ef[r]
-            if family == IMPEDANCE_FAMILY:
-                _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
-                         normal, m0, m1, m2, u0, u1, u2, null, kind == GENERIC)  # fmt: skip
-            else:
-                # the measured contact force along the planned normal
-                f_m = (w[MF * LANES + l] * normal[0] + w[(MF + 1) * LANES + l] * normal[1]
-                       + w[(MF + 2) * LANES + l] * normal[2])  # fmt: skip
-                _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
-                             force, normal, m0, m1, m2, u0, u1, u2, null, kind == GENERIC, f_m,
-                             fd, sched, select, flim, dt)  # fmt: skip
+            _read_force(reads_force, n, model, shape, surf, w, l, v0, v1, v2, late_force, ef)
+            _act(family, law_inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
+                 force, normal, m0, m1, m2, u0, u1, u2, null, with_null, fd)  # fmt: skip
     # a second loop over lanes: one loop holding the whole step is more than the
     # compiler's vectoriser accepts
     for l in range(LANES):
@@ -799,14 +896,9 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
     seeded run must give the same numbers in every process.
     """
     # constants from here on: branches on them fold, joint loops unroll
-    kind, model, shape, n, reads_force, family = (
-        as_constant(kind),
-        as_constant(model),
-        as_constant(shape),
-        as_constant(n),
-        as_constant(reads_force),
-        as_constant(family),
-    )
+    # (``kind``, ``reads_force`` and ``family`` stay literal: the code they choose
+    # is picked by their type, see _dynamics)
+    model, shape, n = as_constant(model), as_constant(shape), as_constant(n)
     task, run = plan.task, plan.run
     S = task.x_d.shape[0]
     dt = run.dt
@@ -836,7 +928,7 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
     H = max(pose_delay, force_delay) + 1
     history = np.zeros(H * 9 * LANES if delayed else 0)
     # the integral's error: the task path's, force tracking's the reference's
-    tracking = family != IMPEDANCE_FAMILY and plan.controller.law == FORCE_TRACKING
+    tracking = as_constant(family) != IMPEDANCE_FAMILY and plan.controller.law == FORCE_TRACKING
     ERR = E if tracking else DX
     n_alive = 0
     for l in range(LANES):
