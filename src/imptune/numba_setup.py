@@ -13,6 +13,7 @@ module that defines a kernel.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import os
 import sys
@@ -20,6 +21,7 @@ import tempfile
 from pathlib import Path
 
 import numba
+import numba.core.ir
 from numba.core import types
 from numba.extending import intrinsic
 
@@ -142,3 +144,78 @@ def announce_compile(dispatcher: object, what: str, seconds: float) -> None:
         f"imptune: compiling {what} for the first run, about {seconds:.0f} s; {where}",
         file=sys.stderr,
     )
+
+
+class _OneScopeCopy:
+    """``copy`` for Numba's inliner: one memo per IR copied, not one per block.
+
+    Numba (0.59 to 0.62 at least) copies a callee's IR block by block with a
+    fresh memo each time, so the function's whole scope (every variable) is
+    copied once per block: the cost grows as blocks times variables, and our
+    kernels, made of inlined functions, spent a third of their first compile
+    there (numba/numba#8989, #9204; numba-cuda#688 measured the same). Here
+    the blocks of one IR share a memo, so the scope is copied once; the copy
+    is the same IR (the blocks shared one scope before copying, they share
+    one copy of it now). Anything else is passed to :func:`copy.deepcopy`.
+    """
+
+    copy = staticmethod(copy.copy)
+
+    def __init__(self) -> None:
+        self._scope: object = None
+        self._memo: dict = {}
+        self._seen: set[int] = set()
+
+    def deepcopy(self, x: object, memo: dict | None = None) -> object:
+        if memo is not None or not isinstance(x, numba.core.ir.Block):
+            return copy.deepcopy(x, memo)
+        # a block of another scope, or one already copied, starts a new IR copy
+        if x.scope is not self._scope or id(x) in self._seen:
+            self._scope, self._memo, self._seen = x.scope, {}, set()
+        self._seen.add(id(x))
+        return copy.deepcopy(x, self._memo)
+
+
+def _share_scope_copies() -> None:
+    from numba.core import inline_closurecall
+
+    # only where the inliner uses the module as we know it (else: slower, not wrong)
+    if getattr(inline_closurecall, "copy", None) is copy:
+        inline_closurecall.copy = _OneScopeCopy()
+
+
+def _type_inline_overloads_once() -> None:
+    """Type each of imptune's always-inlined ``@overload`` implementations once per argument types.
+
+    Numba's type inference asks a call's template again on every round of its
+    fixed point, and for an always-inlined overload each answer compiles the
+    implementation's IR and types it anew (with the same arguments: measured,
+    three times per call in our kernel, a fifth of its first compile). The
+    answer is the same each time and the inliner keeps what it needs on the
+    template's class, so the signature is kept and returned.
+    """
+    from numba.core.typing import templates
+
+    cls = getattr(templates, "_OverloadFunctionTemplate", None)
+    generic = getattr(cls, "generic", None)
+    if generic is None or getattr(generic, "_imptune_once", False):
+        return
+    answers: dict[tuple, object] = {}
+
+    def once(self, args, kws):
+        func = getattr(self, "_overload_func", None)
+        inline = getattr(self, "_inline", None)
+        ours = (getattr(func, "__module__", None) or "").startswith("imptune.")
+        if not (ours and inline is not None and inline.is_always_inline):
+            return generic(self, args, kws)
+        key = (type(self), tuple(args), tuple(sorted(kws.items())))
+        if key not in answers:
+            answers[key] = generic(self, args, kws)
+        return answers[key]
+
+    once._imptune_once = True
+    cls.generic = once
+
+
+_share_scope_copies()
+_type_inline_overloads_once()

@@ -185,7 +185,11 @@ def _tool_rotations(joints, base_R, base_p, q, out):
     z = np.zeros((n, 3))
     for k in range(S):
         K.forward_kinematics(joints, base_R, base_p, q[k], R, o, z)
-        out[k] = R[n]
+        # element by element: an array assignment compiles Numba's shape-error
+        # message machinery, 10 s of a first run
+        for a in range(3):
+            for b in range(3):
+                out[k, a, b] = R[n, a, b]
 
 
 def orientation_errors(model: object, q: FloatArray, R_d: FloatArray) -> FloatArray:
