@@ -1079,8 +1079,8 @@ def _call_block(key: tuple[int, int, int, int, bool, int], args: tuple) -> None:
     if direct is not None:
         direct(*key, *args)
         return
-    # 124 s of CPU measured on a busy machine for the paper's (docs/performance.md)
-    announce_compile(_block, "the simulation kernel", 100.0)
+    # 41 s of CPU measured for the paper's, 20-60 s for the others (docs/performance.md)
+    announce_compile(_block, "the simulation kernel", 40.0)
     # compiled (or loaded from the cache) for the literal signature itself: a call
     # through the dispatcher would first try, and fail, to compile it non-literal
     signature = tuple(types.literal(v) for v in key) + tuple(typeof(a) for a in args)
