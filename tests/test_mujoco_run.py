@@ -27,18 +27,21 @@ from imptune.mujoco_export import (
 )
 from imptune.mujoco_run import _full_mass_matrix as full_mass_matrix
 from imptune.mujoco_run import compare, run_mujoco
+from imptune.robot import lagrange_euler as le
 from imptune.robot.chain import JointChain
 from imptune.robot.model import RobotModel
 from imptune.scenario import save_scenario, with_values
 from imptune.scenario.schema import PlateSpec
 from imptune.sim import kernel as Kn
 from imptune.sim.plan import prepare, true_surface
+from imptune.sim.reference import angular_jacobian
 from tests.test_surfaces import CYLINDER, SPHERE, curved
 
 mujoco = pytest.importorskip("mujoco")
 
 ROOT = Path(__file__).resolve().parents[1]
 PANDA = ROOT / "examples" / "panda-press.toml"
+PANDA_WIPE = ROOT / "examples" / "panda-wipe.toml"
 PLANE = true_surface(PlateSpec())
 
 
@@ -95,17 +98,21 @@ def test_mujoco_compiles_our_chain_into_the_same_kinematics_and_dynamics(which):
     np.testing.assert_allclose(model.dof_damping, robot.damping, rtol=1e-15)
     np.testing.assert_allclose(model.opt.gravity, robot.gravity_vector, rtol=1e-15)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TOOL_SITE)
-    J, M = np.zeros((3, n)), np.zeros((n, n))
+    J, Jr, M = np.zeros((3, n)), np.zeros((3, n)), np.zeros((n, n))
     # a zero axial moment of a slender rod is written as MIN_MOMENT (MuJoCo needs > 0)
     atol = 1e-9 + 10 * MIN_MOMENT
     for _ in range(10):
         q, qd = rng.uniform(-2, 2, n), rng.normal(size=n)
         data.qpos[:], data.qvel[:] = q, qd
         mujoco.mj_forward(model, data)
-        mujoco.mj_jacSite(model, data, J, None, site)
+        mujoco.mj_jacSite(model, data, J, Jr, site)
         full_mass_matrix(mujoco, model, data, M)
         np.testing.assert_allclose(data.site_xpos[site], robot.fk(q), rtol=0, atol=1e-12)
         np.testing.assert_allclose(J, robot.jacobian(q), rtol=0, atol=1e-12)
+        # the site's axes are the tool frame that orientation impedance acts on
+        T = le.world_transforms(robot, q)
+        np.testing.assert_allclose(data.site_xmat[site].reshape(3, 3), T[-1][:3, :3], atol=1e-12)
+        np.testing.assert_allclose(Jr, angular_jacobian(robot, T), rtol=0, atol=1e-12)
         np.testing.assert_allclose(M, robot.mass_matrix(q), rtol=0, atol=atol)
         np.testing.assert_allclose(data.qfrc_bias, robot.bias_forces(q, qd), rtol=0, atol=atol)
         np.testing.assert_allclose(data.qfrc_passive, -robot.damping * qd, rtol=0, atol=1e-12)
@@ -185,6 +192,30 @@ def test_the_panda_scenario_runs_in_mujoco_as_in_our_kernel():
     c = compare(imptune.load_scenario(PANDA))
     assert c.ours["force_peak"] > 20.0
     assert_agrees(c)
+
+
+def test_orientation_and_joint_limit_torques_run_in_mujoco_as_in_our_kernel():
+    """The Panda wiping with its tool along the table's normal, joint-limit springs engaged.
+
+    The orientation torque acts on MuJoCo's tool-site rotation and angular
+    Jacobian, the limit springs on MuJoCo's joints; frictionless (the
+    export's contact has no friction) and half a second.
+    """
+    panda_robot()
+    wipe = with_values(imptune.load_scenario(PANDA_WIPE), {"plate.friction": 0.0})
+    assert wipe.controller.orientation == "surface-normal"
+    assert wipe.controller.null_space_stiffness > 0
+    limits = {
+        "controller.joint_limit_stiffness": 20.0,
+        "controller.joint_limit_damping": 2.0,
+        "controller.joint_limit_margin": 1.0,
+        "controller.velocity_limit_damping": 1.0,
+    }
+    free, held = (compare(with_values(wipe, v), duration=0.5) for v in ({}, limits))
+    assert_agrees(free)
+    assert_agrees(held)
+    # the springs acted (joint 4 comes within 1 rad of its limit): a different run
+    assert held.ours["objective"] > 10 * free.ours["objective"]
 
 
 @pytest.mark.parametrize(

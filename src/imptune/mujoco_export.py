@@ -182,9 +182,11 @@ def _robot_bodies(
                       mass=_num(mass),
                       diaginertia=_vec(moments))  # fmt: skip
         parent, before = body, P
-    # the tool point: in F_n, i.e. through the last placement
+    # the tool point: in F_n, i.e. through the last placement; the site's axes are
+    # F_n's, the tool frame that orientation impedance acts on
     tool = before[:3, :3] @ robot.tool + before[:3, 3]
-    ET.SubElement(parent, "site", name=TOOL_SITE, pos=_vec(tool), size=_num(TOOL_RADIUS))
+    ET.SubElement(parent, "site", name=TOOL_SITE, pos=_vec(tool), quat=_quat(before[:3, :3]),
+                  size=_num(TOOL_RADIUS))  # fmt: skip
     ET.SubElement(parent, "geom", name=TOOL_GEOM, type="sphere", pos=_vec(tool),
                   size=_num(TOOL_RADIUS), **tool_geom)  # fmt: skip
 

@@ -7,6 +7,10 @@ constraint with the parameters of :mod:`imptune.mujoco_bridge`, forces from
 integration (``mj_step1``/``mj_step2``). The plan supplies what is an input
 and not physics: the desired path, the feed-forward torques along it, the
 force feed-forward and the objective's weights (:mod:`imptune.sim.plan`).
+The controller's other terms act on MuJoCo's state too: null-space posture
+control on MuJoCo's mass matrix and Jacobian, orientation impedance on the
+tool site's rotation (``site_xmat``) and angular Jacobian (``mj_jacSite``'s
+``jacr``), the joint-limit springs on MuJoCo's joint angles and speeds.
 
 Each step, as our kernel does it (:mod:`imptune.sim.reference`):
 ``mj_step1`` evaluates positions, velocities and contacts at the step's
@@ -30,6 +34,7 @@ from imptune.mujoco_bridge import MIN_IMPEDANCE, import_mujoco
 from imptune.mujoco_export import SURFACE_GEOM, TOOL_SITE, MujocoScene, export_prepared
 from imptune.robot.redundancy import posture_torque
 from imptune.sim import kernel as Kn
+from imptune.sim.orientation import limit_torque, orientation_torque
 from imptune.vecmath import SINCOS_LIMIT
 
 FloatArray = NDArray[np.float64]
@@ -120,6 +125,7 @@ def run_mujoco(
     data.qvel[:] = run.qd0
     integral = np.zeros(3)
     J = np.zeros((3, model.nv))
+    Jr = np.zeros((3, model.nv))  # the tool site's angular Jacobian (world frame)
     M = np.zeros((n, n))
     force6 = np.zeros(6)
     out_x, out_f = np.zeros((S, 3)), np.zeros(S)
@@ -129,7 +135,7 @@ def run_mujoco(
         mujoco.mj_step1(model, data)  # kinematics, M, bias forces and contacts at the start
         q, qd = data.qpos.copy(), data.qvel.copy()
         p = data.site_xpos[site].copy()
-        mujoco.mj_jacSite(model, data, J, None, site)
+        mujoco.mj_jacSite(model, data, J, Jr if ctrl.orientation else None, site)
         v = J @ qd
         offset = 0.0
         n_d = task.n_d[s]
@@ -154,6 +160,18 @@ def run_mujoco(
         if ctrl.null_space:
             _full_mass_matrix(mujoco, model, data, M)
             null = posture_torque(M, J, q, qd, task.q_d[s], ctrl.null_stiffness, ctrl.null_damping)
+        if ctrl.orientation:  # as sim.reference adds them, on MuJoCo's frames
+            target = ctrl.orientation_target
+            R_d = target[s] if target.shape[0] > 1 else target[0]
+            null = null + orientation_torque(
+                data.site_xmat[site].reshape(3, 3), Jr, qd, R_d, ctrl.orientation_stiffness,
+                ctrl.orientation_damping,
+            )  # fmt: skip
+        if ctrl.joint_limits:
+            null = null + limit_torque(
+                q, qd, ctrl.limit_lo, ctrl.limit_hi, ctrl.limit_margin, ctrl.limit_stiffness,
+                ctrl.limit_damping, ctrl.velocity_limit, ctrl.velocity_damping,
+            )  # fmt: skip
         data.ctrl[:] = tau_id + null + J.T @ F  # eq. 15; the motors' ctrlrange clips it
         data.qfrc_applied[:] = -damping * qd  # explicit joint damping, as in our kernel
         mujoco.mj_step2(model, data)  # the contact solve and the Euler step
