@@ -75,9 +75,10 @@ def limit_metrics(
 ) -> dict[str, float]:
     """How a run meets the joint limits (one row per completed step; ``inf`` is no limit).
 
-    The simulation does not stop a joint at its position or velocity limit
-    (the description file's limits are reported, not enforced); the torque is
-    clipped to ``torque_limit`` by the controller.
+    Nothing stops a joint at its position or velocity limit unless the
+    controller's joint-limit springs are on (``controller.joint_limit_*``,
+    which push back; these figures say how far a run still went); the torque
+    is clipped to ``torque_limit`` by the controller.
 
     - ``time_past_position_limit_s``: time with any joint outside its range,
       ``max_position_limit_excess_rad`` how far outside at most [rad or m];
