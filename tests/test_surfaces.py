@@ -185,3 +185,14 @@ def test_waypoints_inside_a_sphere_are_rejected():
     d["task"]["waypoints"][1][2] -= 0.05
     with pytest.raises(ScenarioError, match=r"task.waypoints\[1\].*inside the sphere"):
         imptune.simulate(scenario_from_dict(d))
+
+
+def test_the_force_figure_names_the_surface():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from imptune.plotting import plot_force
+
+    fig = plot_force(imptune.simulate(curved(SPHERE), [238.84, 49.62, 10.66]))
+    assert fig.axes[0].get_title() == "Reaction force of the sphere"
+    assert fig.axes[0].get_legend().get_texts()[0].get_text().startswith("sphere reaction")

@@ -35,12 +35,18 @@ def _contact_spans(ax, r: SimulationResult) -> None:
         ax.axvspan(r.t[a], r.t[b - 1], color="0.9", zorder=0, lw=0)
 
 
+#: what the force plot calls the surface, by ``plate.shape``
+_SURFACE_NAME = {"plane": "plate", "sphere": "sphere", "cylinder": "cylinder",
+                 "heightmap": "height-map surface"}  # fmt: skip
+
+
 def plot_force(r: SimulationResult):
-    """Plate reaction force over time (paper Fig. 5)."""
+    """Surface reaction force over time (paper Fig. 5, where the surface is the plate)."""
+    surface = _SURFACE_NAME.get(r.scenario.plate.shape, "surface")
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(6.0, 3.2))
         _contact_spans(ax, r)
-        ax.plot(r.t, r.normal_force, lw=1.0, label="plate reaction $F_n$")
+        ax.plot(r.t, r.normal_force, lw=1.0, label=f"{surface} reaction $F_n$")
         ax.plot(r.t, r.force_desired, "k--", lw=0.8, label="desired")
         m = r.metrics
         if np.isfinite(m.get("force_peak_max_n", np.nan)):
@@ -58,7 +64,7 @@ def plot_force(r: SimulationResult):
                 ax.plot(m[tkey], m[key], "o", ms=3, color="C3")
         ax.set_xlabel("time [s]")
         ax.set_ylabel("force [N]")
-        ax.set_title("Reaction force of the plate")
+        ax.set_title(f"Reaction force of the {surface}")
         ax.legend(loc="upper right")
         fig.tight_layout()
     return fig
