@@ -77,6 +77,20 @@ def test_elbow_flips_count_sign_changes_of_the_elbow_angle():
     assert elbow_flips(robot, q[:1]) == 0
 
 
+def test_a_description_files_elbow_is_the_joint_named_so_or_none():
+    ur5, panda = imptune.robot_preset("ur5"), imptune.robot_preset("panda")
+    assert elbow_joint(ur5) == 2 and ur5.joint_names[2] == "elbow_joint"
+    # the Panda names no elbow: its joint 3 (an upper-arm roll) swinging through
+    # zero is no flip, and nothing else is counted as one
+    assert elbow_joint(panda) is None
+    q = np.zeros((3, 7))
+    q[:, 2] = [-0.1, 0.1, -0.1]
+    q[:, 3] = -1.5
+    assert elbow_flips(panda, q) == 0
+    q3 = np.column_stack([np.zeros(3), np.zeros(3), [-0.1, 0.1, -0.1], np.zeros((3, 3))])
+    assert elbow_flips(ur5, q3) == 2
+
+
 def test_metrics_and_warnings_follow_the_recorded_joints():
     sc = imptune.paper_scenario()
     sc = with_values(sc, {f"task.segments[{k}].duration": 0.5 for k in range(7)})

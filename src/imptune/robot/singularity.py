@@ -15,7 +15,11 @@ Two measures, both computed from the joint series of a run (``SimulationResult.q
   every sign change is a pass through the stretched (or folded) pose and swaps
   elbow-up for elbow-down. A run that starts elbow-up and flips is then
   tracked with the other inverse-kinematics branch than the one its
-  feed-forward torques were computed for.
+  feed-forward torques were computed for. Counted only where the elbow is
+  known (:func:`elbow_joint`): for a chain from a description file that names
+  no joint "elbow" (the Panda's joints are ``panda_joint1..7``) there is no
+  rule that finds it, and counting another joint's sign changes would warn of
+  flips that are not there; the manipulability covers those arms.
 """
 
 from __future__ import annotations
@@ -135,16 +139,21 @@ def max_manipulability(model: RobotModel, samples: int = 64) -> float:
     return float(manipulability(model, q).max())
 
 
-def elbow_joint(model: RobotModel) -> int:
-    """Index (0-based) of the elbow joint, between upper arm and forearm.
+def elbow_joint(model: RobotModel) -> int | None:
+    """Index (0-based) of the elbow joint, between upper arm and forearm; None if unknown.
 
     The last joint of the arms the closed-form inverse kinematics knows (joint 3
     of an RRR arm like the paper's, joint 2 of a planar 2R arm); joint 3 of any
-    other chain with at least three joints (the PUMA convention); else the last.
+    other D-H chain with at least three joints (the PUMA convention), else its
+    last; in a chain from a description file, the one joint whose name says
+    "elbow" (the UR arms' ``elbow_joint``), else None.
     """
     geometry = arm_geometry(model)
     if geometry is not None:
         return model.n_joints - 1
+    if model.dh is None:
+        named = [i for i, name in enumerate(model.joint_names or ()) if "elbow" in name.lower()]
+        return named[0] if len(named) == 1 else None
     return 2 if model.n_joints >= 3 else model.n_joints - 1
 
 
@@ -158,6 +167,8 @@ def elbow_flips(model: RobotModel, q: ArrayLike) -> int:
     if q.shape[0] < 2:
         return 0
     e = elbow_joint(model)
+    if e is None:
+        return 0
     offset = model.dh[e, 3] if model.dh is not None else 0.0  # a file's joint zero
     sign = np.sign(np.sin(q[:, e] + offset))
     nonzero = sign[sign != 0.0]
