@@ -645,44 +645,13 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
 
 # -- chosen by the kernel's compile-time key ----------------------------------
 # Numba types every branch of a function before the optimiser folds the ones a
-# constant rules out, and typing the branches not taken (the generic dynamics
-# in the closed-form kernel, the other laws in the impedance kernel, a second
-# contact for a force sensor nobody reads) tripled the first compile. Each is
-# therefore an ``@overload`` chosen by the literal type of its key, so a
-# kernel types only its own code (docs/performance.md).
-
-
-def _dynamics(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l, s, scratch):
-    """Lane ``l``'s ``p, J, M, h, g`` into ``w``; on the generic path (``kind``) with
-    ``control``, also its posture, orientation and joint-limit torques into ``scratch[13]``."""
-    raise NotImplementedError("compiled code only (imptune.sim.kernel)")
-
-
-@overload(_dynamics, prefer_literal=True, jit_options=JIT, inline="always")
-def _dynamics_of_kind(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l, s, scratch):
-    if not isinstance(kind, types.IntegerLiteral):
-        return None
-    if kind.literal_value == CLOSED_FORM:
-
-        def closed_form(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l, s, scratch):
-            _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
-
-        return closed_form
-
-    def generic(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l, s, scratch):
-        _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
-        ct = plan.controller
-        if control and ct.null_space:
-            _null_space(ct, plan.task.q_d[s], n, w, Y, YD, l, scratch)
-        if control and ct.orientation:
-            _orientation(plan, n, s, scratch)
-        if control and ct.joint_limits:
-            OR.add_limit_torque(scratch[10], scratch[11], ct.limit_lo, ct.limit_hi,
-                                ct.limit_margin, ct.limit_stiffness, ct.limit_damping,
-                                ct.velocity_limit, ct.velocity_damping,
-                                ct.null_space | ct.orientation, scratch[13])  # fmt: skip
-
-    return generic
+# constant rules out, and typing the branches not taken (the other laws in the
+# impedance kernel, a second contact for a force sensor nobody reads) tripled
+# the first compile. Each is therefore an ``@overload`` chosen by the literal
+# type of its key, so a kernel types only its own code (docs/performance.md).
+# Not the dynamics: the generic path ran 1.5x slower when inlined as an
+# overload (measured on the PUMA 560), and once Numba's inliner copies one
+# scope per IR (numba_setup) typing it in the closed-form kernel costs little.
 
 
 def _read_force(reads_force, n, model, shape, surf, w, l, v0, v1, v2, late, noise):
@@ -713,49 +682,25 @@ def _read_force_if_read(reads_force, n, model, shape, surf, w, l, v0, v1, v2, la
     return read
 
 
-def _law_inputs(family, ctrl, s, dt):
-    """Step ``s``'s inputs of the other laws: ``(law, sched, select, flim, dt)``."""
+def _other_laws(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
+                force, normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
+    """The other laws' :func:`_control_law` for lane ``l``; nothing in the impedance kernel."""
     raise NotImplementedError("compiled code only (imptune.sim.kernel)")
 
 
-@overload(_law_inputs, prefer_literal=True, jit_options=JIT, inline="always")
-def _law_inputs_of_family(family, ctrl, s, dt):
-    if not isinstance(family, types.IntegerLiteral):
-        return None
-    if family.literal_value == IMPEDANCE_FAMILY:
-
-        def none(family, ctrl, s, dt):  # the impedance law's arrays are empty: never read
-            return IMPEDANCE, (0, 0, 1.0), 0.0, 0.0, dt
-
-        return none
-
-    def scheduled(family, ctrl, s, dt):
-        sched = (ctrl.blend_from[s], ctrl.blend_to[s], ctrl.blend[s])
-        return ctrl.law, sched, ctrl.selection[s], ctrl.force_limit, dt
-
-    return scheduled
-
-
-def _act(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
-         normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
-    """The control law of lane ``l``: :func:`_control` or :func:`_control_law` by ``family``."""
-    raise NotImplementedError("compiled code only (imptune.sim.kernel)")
-
-
-@overload(_act, prefer_literal=True, jit_options=JIT, inline="always")
-def _act_of_family(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
-                   force, normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
-    if not isinstance(family, types.IntegerLiteral):
-        return None
-    if family.literal_value == IMPEDANCE_FAMILY:
-
-        def impedance_law(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit,
+@overload(_other_laws, prefer_literal=True, jit_options=JIT, inline="always")
+def _other_laws_of_family(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit,
                           defl, force, normal, p0, p1, p2, v0, v1, v2, null, with_null,
                           fd):  # fmt: skip
-            _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal,
-                     p0, p1, p2, v0, v1, v2, null, with_null)  # fmt: skip
+    if not isinstance(family, types.IntegerLiteral):
+        return None
+    if family.literal_value == IMPEDANCE_FAMILY:
 
-        return impedance_law
+        def none(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
+                 force, normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
+            return None
+
+        return none
 
     def other_laws(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
                    force, normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
@@ -819,10 +764,26 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
     need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
     null = scratch[13]  # posture, orientation, joint-limit torques; zero when all are off
-    law_inputs = _law_inputs(family, plan.controller, s, plan.run.dt)
-    with_null = as_constant(kind) == GENERIC
+    if as_constant(family) != IMPEDANCE_FAMILY:  # the other laws' inputs at this step
+        ct = plan.controller
+        law_inputs = (ct.law, (ct.blend_from[s], ct.blend_to[s], ct.blend[s]), ct.selection[s],
+                      ct.force_limit, plan.run.dt)  # fmt: skip
+    with_null = kind == GENERIC
     for l in range(LANES):
-        _dynamics(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l, s, scratch)
+        if kind == CLOSED_FORM:
+            _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
+        else:
+            _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
+            ct = plan.controller
+            if control and ct.null_space:
+                _null_space(ct, task.q_d[s], n, w, Y, YD, l, scratch)
+            if control and ct.orientation:
+                _orientation(plan, n, s, scratch)
+            if control and ct.joint_limits:
+                OR.add_limit_torque(scratch[10], scratch[11], ct.limit_lo, ct.limit_hi,
+                                    ct.limit_margin, ct.limit_stiffness, ct.limit_damping,
+                                    ct.velocity_limit, ct.velocity_damping,
+                                    ct.null_space | ct.orientation, null)  # fmt: skip
         v0 = 0.0
         v1 = 0.0
         v2 = 0.0
@@ -848,9 +809,17 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
             w[MV * LANES + l] = u0
             w[(MV + 1) * LANES + l] = u1
             w[(MV + 2) * LANES + l] = u2
-            _read_force(reads_force, n, model, shape, surf, w, l, v0, v1, v2, late_force, ef)
-            _act(family, law_inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
-                 force, normal, m0, m1, m2, u0, u1, u2, null, with_null, fd)  # fmt: skip
+            # the overloads sit in branches that fold: a call through one costs the
+            # generic path 7 % even where it does nothing (measured on the PUMA 560)
+            if as_constant(reads_force):
+                _read_force(reads_force, n, model, shape, surf, w, l, v0, v1, v2, late_force, ef)
+            if as_constant(family) == IMPEDANCE_FAMILY:
+                _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
+                         normal, m0, m1, m2, u0, u1, u2, null, with_null)  # fmt: skip
+            else:
+                _other_laws(family, law_inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d,
+                            limit, defl, force, normal, m0, m1, m2, u0, u1, u2, null, with_null,
+                            fd)  # fmt: skip
     # a second loop over lanes: one loop holding the whole step is more than the
     # compiler's vectoriser accepts
     for l in range(LANES):
@@ -896,9 +865,14 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
     seeded run must give the same numbers in every process.
     """
     # constants from here on: branches on them fold, joint loops unroll
-    # (``kind``, ``reads_force`` and ``family`` stay literal: the code they choose
-    # is picked by their type, see _dynamics)
-    model, shape, n = as_constant(model), as_constant(shape), as_constant(n)
+    # (``reads_force`` and ``family`` stay literal: the code they choose is picked
+    # by their type, see _other_laws)
+    kind, model, shape, n = (
+        as_constant(kind),
+        as_constant(model),
+        as_constant(shape),
+        as_constant(n),
+    )
     task, run = plan.task, plan.run
     S = task.x_d.shape[0]
     dt = run.dt
