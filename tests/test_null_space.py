@@ -34,11 +34,12 @@ def random_states(robot, count, seed):
 
 
 def compiled_null_space_torque(M, J, tau0):
-    n = M.shape[0]
+    """The kernel's projector for a task Jacobian of m = 3 or 6 rows."""
+    (m, n), J = J.shape, np.ascontiguousarray(J)
     out = np.zeros(n)
     ok = K.null_space_torque(
-        M, J, tau0, np.zeros((n, n)), np.zeros((3, n)), np.zeros(n), np.zeros((3, 3)),
-        np.zeros((3, 3)), np.zeros(3), out,
+        M, J, tau0, np.zeros((n, n)), np.zeros((m, n)), np.zeros(n), np.zeros((m, m)),
+        np.zeros((m, m)), np.zeros(m), out,
     )  # fmt: skip
     return ok, out
 
@@ -61,11 +62,42 @@ def test_null_space_torque_leaves_the_end_point_acceleration_unchanged(panda):
         assert np.abs(end_point).max() < 1e-12 * max(1.0, np.abs(joints).max())
 
 
+def test_the_six_row_projector_leaves_the_whole_tool_pose_unaccelerated(panda):
+    """With the 6 x n ``[J_v; J_w]`` (orientation on) neither the end point nor the tool's
+    rotation accelerates; the Panda keeps one null-space direction, which moves."""
+    for q, qd, tau0 in random_states(panda, 30, seed=1):
+        tau0 = 20.0 * tau0
+        M, J6 = panda.mass_matrix(q), panda.spatial_jacobian(q)  # Pinocchio-checked
+        ok, tau_ns = compiled_null_space_torque(M, J6, tau0)
+        assert ok
+        np.testing.assert_allclose(tau_ns, null_space_projector(M, J6) @ tau0, atol=1e-10)
+        base = panda.gravity(q)
+        joints = panda.forward_dynamics(q, qd, base + tau_ns) - panda.forward_dynamics(q, qd, base)
+        assert np.linalg.norm(joints) > 1.0
+        assert np.abs(J6 @ joints).max() < 1e-12 * max(1.0, np.abs(joints).max())
+        # the 3-row projector, for comparison, turns the tool
+        _, tau_3 = compiled_null_space_torque(M, J6[:3], tau0)
+        turned = J6[3:] @ np.linalg.solve(M, tau_3)
+        assert np.abs(turned).max() > 1e-3 * np.abs(np.linalg.solve(M, tau_3)).max()
+
+
 def test_null_space_torque_is_zero_for_a_square_jacobian():
+    """No null space (a 3-joint arm's end point, a 6-DOF arm's full pose): zero, exactly."""
     robot = imptune.paper_robot()
     q = np.array([0.3, 0.5, -1.0])
     ok, out = compiled_null_space_torque(robot.mass_matrix(q), robot.jacobian(q), np.ones(3))
-    assert ok and np.abs(out).max() < 1e-12
+    assert ok and np.all(out == 0.0)
+    ur5 = imptune.robot_preset("ur5")
+    for q, qd, tau0 in random_states(ur5, 5, seed=2):
+        M, J6 = ur5.mass_matrix(q), ur5.spatial_jacobian(q)
+        ok, out = compiled_null_space_torque(M, J6, tau0)
+        assert ok and np.all(out == 0.0)
+        assert np.all(posture_torque(M, J6, q, qd, q + 0.1, 20.0, 3.0) == 0.0)
+        # what the formula gives there: zero up to rounding (N^T = I - J^T J^-T)
+        assert np.abs(null_space_projector(M, J6) @ tau0).max() < 1e-9 * np.abs(tau0).max()
+        # the end point alone still leaves the UR5 three directions
+        ok, out = compiled_null_space_torque(M, J6[:3], tau0)
+        assert ok and np.abs(out).max() > 1e-3 * np.abs(tau0).max()
 
 
 @pytest.fixture(scope="module")

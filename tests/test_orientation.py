@@ -144,36 +144,78 @@ def test_kernel_with_orientation_matches_the_numpy_reference(press):
         assert res.metrics["max_orientation_error_rad"] > 1e-3  # the law had work to do
 
 
-def test_posture_torque_still_leaves_the_end_point_alone_with_orientation_on(press):
-    """One kernel step from a disturbed pose, posture control on and off, orientation on both.
+def posture_step(press, orientation):
+    """One kernel step from a disturbed Panda pose, posture control on and off.
 
-    The joint accelerations differ by the posture torque; the end point's do not
-    (``J dqdd`` is zero to rounding), so the orientation torque added to the
-    same buffer did not spoil the projection.
+    Returns the start ``q0``, the posture torque the kernel applied (the
+    difference of the two recorded torques, same state, same other terms),
+    the difference of the joint speeds after the step (``dt M^-1 tau_null``)
+    and the prepared scenario (posture on).
     """
     from imptune.scenario import with_values
     from imptune.sim import kernel as Kn
     from imptune.sim.plan import gains_to_axes, prepare
 
-    runs = []
-    for null in (20.0, 0.0):
-        sc = with_values(
-            press,
-            {"controller.orientation": "fixed", "controller.orientation_stiffness": 30.0,
-             "controller.orientation_damping": 2.0, "controller.null_space_stiffness": null,
-             "controller.null_space_damping": 0.0},
-        )  # fmt: skip
+    taus, speeds = [], []
+    for null in (0.0, 20.0):
+        values = {"controller.orientation": orientation, "controller.null_space_stiffness": null,
+                  "controller.null_space_damping": 0.0}  # fmt: skip
+        if orientation != "off":
+            values |= {"controller.orientation_stiffness": 30.0,
+                       "controller.orientation_damping": 2.0}  # fmt: skip
+        sc = with_values(press, values)
         prepared = prepare(sc)
         plan = prepared.plan
         q0 = plan.run.q0 + np.array([0.05, -0.04, 0.06, 0.03, -0.05, 0.04, 0.02])
         plan = plan._replace(run=plan.run._replace(q0=q0))
         rec = Kn.empty_recording(7, prepared.n_steps)
         Kn.rollout(plan, gains_to_axes([sc.controller.gains])[0], True, rec)
-        runs.append(rec.qd[1].copy())
-    J = prepared.robot.jacobian(q0)
-    dqd = runs[0] - runs[1]  # dt * M^-1 tau_null
-    assert np.linalg.norm(dqd) > 1e-4
-    assert np.abs(J @ dqd).max() < 1e-12 * max(1.0, np.abs(dqd).max())
+        assert np.all(np.abs(rec.tau[0]) < plan.controller.torque_limit)  # nothing clipped
+        taus.append(rec.tau[0].copy())
+        speeds.append(rec.qd[1] - rec.qd[0])
+    return q0, taus[1] - taus[0], speeds[1] - speeds[0], prepared
+
+
+@pytest.mark.parametrize("orientation", ["fixed", "off"])
+def test_posture_torque_moves_neither_end_point_nor_tool_rotation_with_orientation_on(
+    press, orientation
+):
+    """The oracle: Pinocchio's mass matrix (``crba``) and its 6-D frame Jacobian
+    (``computeFrameJacobian``, LOCAL_WORLD_ALIGNED) at the tool point, of a model built
+    from the same chain. With orientation on, the kernel's posture torque gives
+    ``J6 M^-1 tau_null = 0`` (no end-point, no tool angular acceleration from rest,
+    the 6-row projector); with it off only the end point's three rows vanish and the
+    torque is the 3-row projector's, as before.
+    """
+    pin = pytest.importorskip("pinocchio")
+    from imptune.robot.redundancy import posture_torque
+
+    from .pinocchio_oracle import to_pinocchio
+
+    q0, tau_null, dqd, prepared = posture_step(press, orientation)
+    model, frame = to_pinocchio(prepared.robot)
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q0)
+    M = pin.crba(model, data, q0)
+    M = np.triu(M) + np.triu(M, 1).T
+    J6 = pin.computeFrameJacobian(model, data, q0, frame, pin.LOCAL_WORLD_ALIGNED)
+    qdd = np.linalg.solve(M, tau_null)  # from rest: the posture torque's own acceleration
+    scale = np.abs(qdd).max()
+    assert scale > 1.0  # the posture does act
+    # the kernel's step agrees: its speeds changed by dt M^-1 tau_null
+    np.testing.assert_allclose(dqd, prepared.plan.run.dt * qdd, rtol=0, atol=1e-9 * scale)
+    task = J6 @ qdd
+    assert np.abs(task[:3]).max() < 1e-12 * scale  # the end point: both ways
+    on = orientation != "off"
+    if on:
+        assert np.abs(task[3:]).max() < 1e-12 * scale  # and the tool's rotation
+    else:
+        assert np.abs(task[3:]).max() > 1e-2 * scale  # the 3-row projector turns the tool
+    ctrl = prepared.plan.controller
+    expected = posture_torque(M, J6 if on else J6[:3], q0, prepared.plan.run.qd0,
+                              prepared.plan.task.q_d[0], ctrl.null_stiffness,
+                              ctrl.null_damping)  # fmt: skip
+    np.testing.assert_allclose(tau_null, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
 
 
 def test_panda_keeps_its_orientation_while_pushing_and_drifts_without(press):
@@ -193,8 +235,9 @@ def test_panda_keeps_its_orientation_while_pushing_and_drifts_without(press):
     )
     free = imptune.simulate(press)
     assert not held.diverged and not free.diverged
-    # measured: 0.012 rad held, 0.50 rad without orientation control
-    assert held.metrics["max_orientation_error_rad"] < 0.02
+    # measured: 0.021 rad held (0.012 when the posture spring, projected with the 3-row
+    # J_v only, helped hold the tool), 0.50 rad without orientation control
+    assert held.metrics["max_orientation_error_rad"] < 0.03
     assert free.metrics["max_orientation_error_rad"] > 0.3
     pressing = held.force_desired > 0
     assert np.median(held.normal_force[pressing]) == pytest.approx(20.0, rel=0.05)

@@ -518,29 +518,39 @@ def cholesky_apply(L, b, x):
 
 @njit(**_JIT)
 def null_space_torque(M, J, tau0, L, X, y, A, LA, b, out):
-    """Project ``tau0`` (n,) into the dynamically consistent null space of ``J`` (3, n).
+    """Project ``tau0`` (n,) into the dynamically consistent null space of ``J`` (m, n).
 
     ``out = N^T tau0 = tau0 - J^T Lambda J M^-1 tau0`` with the task-space
     inertia ``Lambda = (J M^-1 J^T)^-1``: a torque through ``N^T`` causes no
-    end-point acceleration (``J M^-1 N^T = 0``) from rest. Buffers: ``L``
-    (n, n), ``X`` (3, n), ``y`` (n,), ``A, LA`` (3, 3), ``b`` (3,). Returns
-    False and writes zeros where ``M`` or ``J M^-1 J^T`` is singular (the
-    projector is undefined at a kinematic singularity).
+    task acceleration (``J M^-1 N^T = 0``) from rest. ``J`` is the end
+    point's (m = 3) or the tool's full 6-row ``[J_v; J_w]`` (m = 6, with
+    orientation impedance). Buffers: ``L`` (n, n), ``X`` (m, n), ``y`` (n,),
+    ``A, LA`` (m, m), ``b`` (m,). Returns False and writes zeros where ``M``
+    or ``J M^-1 J^T`` is singular (the projector is undefined at a kinematic
+    singularity). With ``m >= n`` (a 6-DOF arm holding the full pose, a
+    3-joint arm the end point) the null space is empty: zeros, exactly, and
+    True (at a singularity, where it is not empty, the projector is undefined
+    and zero as above).
     """
     n = M.shape[0]
+    m = J.shape[0]
+    if m >= n:
+        for i in range(n):
+            out[i] = 0.0
+        return True
     ok = cholesky_factor(M, L)
     if ok:
         cholesky_apply(L, tau0, y)  # y = M^-1 tau0
-        for r in range(3):
+        for r in range(m):
             for i in range(n):
                 X[r, i] = J[r, i]
             cholesky_apply(L, X[r], X[r])  # X^T = M^-1 J^T
-        for r in range(3):
+        for r in range(m):
             s = 0.0
             for i in range(n):
                 s += J[r, i] * y[i]
             b[r] = s
-            for c in range(3):
+            for c in range(m):
                 s = 0.0
                 for i in range(n):
                     s += J[r, i] * X[c, i]
@@ -552,5 +562,10 @@ def null_space_torque(M, J, tau0, L, X, y, A, LA, b, out):
         return False
     cholesky_apply(LA, b, b)  # b = Lambda J M^-1 tau0
     for i in range(n):
-        out[i] = tau0[i] - (J[0, i] * b[0] + J[1, i] * b[1] + J[2, i] * b[2])
+        # the first three rows as one expression, as before rows 3-5 existed: the 3-row
+        # numbers stay bit for bit (a loop over all rows changed the last bit, measured)
+        s = J[0, i] * b[0] + J[1, i] * b[1] + J[2, i] * b[2]
+        for r in range(3, m):
+            s += J[r, i] * b[r]
+        out[i] = tau0[i] - s
     return True

@@ -395,19 +395,34 @@ def _dynamics_generic(robot, n, need_gravity, w, DYN, Y, YD, l, scratch):
 
 
 @njit(**_INLINE)
-def _null_space(ctrl, q_d, n, w, Y, YD, l, scratch):
+def _null_space(ctrl, joints, q_d, n, w, Y, YD, l, scratch):
     """Lane ``l``'s posture torque ``N^T (K (q_d - q) - D qd)`` into ``scratch[13]``.
 
-    Uses the lane's ``M`` and ``J`` that :func:`_dynamics_generic` just left in
-    ``scratch``; zero where the projector is undefined (a singular ``J M^-1 J^T``).
+    Uses the lane's ``M``, ``J`` and joint axes that :func:`_dynamics_generic`
+    just left in ``scratch``; zero where the projector is undefined (a singular
+    ``J M^-1 J^T``). With orientation impedance on, ``N^T`` is the null space
+    of the tool's 6 x n ``[J_v; J_w]`` (built in ``scratch[21]``: row
+    ``3 + a`` of column ``i`` is the world axis ``z_i`` of a revolute joint,
+    zero for a prismatic one), so the posture turns the tool no more than it
+    moves the end point (franka_ros' convention); otherwise of the 3 x n
+    ``J_v``, as before.
     """
-    M, J = scratch[6], scratch[5]
+    M, J, z = scratch[6], scratch[5], scratch[12]
     null, tau0, L, X, y, A, LA, b = scratch[13:21]
     for i in range(n):
         q = w[(Y + i) * LANES + l]
         qd = w[(YD + i) * LANES + l]
         tau0[i] = ctrl.null_stiffness[i] * (q_d[i] - q) - ctrl.null_damping[i] * qd
-    K.null_space_torque(M, J, tau0, L, X, y, A, LA, b, null)
+    if ctrl.orientation:
+        J6, X6, A6, LA6, b6 = scratch[21:26]
+        for i in range(n):
+            revolute = joints[i, 0] == 0.0
+            for r in range(3):
+                J6[r, i] = J[r, i]
+                J6[3 + r, i] = z[i, r] if revolute else 0.0
+        K.null_space_torque(M, J6, tau0, L, X6, y, A6, LA6, b6, null)
+    else:
+        K.null_space_torque(M, J, tau0, L, X, y, A, LA, b, null)
 
 
 @njit(**_INLINE)
@@ -673,7 +688,7 @@ def _dynamics_of_kind(kind, control, plan, Kc, n, need_gravity, w, DYN, Y, YD, l
         _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
         ct = plan.controller
         if control and ct.null_space:
-            _null_space(ct, plan.task.q_d[s], n, w, Y, YD, l, scratch)
+            _null_space(ct, plan.robot.joints, plan.task.q_d[s], n, w, Y, YD, l, scratch)
         if control and ct.orientation:
             _orientation(plan, n, s, scratch)
         if control and ct.joint_limits:
@@ -917,6 +932,8 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
         # null-space posture torque and its buffers (imptune.robot.kernels.null_space_torque)
         np.zeros(n), np.zeros(n), np.zeros((n, n)), np.zeros((3, n)), np.zeros(n),
         np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3),
+        # ... with orientation on, of the 6-row [J_v; J_w]: J6, X6, A6, LA6, b6
+        np.zeros((6, n)), np.zeros((6, n)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6),
     )  # fmt: skip
     n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
     # the sensor's history of true end points, velocities and forces: slot s % H

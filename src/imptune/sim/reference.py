@@ -236,17 +236,23 @@ def reference_step(
     else:
         tau_id = np.zeros_like(q)
     null = np.zeros_like(q)
-    if ctrl.null_space:  # posture control in the null space of the end-point task
+    if ctrl.orientation:  # the tool frame's rotation and world angular Jacobian
+        T = le.world_transforms(robot, q)
+        R, Jw = T[-1][:3, :3], angular_jacobian(robot, T)
+    if ctrl.null_space:  # posture control in the null space of the task
         M = le.lagrange_euler_terms(robot, q, qd)[0]
-        null = posture_torque(M, J, q, qd, task.q_d[s], ctrl.null_stiffness, ctrl.null_damping)
+        # the task is the end point's, and with orientation on the tool's rotation too:
+        # then the posture must not turn the tool either (the 6 x n [J_v; J_w])
+        J_task = np.vstack([J, Jw]) if ctrl.orientation else J
+        null = posture_torque(
+            M, J_task, q, qd, task.q_d[s], ctrl.null_stiffness, ctrl.null_damping
+        )
     if ctrl.orientation:  # orientation impedance of the tool frame (sim.orientation)
         target = ctrl.orientation_target
         R_d = target[s] if target.shape[0] > 1 else target[0]
-        T = le.world_transforms(robot, q)
         null = null + orientation_torque(
-            T[-1][:3, :3], angular_jacobian(robot, T), qd, R_d, ctrl.orientation_stiffness,
-            ctrl.orientation_damping,
-        )  # fmt: skip
+            R, Jw, qd, R_d, ctrl.orientation_stiffness, ctrl.orientation_damping
+        )
     if ctrl.joint_limits:  # the description's limits honoured (sim.orientation.limit_torque)
         null = null + limit_torque(
             q, qd, ctrl.limit_lo, ctrl.limit_hi, ctrl.limit_margin, ctrl.limit_stiffness,
