@@ -23,9 +23,10 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 #: example, segment durations of the short task [s], orientation tolerance held [rad],
 #: drift without orientation control at least [rad]; measured on the short task at the
-#: tuned gains: Panda 0.048 held, 0.61 free; UR5 0.00057 held, 0.69 free
+#: tuned gains: Panda 0.0039 held (0.048 when the posture projector used J_v only), 0.61
+#: free; UR5 0.00057 held, 0.69 free
 CASES = [
-    ("panda-wipe", [0.4, 0.4, 0.4, 0.3], 0.08, 0.3),
+    ("panda-wipe", [0.4, 0.4, 0.4, 0.3], 0.02, 0.3),
     ("ur5-tilted-plate", [0.8, 0.4], 0.002, 0.3),
 ]
 
