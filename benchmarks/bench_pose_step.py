@@ -9,8 +9,8 @@ one thread) per step of one rollout: the minimum over ``--repeats`` within a
 child, the median over ``--rounds``. Measures, never asserts.
 
 Configurations: the example as given (null-space posture control on), and,
-in this checkout only, with ``controller.orientation = "fixed"`` and with the
-joint-limit springs on.
+in this checkout only (in the baseline too with ``--baseline-configs``), with
+``controller.orientation = "fixed"`` and with the joint-limit springs on.
 
 Usage::
 
@@ -86,9 +86,18 @@ def main() -> None:
         default="/tmp/imptune-bench-cache-new",
         help="IMPTUNE_CACHE_DIR of this checkout's children",
     )
+    ap.add_argument(
+        "--baseline-configs",
+        default="as-given",
+        help="comma-separated configurations run in the baseline too (a baseline from "
+        "before full-pose control has 'as-given' only)",
+    )
     args = ap.parse_args()
-    runs = [(args.baseline, "as-given"), (ROOT, "as-given"), (ROOT, "orientation"),
-            (ROOT, "limits")]  # fmt: skip
+    runs = []
+    for config in ("as-given", "orientation", "limits"):
+        if config in args.baseline_configs.split(","):
+            runs.append((args.baseline, config))
+        runs.append((ROOT, config))
     times: dict[tuple[str, str], list[float]] = {}
     for r in range(args.rounds):
         for tree, config in runs:
