@@ -159,7 +159,11 @@ def run_mujoco(
         null = 0.0
         if ctrl.null_space:
             _full_mass_matrix(mujoco, model, data, M)
-            null = posture_torque(M, J, q, qd, task.q_d[s], ctrl.null_stiffness, ctrl.null_damping)
+            # with orientation on, the null space of the tool's whole pose (as sim.reference)
+            J_task = np.vstack([J, Jr]) if ctrl.orientation else J
+            null = posture_torque(
+                M, J_task, q, qd, task.q_d[s], ctrl.null_stiffness, ctrl.null_damping
+            )
         if ctrl.orientation:  # as sim.reference adds them, on MuJoCo's frames
             target = ctrl.orientation_target
             R_d = target[s] if target.shape[0] > 1 else target[0]
