@@ -395,13 +395,13 @@ def _dynamics_generic(robot, n, need_gravity, w, DYN, Y, YD, l, scratch):
 
 
 @njit(**_INLINE)
-def _null_space(ctrl, joints, q_d, n, w, Y, YD, l, scratch):
+def _null_space(ctrl, joints, q_d, n, w, Y, YD, l, scratch, pose_scratch):
     """Lane ``l``'s posture torque ``N^T (K (q_d - q) - D qd)`` into ``scratch[13]``.
 
     Uses the lane's ``M``, ``J`` and joint axes that :func:`_dynamics_generic`
     just left in ``scratch``; zero where the projector is undefined (a singular
     ``J M^-1 J^T``). With orientation impedance on, ``N^T`` is the null space
-    of the tool's 6 x n ``[J_v; J_w]`` (built in ``scratch[21]``: row
+    of the tool's 6 x n ``[J_v; J_w]`` (built in ``pose_scratch[0]``: row
     ``3 + a`` of column ``i`` is the world axis ``z_i`` of a revolute joint,
     zero for a prismatic one), so the posture turns the tool no more than it
     moves the end point (franka_ros' convention); otherwise of the 3 x n
@@ -414,7 +414,7 @@ def _null_space(ctrl, joints, q_d, n, w, Y, YD, l, scratch):
         qd = w[(YD + i) * LANES + l]
         tau0[i] = ctrl.null_stiffness[i] * (q_d[i] - q) - ctrl.null_damping[i] * qd
     if ctrl.orientation:
-        J6, X6, A6, LA6, b6 = scratch[21:26]
+        J6, X6, A6, LA6, b6 = pose_scratch
         for i in range(n):
             revolute = joints[i, 0] == 0.0
             for r in range(3):
@@ -733,7 +733,7 @@ def _other_laws_of_family(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_
 
 @njit(**_INLINE)
 def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, Kc, step,
-           scratch):  # fmt: skip
+           scratch, pose_scratch):  # fmt: skip
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
     With ``control`` (stage 0) the sensor reads (:class:`SensorData`; the
@@ -791,7 +791,9 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
             _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
             ct = plan.controller
             if control and ct.null_space:
-                _null_space(ct, plan.robot.joints, task.q_d[s], n, w, Y, YD, l, scratch)
+                _null_space(
+                    ct, plan.robot.joints, task.q_d[s], n, w, Y, YD, l, scratch, pose_scratch
+                )
             if control and ct.orientation:
                 _orientation(plan, n, s, scratch)
             if control and ct.joint_limits:
@@ -906,9 +908,11 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
         # null-space posture torque and its buffers (imptune.robot.kernels.null_space_torque)
         np.zeros(n), np.zeros(n), np.zeros((n, n)), np.zeros((3, n)), np.zeros(n),
         np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3),
-        # ... with orientation on, of the 6-row [J_v; J_w]: J6, X6, A6, LA6, b6
-        np.zeros((6, n)), np.zeros((6, n)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6),
     )  # fmt: skip
+    # the 6-row projector's buffers (orientation on): J6, X6, A6, LA6, b6; a tuple of
+    # their own, as a longer scratch tuple made the Panda's step 14 % slower (measured)
+    pose_scratch = (np.zeros((6, n)), np.zeros((6, n)), np.zeros((6, 6)), np.zeros((6, 6)),
+                    np.zeros(6))  # fmt: skip
     n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
     # the sensor's history of true end points, velocities and forces: slot s % H
     # holds step s's, 9 rows of LANES each
@@ -954,7 +958,7 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
                         w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
                     )
             _stage(kind, model, shape, n, reads_force, family, stage == 0, plan, w, gains, Kc, s,
-                   scratch)  # fmt: skip
+                   scratch, pose_scratch)  # fmt: skip
             if stage == 0 and delayed:
                 ws = s % H
                 for r in range(3):
