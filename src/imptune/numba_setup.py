@@ -30,6 +30,7 @@ _PACKAGE = Path(__file__).resolve().parent
 KERNEL_SOURCES = (
     "numba_setup.py",
     "robot/kernels.py",
+    "robot/lane_dynamics.py",
     "robot/closed_form_rrr.py",
     "sim/laws.py",
     "vecmath.py",

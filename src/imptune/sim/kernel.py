@@ -32,8 +32,9 @@ Only the dynamics (``p, J, M, h, g`` at a state) differ between robots:
   parallel, the paper's among them: the closed form of
   :mod:`imptune.robot.closed_form_rrr` (the robot's numbers are read from
   the plan at run time); straight-line code, vectorised across lanes;
-- :func:`_dynamics_generic` for any serial chain: world-frame kinematics and
-  recursive Newton-Euler (:mod:`imptune.robot.kernels`), lane by lane.
+- :func:`imptune.robot.lane_dynamics.dynamics` for any serial chain:
+  world-frame kinematics, recursive Newton-Euler and the composite-rigid-body
+  mass matrix, joint by joint, vectorised across lanes too.
 
 Everything else (control law, contact, solve, objective, integrator,
 divergence checks) is written once, below and in :mod:`imptune.sim.laws`.
@@ -54,6 +55,7 @@ from imptune.controllers import variable_impedance as variable
 from imptune.numba_setup import JIT, announce_compile, as_constant
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot import kernels as K
+from imptune.robot import lane_dynamics as LD
 from imptune.sim import laws
 from imptune.sim import orientation as OR
 from imptune.vecmath import SINCOS_LIMIT
@@ -72,7 +74,7 @@ SEMI_IMPLICIT_EULER, RK4 = 0, 1
 CLOSED_FORM, GENERIC = 0, 1
 
 #: Rollouts per compiled block (the SIMD batch width).
-LANES = 16
+LANES = LD.LANES
 #: Gains per rollout of the impedance law: ``kx ky kz bx by bz ix iy iz`` (each law
 #: has its own count: imptune.controllers)
 N_GAINS = 9
@@ -362,44 +364,11 @@ def _dynamics_closed_form(Kc, w, DYN, Y, YD, l):
 
 
 @njit(**_INLINE)
-def _dynamics_generic(robot, n, need_gravity, w, DYN, Y, YD, l, scratch):
-    """``p, J, M, h, g`` of lane ``l`` from RNEA and the link-Jacobian mass matrix.
-
-    ``h`` includes the viscous joint damping ``damping * qd``.
-    """
-    R, o, c, Iw, p, J, M, h, zero, work, ql, qdl, z = scratch[:13]
-    _, J0, M0, H0, G0, _ = dynamics_rows(n)
-    for i in range(n):
-        ql[i] = w[(Y + i) * LANES + l]
-        qdl[i] = w[(YD + i) * LANES + l]
-    jt = robot.joints
-    K.kinematics_for_dynamics(jt, robot.base_R, robot.base_p, robot.com, robot.inertia, ql, R, o,
-                              z, c, Iw)  # fmt: skip
-    K.end_point(R, o, robot.tool, p)
-    K.point_jacobian(jt, z, o, p, J)
-    K.rnea(jt, z, o, c, Iw, robot.mass, robot.armature, robot.gravity, qdl, zero, 1.0, h, work)
-    K.mass_matrix(jt, z, o, c, Iw, robot.mass, robot.armature, M, work)
-    for r in range(3):
-        w[(DYN + r) * LANES + l] = p[r]
-        for i in range(n):
-            w[(DYN + J0 + r * n + i) * LANES + l] = J[r, i]
-    for i in range(n):
-        w[(DYN + H0 + i) * LANES + l] = h[i] + robot.damping[i] * qdl[i]
-        for j in range(n):
-            w[(DYN + M0 + i * n + j) * LANES + l] = M[i, j]
-    if need_gravity:
-        K.rnea(jt, z, o, c, Iw, robot.mass, robot.armature, robot.gravity, zero, zero, 1.0, h,
-               work)  # fmt: skip
-        for i in range(n):
-            w[(DYN + G0 + i) * LANES + l] = h[i]
-
-
-@njit(**_INLINE)
 def _null_space(ctrl, joints, q_d, n, w, Y, YD, l, scratch, pose_scratch):
     """Lane ``l``'s posture torque ``N^T (K (q_d - q) - D qd)`` into ``scratch[13]``.
 
-    Uses the lane's ``M``, ``J`` and joint axes that :func:`_dynamics_generic`
-    just left in ``scratch``; zero where the projector is undefined (a singular
+    Uses the lane's ``M``, ``J`` and joint axes that :func:`_posture_torque`
+    just copied into ``scratch``; zero where the projector is undefined (a singular
     ``J M^-1 J^T``). With orientation impedance on, ``N^T`` is the null space
     of the tool's 6 x n ``[J_v; J_w]`` (built in ``pose_scratch[0]``: row
     ``3 + a`` of column ``i`` is the world axis ``z_i`` of a revolute joint,
@@ -429,8 +398,8 @@ def _null_space(ctrl, joints, q_d, n, w, Y, YD, l, scratch, pose_scratch):
 def _orientation(plan, n, s, scratch):
     """Lane's orientation-impedance torque added to the posture torque ``scratch[13]``.
 
-    Reads the frames, joint axes and speeds :func:`_dynamics_generic` just left
-    in ``scratch``; ``_control`` adds ``scratch[13]`` on the generic path.
+    Reads the frames, joint axes and speeds :func:`_posture_torque` just copied
+    into ``scratch``.
     """
     ctrl = plan.controller
     target = ctrl.orientation_target
@@ -441,6 +410,46 @@ def _orientation(plan, n, s, scratch):
 
 
 @njit(**_INLINE)
+def _posture_torque(plan, n, s, w, l, G, scratch, pose_scratch):
+    """Lane ``l``'s posture, orientation and joint-limit torques into rows ``N`` of ``w``.
+
+    Scalar code (the projector factors and solves per lane), so it runs in a
+    lane loop of its own, only when one of the three is on; the lane's ``q,
+    qd``, joint axes, tool rotation, ``J`` and ``M`` are first copied from
+    the workspace into ``scratch``, where the scalar kernels read them.
+    """
+    (_, _, Y, YD, DYN, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
+    _, J0, M0, _, _, _ = dynamics_rows(n)
+    R0, _, Z0 = LD.generic_rows(n)[:3]
+    N0 = LD.generic_rows(n)[10]
+    R, J, M, ql, qdl, z, null = scratch[0], scratch[5], scratch[6], scratch[10], scratch[11], \
+        scratch[12], scratch[13]  # fmt: skip
+    for i in range(n):
+        ql[i] = w[(Y + i) * LANES + l]
+        qdl[i] = w[(YD + i) * LANES + l]
+        for r in range(3):
+            z[i, r] = w[(G + Z0 + 3 * i + r) * LANES + l]
+            J[r, i] = w[(DYN + J0 + r * n + i) * LANES + l]
+        for j in range(n):
+            M[i, j] = w[(DYN + M0 + i * n + j) * LANES + l]
+    for r in range(9):
+        R[n, r // 3, r % 3] = w[(G + R0 + 9 * n + r) * LANES + l]
+    ct = plan.controller
+    if ct.null_space:
+        _null_space(ct, plan.robot.joints, plan.task.q_d[s], n, w, Y, YD, l, scratch,
+                    pose_scratch)  # fmt: skip
+    if ct.orientation:
+        _orientation(plan, n, s, scratch)
+    if ct.joint_limits:
+        OR.add_limit_torque(ql, qdl, ct.limit_lo, ct.limit_hi, ct.limit_margin,
+                            ct.limit_stiffness, ct.limit_damping, ct.velocity_limit,
+                            ct.velocity_damping, ct.null_space | ct.orientation,
+                            null)  # fmt: skip
+    for i in range(n):
+        w[(G + N0 + i) * LANES + l] = null[i]
+
+
+@njit(**_INLINE)
 def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal, p0,
              p1, p2, v0, v1, v2, null, with_null):  # fmt: skip
     """Eqs. 12, 15, 16 for lane ``l``: interaction force and clipped torque into ``w``.
@@ -448,8 +457,8 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
     ``p0..p2`` and ``v0..v2`` are the measured end point and velocity,
     ``xd, vd, ff`` this step's desired point, velocity and force
     feed-forward (3-tuples), ``defl`` and ``force`` the virtual trajectory's;
-    ``null`` (n,) the lane's null-space posture torque, added when ``with_null``
-    (a compile-time constant: the closed-form path never reads it).
+    ``null`` the first of the ``n`` rows holding the lane's posture torque, added
+    when ``with_null`` (a compile-time constant: the closed-form path never reads it).
     """
     (_, _, _, _, _, _, E, FI, _, _, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
     nx, ny, nz = normal
@@ -578,7 +587,7 @@ def _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null):
         u = u_meas if mode == FF_MEASURED else u
         u = w[(DYN + G0 + i) * LANES + l] if mode == FF_GRAVITY else u
         if with_null:
-            u += null[i]
+            u += w[(null + i) * LANES + l]
         t = u + (w[(DYN + J0 + i) * LANES + l] * f0 + w[(DYN + J0 + n + i) * LANES + l] * f1
                  + w[(DYN + J0 + 2 * n + i) * LANES + l] * f2)  # fmt: skip
         lim = limit[i]
@@ -776,31 +785,26 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
     defl, force = task.vt_deflection[s], task.vt_force[s]
     wp, wf, fd = obj.w_pos[s], obj.w_force[s], task.f_des[s]
     mode = plan.controller.feedforward
-    need_gravity = mode == FF_GRAVITY
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
-    null = scratch[13]  # posture, orientation, joint-limit torques; zero when all are off
+    # the generic path's area of the workspace starts after the rest; its rows N hold the
+    # posture, orientation and joint-limit torques (zero when all are off)
+    G = layout(n)[19] // LANES
+    null = G + LD.generic_rows(n)[10]
     if as_constant(family) != IMPEDANCE_FAMILY:  # the other laws' inputs at this step
         ct = plan.controller
         law_inputs = (ct.law, (ct.blend_from[s], ct.blend_to[s], ct.blend[s]), ct.selection[s],
                       ct.force_limit, plan.run.dt)  # fmt: skip
     with_null = kind == GENERIC
+    if kind == GENERIC:
+        _, J0g, M0, H0, G0, _ = dynamics_rows(n)
+        LD.dynamics(plan.robot, n, w, G, Y, YD, DYN, J0g, M0, H0, G0)
+        ct = plan.controller
+        if control and (ct.null_space | ct.orientation | ct.joint_limits):
+            for l in range(LANES):
+                _posture_torque(plan, n, s, w, l, G, scratch, pose_scratch)
     for l in range(LANES):
         if kind == CLOSED_FORM:
             _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
-        else:
-            _dynamics_generic(plan.robot, n, need_gravity, w, DYN, Y, YD, l, scratch)
-            ct = plan.controller
-            if control and ct.null_space:
-                _null_space(
-                    ct, plan.robot.joints, task.q_d[s], n, w, Y, YD, l, scratch, pose_scratch
-                )
-            if control and ct.orientation:
-                _orientation(plan, n, s, scratch)
-            if control and ct.joint_limits:
-                OR.add_limit_torque(scratch[10], scratch[11], ct.limit_lo, ct.limit_hi,
-                                    ct.limit_margin, ct.limit_stiffness, ct.limit_damping,
-                                    ct.velocity_limit, ct.velocity_damping,
-                                    ct.null_space | ct.orientation, null)  # fmt: skip
         v0 = 0.0
         v1 = 0.0
         v2 = 0.0
@@ -896,7 +900,8 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
     Kc = plan.closed_form
     (Q, QD, Y, YD, DYN, _, E, FI, FC, TAU, _, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
      SIZE) = layout(n)  # fmt: skip
-    w = np.zeros(SIZE)
+    # the generic path's rows after the rest (imptune.robot.lane_dynamics.generic_rows)
+    w = np.zeros(SIZE + (LD.generic_rows(n)[11] * LANES if kind == GENERIC else 0))
     for i in range(n):
         for l in range(LANES):
             w[(Q + i) * LANES + l] = run.q0[i]
