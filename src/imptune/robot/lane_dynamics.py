@@ -49,7 +49,9 @@ def generic_rows(n):
     (mass, centre, inertia: 10 rows each; composite ``n`` is empty: rows never
     written); ``F`` each composite's momentum rate under a unit acceleration
     of its joint (``f``, ``h``); ``N`` the posture, orientation and joint-limit
-    torque the kernel adds (:func:`imptune.sim.kernel._posture_torque`).
+    torque the kernel adds; ``P`` the posture projector's work rows
+    (:func:`imptune.sim.kernel._posture_projector`: ``L^-1 tau0`` (n), ``V``
+    (6 n), ``J M^-1 J^T`` and its factor (36 each), ``Lambda J M^-1 tau0`` (6)).
     """
     R0 = 0
     O0 = R0 + 9 * (n + 1)
@@ -62,7 +64,8 @@ def generic_rows(n):
     K0 = L0 + 9
     F0 = K0 + 10 * (n + 1)
     N0 = F0 + 6 * n
-    return R0, O0, Z0, C0, I0, W0, A0, L0, K0, F0, N0, N0 + n
+    P0 = N0 + n
+    return R0, O0, Z0, C0, I0, W0, A0, L0, K0, F0, N0, P0, P0 + 7 * n + 78
 
 
 @njit(**_INLINE)
@@ -77,7 +80,7 @@ def dynamics(robot, n, w, G, Y, YD, DYN, J0, M0, H0, G0):
 @njit(**_INLINE)
 def kinematics(robot, n, w, G, Y):
     """World rotations and origins of frames 0..n, joint axes, link centres and inertias."""
-    R0, O0, Z0, C0, I0 = generic_rows(n)[:5]
+    R0, O0, Z0 = generic_rows(n)[:3]
     jt = robot.joints
     for r in range(3):
         v = robot.base_p[r]
@@ -385,18 +388,18 @@ def mass_matrix_gravity(robot, n, w, G, M, GR):
             w[(kb + 1) * LANES + l] = ex
             w[(kb + 2) * LANES + l] = ey
             w[(kb + 3) * LANES + l] = ez
-            w[(kb + 4) * LANES + l] = (w[ia * LANES + l] + w[(kb + 14) * LANES + l]
-                                       + m * (ay * ay + az * az) + mo * (by * by + bz * bz))  # fmt: skip
-            w[(kb + 5) * LANES + l] = (w[(ia + 1) * LANES + l] + w[(kb + 15) * LANES + l]
-                                       + m * (ax * ax + az * az) + mo * (bx * bx + bz * bz))  # fmt: skip
-            w[(kb + 6) * LANES + l] = (w[(ia + 2) * LANES + l] + w[(kb + 16) * LANES + l]
-                                       + m * (ax * ax + ay * ay) + mo * (bx * bx + by * by))  # fmt: skip
-            w[(kb + 7) * LANES + l] = (w[(ia + 3) * LANES + l] + w[(kb + 17) * LANES + l]
-                                       - m * ax * ay - mo * bx * by)  # fmt: skip
-            w[(kb + 8) * LANES + l] = (w[(ia + 4) * LANES + l] + w[(kb + 18) * LANES + l]
-                                       - m * ax * az - mo * bx * bz)  # fmt: skip
-            w[(kb + 9) * LANES + l] = (w[(ia + 5) * LANES + l] + w[(kb + 19) * LANES + l]
-                                       - m * ay * az - mo * by * bz)  # fmt: skip
+            pxx = m * (ay * ay + az * az) + mo * (by * by + bz * bz)
+            pyy = m * (ax * ax + az * az) + mo * (bx * bx + bz * bz)
+            pzz = m * (ax * ax + ay * ay) + mo * (bx * bx + by * by)
+            w[(kb + 4) * LANES + l] = w[ia * LANES + l] + w[(kb + 14) * LANES + l] + pxx
+            w[(kb + 5) * LANES + l] = w[(ia + 1) * LANES + l] + w[(kb + 15) * LANES + l] + pyy
+            w[(kb + 6) * LANES + l] = w[(ia + 2) * LANES + l] + w[(kb + 16) * LANES + l] + pzz
+            pxy = m * ax * ay + mo * bx * by
+            pxz = m * ax * az + mo * bx * bz
+            pyz = m * ay * az + mo * by * bz
+            w[(kb + 7) * LANES + l] = w[(ia + 3) * LANES + l] + w[(kb + 17) * LANES + l] - pxy
+            w[(kb + 8) * LANES + l] = w[(ia + 4) * LANES + l] + w[(kb + 18) * LANES + l] - pxz
+            w[(kb + 9) * LANES + l] = w[(ia + 5) * LANES + l] + w[(kb + 19) * LANES + l] - pyz
     for k in range(n):
         revolute = robot.joints[k, 0] == 0.0
         kb, fb = G + K0 + 10 * k, G + F0 + 6 * k

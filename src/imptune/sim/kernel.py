@@ -54,7 +54,6 @@ from imptune.controllers import admittance, force_tracking, hybrid, impedance
 from imptune.controllers import variable_impedance as variable
 from imptune.numba_setup import JIT, announce_compile, as_constant
 from imptune.robot import closed_form_rrr as CF
-from imptune.robot import kernels as K
 from imptune.robot import lane_dynamics as LD
 from imptune.sim import laws
 from imptune.sim import orientation as OR
@@ -364,89 +363,152 @@ def _dynamics_closed_form(Kc, w, DYN, Y, YD, l):
 
 
 @njit(**_INLINE)
-def _null_space(ctrl, joints, q_d, n, w, Y, YD, l, scratch, pose_scratch):
-    """Lane ``l``'s posture torque ``N^T (K (q_d - q) - D qd)`` into ``scratch[13]``.
+def _posture_projector(m, n, plan, s, w, l, G):
+    """Lane ``l``'s null-space posture torque ``N^T (K (q_d - q) - D qd)`` into rows ``N``.
 
-    Uses the lane's ``M``, ``J`` and joint axes that :func:`_posture_torque`
-    just copied into ``scratch``; zero where the projector is undefined (a singular
-    ``J M^-1 J^T``). With orientation impedance on, ``N^T`` is the null space
-    of the tool's 6 x n ``[J_v; J_w]`` (built in ``pose_scratch[0]``: row
-    ``3 + a`` of column ``i`` is the world axis ``z_i`` of a revolute joint,
-    zero for a prismatic one), so the posture turns the tool no more than it
-    moves the end point (franka_ros' convention); otherwise of the 3 x n
-    ``J_v``, as before.
+    Straight-line code for a compile-time ``m`` (3 rows of ``J``, the end
+    point's, or 6, ``[J_v; J_w]`` with orientation impedance: franka_ros'
+    convention) and ``n``, vectorised across lanes: ``N^T tau0 = tau0 - J^T
+    Lambda J M^-1 tau0`` with ``Lambda^-1 = J M^-1 J^T = V^T V``, ``V = L^-1
+    J^T`` (``M = L L^T``, the Cholesky factor left in rows ``CH``, where
+    :func:`_accelerate` factors ``M`` again). Zero where ``M`` or ``J M^-1
+    J^T`` is singular (the projector is undefined at a kinematic
+    singularity), and exactly zero for ``m >= n`` (no null space).
     """
-    M, J, z = scratch[6], scratch[5], scratch[12]
-    null, tau0, L, X, y, A, LA, b = scratch[13:21]
-    for i in range(n):
-        q = w[(Y + i) * LANES + l]
-        qd = w[(YD + i) * LANES + l]
-        tau0[i] = ctrl.null_stiffness[i] * (q_d[i] - q) - ctrl.null_damping[i] * qd
-    if ctrl.orientation:
-        J6, X6, A6, LA6, b6 = pose_scratch
-        for i in range(n):
-            revolute = joints[i, 0] == 0.0
-            for r in range(3):
-                J6[r, i] = J[r, i]
-                J6[3 + r, i] = z[i, r] if revolute else 0.0
-        K.null_space_torque(M, J6, tau0, L, X6, y, A6, LA6, b6, null)
-    else:
-        K.null_space_torque(M, J, tau0, L, X, y, A, LA, b, null)
-
-
-@njit(**_INLINE)
-def _orientation(plan, n, s, scratch):
-    """Lane's orientation-impedance torque added to the posture torque ``scratch[13]``.
-
-    Reads the frames, joint axes and speeds :func:`_posture_torque` just copied
-    into ``scratch``.
-    """
-    ctrl = plan.controller
-    target = ctrl.orientation_target
-    R_d = target[s] if target.shape[0] > 1 else target[0]
-    OR.add_orientation_torque(plan.robot.joints, scratch[0], scratch[12], scratch[11], R_d,
-                              ctrl.orientation_stiffness, ctrl.orientation_damping,
-                              ctrl.null_space, scratch[13])  # fmt: skip
-
-
-@njit(**_INLINE)
-def _posture_torque(plan, n, s, w, l, G, scratch, pose_scratch):
-    """Lane ``l``'s posture, orientation and joint-limit torques into rows ``N`` of ``w``.
-
-    Scalar code (the projector factors and solves per lane), so it runs in a
-    lane loop of its own, only when one of the three is on; the lane's ``q,
-    qd``, joint axes, tool rotation, ``J`` and ``M`` are first copied from
-    the workspace into ``scratch``, where the scalar kernels read them.
-    """
-    (_, _, Y, YD, DYN, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
+    (_, _, Y, YD, DYN, _, _, _, _, _, CH, _, _, _, _, _, _, _, _, _) = layout(n)
     _, J0, M0, _, _, _ = dynamics_rows(n)
+    rows = LD.generic_rows(n)
+    Z0, N0, P0 = rows[2], rows[10], rows[11]
+    N, U = G + N0, G + P0
+    V = U + n
+    A = V + 6 * n
+    LA = A + 36
+    B = LA + 36
+    ctrl = plan.controller
+    if m >= n:
+        for i in range(n):
+            w[(N + i) * LANES + l] = 0.0
+        return
+    q_d, kq, kd = plan.task.q_d[s], ctrl.null_stiffness, ctrl.null_damping
+    joints = plan.robot.joints
+    for i in range(n):
+        w[(N + i) * LANES + l] = (kq[i] * (q_d[i] - w[(Y + i) * LANES + l])
+                                  - kd[i] * w[(YD + i) * LANES + l])  # fmt: skip
+    ok = _cholesky_rows(n, w, l, DYN + M0, CH)
+    for i in range(n):  # U = L^-1 tau0
+        acc = w[(N + i) * LANES + l]
+        for k in range(i):
+            acc -= w[(CH + i * n + k) * LANES + l] * w[(U + k) * LANES + l]
+        w[(U + i) * LANES + l] = acc / w[(CH + i * n + i) * LANES + l]
+    for r in range(m):  # V_r = L^-1 (row r of J)
+        for i in range(n):
+            if r < 3:
+                acc = w[(DYN + J0 + r * n + i) * LANES + l]
+            else:  # the angular rows: the joint's world axis, zero for a prismatic joint
+                acc = w[(G + Z0 + 3 * i + r - 3) * LANES + l] if joints[i, 0] == 0.0 else 0.0
+            for k in range(i):
+                acc -= w[(CH + i * n + k) * LANES + l] * w[(V + r * n + k) * LANES + l]
+            w[(V + r * n + i) * LANES + l] = acc / w[(CH + i * n + i) * LANES + l]
+    for r in range(m):
+        acc = 0.0
+        for i in range(n):
+            acc += w[(V + r * n + i) * LANES + l] * w[(U + i) * LANES + l]
+        w[(B + r) * LANES + l] = acc
+        for c in range(r + 1):
+            acc = 0.0
+            for i in range(n):
+                acc += w[(V + r * n + i) * LANES + l] * w[(V + c * n + i) * LANES + l]
+            w[(A + r * m + c) * LANES + l] = acc
+            w[(A + c * m + r) * LANES + l] = acc
+    ok = ok & _cholesky_rows(m, w, l, A, LA)
+    _cholesky_solve_rows(m, w, l, LA, B)  # B = Lambda J M^-1 tau0
+    for i in range(n):
+        acc = 0.0
+        for r in range(m):
+            if r < 3:
+                jr = w[(DYN + J0 + r * n + i) * LANES + l]
+            else:
+                jr = w[(G + Z0 + 3 * i + r - 3) * LANES + l] if joints[i, 0] == 0.0 else 0.0
+            acc += jr * w[(B + r) * LANES + l]
+        out = w[(N + i) * LANES + l] - acc
+        w[(N + i) * LANES + l] = out if ok else 0.0
+
+
+@njit(**_INLINE)
+def _cholesky_rows(n, w, l, A, L):
+    """Lane ``l``'s lower Cholesky factor of the n x n matrix at rows ``A`` into rows ``L``.
+
+    False if a pivot falls below 1e-12 of its diagonal entry (lost to
+    rounding: singular); the factor then holds 1 there, so what follows stays finite.
+    """
+    ok = True
+    for j in range(n):
+        ajj = w[(A + j * n + j) * LANES + l]
+        acc = ajj
+        for k in range(j):
+            x = w[(L + j * n + k) * LANES + l]
+            acc -= x * x
+        good = acc > 1e-12 * ajj
+        ok = ok & good
+        # abs() lets the compiler prove the root real and use the SIMD square root
+        w[(L + j * n + j) * LANES + l] = math.sqrt(abs(acc) if good else 1.0)
+        for i in range(j + 1, n):
+            acc = w[(A + i * n + j) * LANES + l]
+            for k in range(j):
+                acc -= w[(L + i * n + k) * LANES + l] * w[(L + j * n + k) * LANES + l]
+            w[(L + i * n + j) * LANES + l] = acc / w[(L + j * n + j) * LANES + l]
+    return ok
+
+
+@njit(**_INLINE)
+def _cholesky_solve_rows(n, w, l, L, x):
+    """Solve ``L L^T x = b`` in place for lane ``l``: ``b`` in rows ``x``, ``L`` from
+    :func:`_cholesky_rows`."""
+    for i in range(n):
+        acc = w[(x + i) * LANES + l]
+        for k in range(i):
+            acc -= w[(L + i * n + k) * LANES + l] * w[(x + k) * LANES + l]
+        w[(x + i) * LANES + l] = acc / w[(L + i * n + i) * LANES + l]
+    for i in range(n - 1, -1, -1):
+        acc = w[(x + i) * LANES + l]
+        for k in range(i + 1, n):
+            acc -= w[(L + k * n + i) * LANES + l] * w[(x + k) * LANES + l]
+        w[(x + i) * LANES + l] = acc / w[(L + i * n + i) * LANES + l]
+
+
+@njit(**_INLINE)
+def _posture_torque(plan, n, s, w, l, G, scratch):
+    """Add lane ``l``'s orientation and joint-limit torques to the posture torque in rows ``N``.
+
+    Scalar code, so it runs in a lane loop of its own and only when one of
+    the two is on: the lane's ``q, qd``, joint axes and tool rotation are
+    copied from the workspace into ``scratch`` (``R, q, qd, z, tau``), where the
+    scalar kernels of :mod:`imptune.sim.orientation` read them.
+    """
+    (_, _, Y, YD, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
     R0, _, Z0 = LD.generic_rows(n)[:3]
-    N0 = LD.generic_rows(n)[10]
-    R, J, M, ql, qdl, z, null = scratch[0], scratch[5], scratch[6], scratch[10], scratch[11], \
-        scratch[12], scratch[13]  # fmt: skip
+    N = G + LD.generic_rows(n)[10]
+    R, ql, qdl, z, tau = scratch
     for i in range(n):
         ql[i] = w[(Y + i) * LANES + l]
         qdl[i] = w[(YD + i) * LANES + l]
+        tau[i] = w[(N + i) * LANES + l]
         for r in range(3):
             z[i, r] = w[(G + Z0 + 3 * i + r) * LANES + l]
-            J[r, i] = w[(DYN + J0 + r * n + i) * LANES + l]
-        for j in range(n):
-            M[i, j] = w[(DYN + M0 + i * n + j) * LANES + l]
     for r in range(9):
         R[n, r // 3, r % 3] = w[(G + R0 + 9 * n + r) * LANES + l]
     ct = plan.controller
-    if ct.null_space:
-        _null_space(ct, plan.robot.joints, plan.task.q_d[s], n, w, Y, YD, l, scratch,
-                    pose_scratch)  # fmt: skip
     if ct.orientation:
-        _orientation(plan, n, s, scratch)
+        target = ct.orientation_target
+        R_d = target[s] if target.shape[0] > 1 else target[0]
+        OR.add_orientation_torque(plan.robot.joints, R, z, qdl, R_d, ct.orientation_stiffness,
+                                  ct.orientation_damping, True, tau)  # fmt: skip
     if ct.joint_limits:
         OR.add_limit_torque(ql, qdl, ct.limit_lo, ct.limit_hi, ct.limit_margin,
                             ct.limit_stiffness, ct.limit_damping, ct.velocity_limit,
-                            ct.velocity_damping, ct.null_space | ct.orientation,
-                            null)  # fmt: skip
+                            ct.velocity_damping, True, tau)  # fmt: skip
     for i in range(n):
-        w[(G + N0 + i) * LANES + l] = null[i]
+        w[(N + i) * LANES + l] = tau[i]
 
 
 @njit(**_INLINE)
@@ -635,22 +697,7 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
     (_, _, _, _, DYN, _, _, _, _, TAU, CH, QDD, _, _, _, _, _, _, _, _) = layout(n)
     _, J0, M0, H0, _, _ = dynamics_rows(n)
     fx, fy, fz = _contact(n, model, shape, surf, w, l, v0, v1, v2)
-    ok = True
-    for j in range(n):
-        mjj = w[(DYN + M0 + j * n + j) * LANES + l]
-        acc = mjj
-        for kk in range(j):
-            x = w[(CH + j * n + kk) * LANES + l]
-            acc -= x * x
-        good = acc > 1e-12 * mjj
-        ok = ok & good
-        # abs() lets the compiler prove the root real and use the SIMD square root
-        w[(CH + j * n + j) * LANES + l] = math.sqrt(abs(acc) if good else 1.0)
-        for i in range(j + 1, n):
-            acc = w[(DYN + M0 + i * n + j) * LANES + l]
-            for kk in range(j):
-                acc -= w[(CH + i * n + kk) * LANES + l] * w[(CH + j * n + kk) * LANES + l]
-            w[(CH + i * n + j) * LANES + l] = acc / w[(CH + j * n + j) * LANES + l]
+    ok = _cholesky_rows(n, w, l, DYN + M0, CH)
     for i in range(n):
         acc = (w[(TAU + i) * LANES + l] - w[(DYN + H0 + i) * LANES + l]) + (
             w[(DYN + J0 + i) * LANES + l] * fx + w[(DYN + J0 + n + i) * LANES + l] * fy
@@ -742,7 +789,7 @@ def _other_laws_of_family(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_
 
 @njit(**_INLINE)
 def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, Kc, step,
-           scratch, pose_scratch):  # fmt: skip
+           scratch):  # fmt: skip
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
     With ``control`` (stage 0) the sensor reads (:class:`SensorData`; the
@@ -799,9 +846,19 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
         _, J0g, M0, H0, G0, _ = dynamics_rows(n)
         LD.dynamics(plan.robot, n, w, G, Y, YD, DYN, J0g, M0, H0, G0)
         ct = plan.controller
-        if control and (ct.null_space | ct.orientation | ct.joint_limits):
+        # the posture torque (rows N, zero when posture control is off), then the
+        # orientation and joint-limit torques added to it
+        if control and ct.null_space:
+            # the projector's row count a constant: a branch outside the lane loop
+            if ct.orientation:
+                for l in range(LANES):
+                    _posture_projector(6, n, plan, s, w, l, G)
+            else:
+                for l in range(LANES):
+                    _posture_projector(3, n, plan, s, w, l, G)
+        if control and (ct.orientation | ct.joint_limits):
             for l in range(LANES):
-                _posture_torque(plan, n, s, w, l, G, scratch, pose_scratch)
+                _posture_torque(plan, n, s, w, l, G, scratch)
     for l in range(LANES):
         if kind == CLOSED_FORM:
             _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
@@ -901,23 +958,15 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
     (Q, QD, Y, YD, DYN, _, E, FI, FC, TAU, _, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
      SIZE) = layout(n)  # fmt: skip
     # the generic path's rows after the rest (imptune.robot.lane_dynamics.generic_rows)
-    w = np.zeros(SIZE + (LD.generic_rows(n)[11] * LANES if kind == GENERIC else 0))
+    w = np.zeros(SIZE + (LD.generic_rows(n)[12] * LANES if kind == GENERIC else 0))
     for i in range(n):
         for l in range(LANES):
             w[(Q + i) * LANES + l] = run.q0[i]
             w[(QD + i) * LANES + l] = run.qd0[i]
-    scratch = (
-        np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3)),
-        np.zeros(3), np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n),
-        np.zeros((n, 12)), np.zeros(n), np.zeros(n), np.zeros((n, 3)),
-        # null-space posture torque and its buffers (imptune.robot.kernels.null_space_torque)
-        np.zeros(n), np.zeros(n), np.zeros((n, n)), np.zeros((3, n)), np.zeros(n),
-        np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3),
-    )  # fmt: skip
-    # the 6-row projector's buffers (orientation on): J6, X6, A6, LA6, b6; a tuple of
-    # their own, as a longer scratch tuple made the Panda's step 14 % slower (measured)
-    pose_scratch = (np.zeros((6, n)), np.zeros((6, n)), np.zeros((6, 6)), np.zeros((6, 6)),
-                    np.zeros(6))  # fmt: skip
+    # the scalar orientation and joint-limit kernels' inputs, one lane at a time:
+    # R (frames), q, qd, z (joint axes), their torque
+    scratch = (np.zeros((n + 1, 3, 3)), np.zeros(n), np.zeros(n), np.zeros((n, 3)),
+               np.zeros(n))  # fmt: skip
     n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
     # the sensor's history of true end points, velocities and forces: slot s % H
     # holds step s's, 9 rows of LANES each
@@ -963,7 +1012,7 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
                         w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
                     )
             _stage(kind, model, shape, n, reads_force, family, stage == 0, plan, w, gains, Kc, s,
-                   scratch, pose_scratch)  # fmt: skip
+                   scratch)  # fmt: skip
             if stage == 0 and delayed:
                 ws = s % H
                 for r in range(3):
