@@ -78,6 +78,19 @@ def test_kernel_with_limit_torques_matches_the_reference(press):
     Kn.rollout(off, gains, True, rec_off)
     # the springs act: joint 4's torque at the first step differs by about 200 * 0.05 = 10 N m
     assert abs(rec.tau[0, 3] - rec_off.tau[0, 3]) > 5.0
+    # the springs alone, posture control off
+    alone = with_values(
+        short, {"controller.null_space_stiffness": 0.0, "controller.null_space_damping": 0.0}
+    )
+    prepared_alone = prepare(alone)
+    assert not prepared_alone.plan.controller.null_space
+    plan_alone = prepared_alone.plan._replace(run=prepared_alone.plan.run._replace(q0=q0))
+    prepared_alone = dataclasses.replace(prepared_alone, plan=plan_alone)
+    ref = reference_rollout(prepared_alone, gains, n_steps=150)
+    rec = Kn.empty_recording(7, prepared_alone.n_steps)
+    Kn.rollout(plan_alone, gains, True, rec)
+    np.testing.assert_allclose(rec.q[:150], ref["q"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rec.tau[:150], ref["tau"], rtol=0, atol=1e-7)
 
 
 def test_limit_springs_hold_back_a_drifting_arm_and_the_metrics_say_how_far(press):

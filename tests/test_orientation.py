@@ -122,19 +122,21 @@ def test_kernel_with_orientation_matches_the_numpy_reference(press):
     from imptune.sim.plan import prepare
     from imptune.sim.reference import reference_rollout
 
-    for null in (20.0, 0.0):
-        short = with_values(
-            press,
-            {
-                "task.segments[0].duration": 0.15, "task.segments[1].duration": 0.05,
-                "controller.orientation": "surface-normal",
-                "controller.orientation_stiffness": [30.0, 40.0, 5.0],
-                "controller.orientation_damping": [2.0, 3.0, 0.5],
-                "controller.null_space_stiffness": null,
-            },
-        )  # fmt: skip
+    # posture control on, damping only, and off (the orientation torque then stands alone)
+    for null, null_damping in ((20.0, None), (0.0, None), (0.0, 0.0)):
+        values = {
+            "task.segments[0].duration": 0.15, "task.segments[1].duration": 0.05,
+            "controller.orientation": "surface-normal",
+            "controller.orientation_stiffness": [30.0, 40.0, 5.0],
+            "controller.orientation_damping": [2.0, 3.0, 0.5],
+            "controller.null_space_stiffness": null,
+        }  # fmt: skip
+        if null_damping is not None:
+            values["controller.null_space_damping"] = null_damping
+        short = with_values(press, values)
         prepared = prepare(short)
         assert prepared.plan.controller.orientation
+        assert prepared.plan.controller.null_space == (null_damping is None)
         gains = to_axes(short.controller.gains, "gains")[0]
         ref = reference_rollout(prepared, gains, n_steps=150)
         res = imptune.simulate(short)

@@ -489,15 +489,16 @@ def _posture_torque(plan, n, s, w, l, G, scratch):
     R0, _, Z0 = LD.generic_rows(n)[:3]
     N = G + LD.generic_rows(n)[10]
     R, ql, qdl, z, tau = scratch
+    ct = plan.controller
     for i in range(n):
         ql[i] = w[(Y + i) * LANES + l]
         qdl[i] = w[(YD + i) * LANES + l]
-        tau[i] = w[(N + i) * LANES + l]
+        # the projector rewrote rows N this step; without it they hold the last step's sum
+        tau[i] = w[(N + i) * LANES + l] if ct.null_space else 0.0
         for r in range(3):
             z[i, r] = w[(G + Z0 + 3 * i + r) * LANES + l]
     for r in range(9):
         R[n, r // 3, r % 3] = w[(G + R0 + 9 * n + r) * LANES + l]
-    ct = plan.controller
     if ct.orientation:
         target = ct.orientation_target
         R_d = target[s] if target.shape[0] > 1 else target[0]
