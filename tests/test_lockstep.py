@@ -66,6 +66,6 @@ def test_a_strided_plan_gets_its_own_machine_code(short):
     again, _, _ = Kn.run_block(plan, g)
     np.testing.assert_allclose(other, first, rtol=1e-12)
     assert np.array_equal(again, first)
-    key = (plan.dynamics, plan.surface.model, plan.surface.shape, 3, False, Kn.IMPEDANCE_FAMILY)
+    key = Kn.kernel_key(plan)
     layouts = {k[1] for k in Kn._SPECIALISED if k[0] == key}
     assert len(layouts) >= 2

@@ -32,6 +32,7 @@ KERNEL_SOURCES = (
     "robot/kernels.py",
     "robot/lane_dynamics.py",
     "robot/closed_form_rrr.py",
+    "robot/closed_form_pattern.py",
     "sim/laws.py",
     "vecmath.py",
     "sim/kernel.py",

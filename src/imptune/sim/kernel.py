@@ -53,7 +53,7 @@ from imptune import controllers as C
 from imptune.controllers import admittance, force_tracking, hybrid, impedance
 from imptune.controllers import variable_impedance as variable
 from imptune.numba_setup import JIT, announce_compile, as_constant
-from imptune.robot import closed_form_rrr as CF
+from imptune.robot import closed_form_pattern as CFP
 from imptune.robot import lane_dynamics as LD
 from imptune.sim import laws
 from imptune.sim import orientation as OR
@@ -324,9 +324,10 @@ def law_rows(n):
 
 
 @njit(**_INLINE)
-def _dynamics_closed_form(Kc, w, DYN, Y, YD, l):
+def _dynamics_closed_form(pattern, Kc, w, DYN, Y, YD, l):
     """``p, J, M, h, g`` of lane ``l`` from the RRR closed form (straight-line, SIMD-able)."""
-    t = CF.terms(Kc, w[Y * LANES + l], w[(Y + 1) * LANES + l], w[(Y + 2) * LANES + l],
+    # the terms compiled for the robot's zero coefficients (imptune.robot.closed_form_pattern)
+    t = CFP.terms(pattern, Kc, w[Y * LANES + l], w[(Y + 1) * LANES + l], w[(Y + 2) * LANES + l],
                  w[YD * LANES + l], w[(YD + 1) * LANES + l], w[(YD + 2) * LANES + l])  # fmt: skip
     # constant tuple indices only: a tuple indexed in a loop goes through the
     # stack, which keeps the lane loop from vectorising
@@ -788,7 +789,7 @@ def _other_laws_of_family(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_
 
 
 @njit(**_INLINE)
-def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, Kc, step,
+def _stage(kind, model, shape, n, reads_force, family, pattern, control, plan, w, gains, Kc, step,
            scratch):  # fmt: skip
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
@@ -861,7 +862,7 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
                 _posture_torque(plan, n, s, w, l, G, scratch)
     for l in range(LANES):
         if kind == CLOSED_FORM:
-            _dynamics_closed_form(Kc, w, DYN, Y, YD, l)
+            _dynamics_closed_form(pattern, Kc, w, DYN, Y, YD, l)
         v0 = 0.0
         v1 = 0.0
         v2 = 0.0
@@ -923,8 +924,8 @@ def _stage(kind, model, shape, n, reads_force, family, control, plan, w, gains, 
 
 
 @njit(**_INLINE)
-def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, record, rec,
-              objective, status, steps):  # fmt: skip
+def _lockstep(kind, model, shape, n, reads_force, family, pattern, plan, gains, active, record,
+              rec, objective, status, steps):  # fmt: skip
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
 
     ``kind`` (CLOSED_FORM or GENERIC), the contact ``model`` and the surface
@@ -1011,7 +1012,8 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
                     w[(YD + i) * LANES + l] = (
                         w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
                     )
-            _stage(kind, model, shape, n, reads_force, family, stage == 0, plan, w, gains, Kc, s,
+            _stage(kind, model, shape, n, reads_force, family, pattern, stage == 0, plan, w, gains,
+                   Kc, s,
                    scratch)  # fmt: skip
             if stage == 0 and delayed:
                 ws = s % H
@@ -1094,19 +1096,21 @@ def _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, r
 # the one entry point: each (dynamics, contact model, surface shape) it is called
 # with compiles (and is cached) on first use, and only that one
 @njit(**JIT)
-def _block(kind, model, shape, n, reads_force, family, plan, gains, active, record, rec,
+def _block(kind, model, shape, n, reads_force, family, pattern, plan, gains, active, record, rec,
            objective, status, steps):  # fmt: skip
     # the joint count ``n`` is a constant too: the joint loops unroll, and only
     # then does the lane loop vectorise; ``family`` (IMPEDANCE_FAMILY or OTHER_LAWS)
-    # compiles the impedance law alone or the other laws together
+    # compiles the impedance law alone or the other laws together; ``pattern`` the
+    # closed form for the robot's zero coefficients (imptune.robot.closed_form_pattern)
     literally(kind)
     literally(model)
     literally(shape)
     literally(family)
     literally(n)
     literally(reads_force)
-    _lockstep(kind, model, shape, n, reads_force, family, plan, gains, active, record, rec,
-              objective, status, steps)  # fmt: skip
+    literally(pattern)
+    _lockstep(kind, model, shape, n, reads_force, family, pattern, plan, gains, active, record,
+              rec, objective, status, steps)  # fmt: skip
 
 
 #: the compiled specialisation of ``_block`` for each (kind, model, shape, n, reads_force,
@@ -1114,7 +1118,7 @@ def _block(kind, model, shape, n, reads_force, family, plan, gains, active, reco
 _SPECIALISED: dict[tuple, object] = {}
 
 
-def _call_block(key: tuple[int, int, int, int, bool, int], args: tuple) -> None:
+def _call_block(key: tuple[int, int, int, int, bool, int, str], args: tuple) -> None:
     """``_block(*key, *args)`` without Numba's literal dispatch after the first call.
 
     A call whose arguments must be literal goes through the dispatcher's slow
@@ -1148,6 +1152,22 @@ def _layouts(value: object) -> object:
     return type(value)
 
 
+def kernel_key(plan: KernelPlan) -> tuple[int, int, int, int, bool, int, str]:
+    """What a compiled kernel is specialised to: dynamics, contact model, surface shape, joint
+    count, whether the law reads force, the law family, the closed form's zero pattern."""
+    law = plan.controller.law
+    closed_form = plan.dynamics == CLOSED_FORM
+    return (
+        plan.dynamics,
+        plan.surface.model,
+        plan.surface.shape,
+        plan.run.q0.shape[0],
+        bool(plan.sensor.reads_force),
+        IMPEDANCE_FAMILY if law == IMPEDANCE else OTHER_LAWS,
+        CFP.zero_pattern(plan.closed_form) if closed_form else CFP.NO_ZEROS,
+    )
+
+
 def run_block(
     plan: KernelPlan, gains: np.ndarray, record: Recording | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1170,7 +1190,6 @@ def run_block(
     if not 1 <= N <= LANES:
         raise ValueError(f"gains: a block holds 1 to {LANES} rows, got {N}")
     law = plan.controller.law
-    family = IMPEDANCE_FAMILY if law == IMPEDANCE else OTHER_LAWS
     G = gains.shape[1]
     block = np.zeros((G if law == IMPEDANCE else max(G, _MIN_GAIN_ROWS), LANES))
     block[:G, :N] = gains.T
@@ -1182,15 +1201,8 @@ def run_block(
     status = np.zeros(LANES, dtype=np.int64)
     steps = np.zeros(LANES, dtype=np.int64)
     rec = record if record is not None else empty_recording(plan.run.q0.shape[0])
-    key = (
-        plan.dynamics,
-        plan.surface.model,
-        plan.surface.shape,
-        plan.run.q0.shape[0],
-        bool(plan.sensor.reads_force),
-        family,
-    )
-    _call_block(key, (plan, block, active, record is not None, rec, objective, status, steps))
+    args = (plan, block, active, record is not None, rec, objective, status, steps)
+    _call_block(kernel_key(plan), args)
     return objective[:N], status[:N], steps[:N]
 
 
