@@ -799,9 +799,61 @@ def _other_laws_of_family(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_
     return other_laws
 
 
+def _generic_dynamics(dynamics, posture_rows, plan, n, control, s, w, G, scratch):
+    """The generic path's ``p, J, M, h, g`` and posture torques on every lane; nothing on the
+    closed form's. ``posture_rows`` (3 or 6, 0 for none) is the projector's row count."""
+    raise NotImplementedError("compiled code only (imptune.sim.kernel)")
+
+
+@overload(_generic_dynamics, prefer_literal=True, jit_options=JIT, inline="always")
+def _generic_dynamics_of_kind(dynamics, posture_rows, plan, n, control, s, w, G, scratch):
+    # by type: the closed-form kernel never types the chain's dynamics and the
+    # projector (typed in a folded branch, they doubled its first compile, measured),
+    # and a generic kernel types the projector only for the row count it uses
+    if not isinstance(dynamics, types.IntegerLiteral):
+        return None
+    if not isinstance(posture_rows, types.IntegerLiteral):
+        return None
+    if dynamics.literal_value != GENERIC:
+
+        def none(dynamics, posture_rows, plan, n, control, s, w, G, scratch):
+            return None
+
+        return none
+    m = posture_rows.literal_value
+    if m == 0:  # no posture control, or no null space (m >= n): rows N stay zero
+
+        def without_projector(dynamics, posture_rows, plan, n, control, s, w, G, scratch):
+            (_, _, Y, YD, DYN, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
+            _, J0, M0, H0, G0, _ = dynamics_rows(n)
+            LD.dynamics(plan.robot, n, w, G, Y, YD, DYN, J0, M0, H0, G0)
+            ct = plan.controller
+            if control and (ct.orientation | ct.joint_limits):
+                for l in range(LANES):
+                    _posture_torque(plan, n, s, w, l, G, scratch)
+
+        return without_projector
+
+    def generic(dynamics, posture_rows, plan, n, control, s, w, G, scratch):
+        (_, _, Y, YD, DYN, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
+        _, J0, M0, H0, G0, _ = dynamics_rows(n)
+        LD.dynamics(plan.robot, n, w, G, Y, YD, DYN, J0, M0, H0, G0)
+        ct = plan.controller
+        # the posture torque (rows N, zero when posture control is off), then the
+        # orientation and joint-limit torques added to it
+        if control:
+            for l in range(LANES):
+                _posture_projector(m, n, plan, s, w, l, G)
+        if control and (ct.orientation | ct.joint_limits):
+            for l in range(LANES):
+                _posture_torque(plan, n, s, w, l, G, scratch)
+
+    return generic
+
+
 @njit(**_INLINE)
-def _stage(kind, model, shape, n, reads_force, family, pattern, control, plan, w, gains, Kc, step,
-           scratch):  # fmt: skip
+def _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, posture_rows, control,
+           plan, w, gains, Kc, step, scratch):  # fmt: skip
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
     With ``control`` (stage 0) the sensor reads (:class:`SensorData`; the
@@ -855,22 +907,7 @@ def _stage(kind, model, shape, n, reads_force, family, pattern, control, plan, w
                       ct.force_limit, plan.run.dt)  # fmt: skip
     with_null = kind == GENERIC
     if kind == GENERIC:
-        _, J0g, M0, H0, G0, _ = dynamics_rows(n)
-        LD.dynamics(plan.robot, n, w, G, Y, YD, DYN, J0g, M0, H0, G0)
-        ct = plan.controller
-        # the posture torque (rows N, zero when posture control is off), then the
-        # orientation and joint-limit torques added to it
-        if control and ct.null_space:
-            # the projector's row count a constant: a branch outside the lane loop
-            if ct.orientation:
-                for l in range(LANES):
-                    _posture_projector(6, n, plan, s, w, l, G)
-            else:
-                for l in range(LANES):
-                    _posture_projector(3, n, plan, s, w, l, G)
-        if control and (ct.orientation | ct.joint_limits):
-            for l in range(LANES):
-                _posture_torque(plan, n, s, w, l, G, scratch)
+        _generic_dynamics(dynamics, posture_rows, plan, n, control, s, w, G, scratch)
     for l in range(LANES):
         if kind == CLOSED_FORM:
             _dynamics_closed_form(pattern, Kc, w, DYN, Y, YD, l)
@@ -935,8 +972,8 @@ def _stage(kind, model, shape, n, reads_force, family, pattern, control, plan, w
 
 
 @njit(**_INLINE)
-def _lockstep(kind, model, shape, n, reads_force, family, pattern, plan, gains, active, record,
-              rec, objective, status, steps):  # fmt: skip
+def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows, plan, gains,
+              active, record, rec, objective, status, steps):  # fmt: skip
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
 
     ``kind`` (CLOSED_FORM or GENERIC), the contact ``model`` and the surface
@@ -957,6 +994,7 @@ def _lockstep(kind, model, shape, n, reads_force, family, pattern, plan, gains, 
     # constants from here on: branches on them fold, joint loops unroll
     # (``reads_force`` and ``family`` stay literal: the code they choose is picked
     # by their type, see _other_laws)
+    dynamics = kind  # literal still: picks the generic path's code by type (_generic_dynamics)
     kind, model, shape, n = (
         as_constant(kind),
         as_constant(model),
@@ -1023,8 +1061,8 @@ def _lockstep(kind, model, shape, n, reads_force, family, pattern, plan, gains, 
                     w[(YD + i) * LANES + l] = (
                         w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
                     )
-            _stage(kind, model, shape, n, reads_force, family, pattern, stage == 0, plan, w, gains,
-                   Kc, s,
+            _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, posture_rows,
+                   stage == 0, plan, w, gains, Kc, s,
                    scratch)  # fmt: skip
             if stage == 0 and delayed:
                 ws = s % H
@@ -1118,12 +1156,13 @@ def _lockstep(kind, model, shape, n, reads_force, family, pattern, plan, gains, 
 # the one entry point: each (dynamics, contact model, surface shape) it is called
 # with compiles (and is cached) on first use, and only that one
 @njit(**JIT)
-def _block(kind, model, shape, n, reads_force, family, pattern, plan, gains, active, record, rec,
-           objective, status, steps):  # fmt: skip
+def _block(kind, model, shape, n, reads_force, family, pattern, posture_rows, plan, gains, active,
+           record, rec, objective, status, steps):  # fmt: skip
     # the joint count ``n`` is a constant too: the joint loops unroll, and only
     # then does the lane loop vectorise; ``family`` (IMPEDANCE_FAMILY or OTHER_LAWS)
     # compiles the impedance law alone or the other laws together; ``pattern`` the
-    # closed form for the robot's zero coefficients (imptune.robot.closed_form_pattern)
+    # closed form for the robot's zero coefficients (imptune.robot.closed_form_pattern);
+    # ``posture_rows`` the posture projector's row count (0, 3 or 6; see kernel_key)
     literally(kind)
     literally(model)
     literally(shape)
@@ -1131,8 +1170,9 @@ def _block(kind, model, shape, n, reads_force, family, pattern, plan, gains, act
     literally(n)
     literally(reads_force)
     literally(pattern)
-    _lockstep(kind, model, shape, n, reads_force, family, pattern, plan, gains, active, record,
-              rec, objective, status, steps)  # fmt: skip
+    literally(posture_rows)
+    _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows, plan, gains,
+              active, record, rec, objective, status, steps)  # fmt: skip
 
 
 #: the compiled specialisation of ``_block`` for each (kind, model, shape, n, reads_force,
@@ -1140,7 +1180,7 @@ def _block(kind, model, shape, n, reads_force, family, pattern, plan, gains, act
 _SPECIALISED: dict[tuple, object] = {}
 
 
-def _call_block(key: tuple[int, int, int, int, bool, int, str], args: tuple) -> None:
+def _call_block(key: tuple[int, int, int, int, bool, int, str, int], args: tuple) -> None:
     """``_block(*key, *args)`` without Numba's literal dispatch after the first call.
 
     A call whose arguments must be literal goes through the dispatcher's slow
@@ -1174,11 +1214,17 @@ def _layouts(value: object) -> object:
     return type(value)
 
 
-def kernel_key(plan: KernelPlan) -> tuple[int, int, int, int, bool, int, str]:
+def kernel_key(plan: KernelPlan) -> tuple[int, int, int, int, bool, int, str, int]:
     """What a compiled kernel is specialised to: dynamics, contact model, surface shape, joint
-    count, whether the law reads force, the law family, the closed form's zero pattern."""
+    count, whether the law reads force, the law family, the closed form's zero pattern, and
+    the posture projector's row count (3, or 6 with orientation impedance; 0 without posture
+    control or without a null space, ``rows >= n``, where the posture torque is zero)."""
     law = plan.controller.law
     closed_form = plan.dynamics == CLOSED_FORM
+    n = plan.run.q0.shape[0]
+    ct = plan.controller
+    rows = 6 if ct.orientation else 3
+    posture_rows = rows if (not closed_form and ct.null_space and rows < n) else 0
     return (
         plan.dynamics,
         plan.surface.model,
@@ -1187,6 +1233,7 @@ def kernel_key(plan: KernelPlan) -> tuple[int, int, int, int, bool, int, str]:
         bool(plan.sensor.reads_force),
         IMPEDANCE_FAMILY if law == IMPEDANCE else OTHER_LAWS,
         CFP.zero_pattern(plan.closed_form) if closed_form else CFP.NO_ZEROS,
+        posture_rows,
     )
 
 
