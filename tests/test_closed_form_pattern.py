@@ -68,5 +68,6 @@ def test_the_dropped_coefficients_are_not_read():
 def test_the_zero_pattern_is_part_of_the_kernel_key():
     plan = prepare(imptune.paper_scenario()).plan
     other = plan._replace(closed_form=plan.closed_form + 1.0)  # no zeros at all
-    assert Kn.kernel_key(plan)[-1] == CFP.zero_pattern(plan.closed_form) != CFP.NO_ZEROS
-    assert Kn.kernel_key(other)[-1] == CFP.NO_ZEROS
+    pattern = 6  # the key's place of the zero pattern
+    assert Kn.kernel_key(plan)[pattern] == CFP.zero_pattern(plan.closed_form) != CFP.NO_ZEROS
+    assert Kn.kernel_key(other)[pattern] == CFP.NO_ZEROS

@@ -188,3 +188,18 @@ def test_joint_limits_are_reported(example):
     assert tight.metrics["time_at_torque_limit_s"] == pytest.approx(at_limit) and at_limit > 0
     paper = imptune.simulate(imptune.paper_scenario()).metrics  # D-H: no limits
     assert paper["time_past_position_limit_s"] == paper["max_velocity_limit_ratio"] == 0.0
+
+
+def test_a_kernel_compiles_the_projector_for_its_row_count_only():
+    """The key's last place: 3 rows, 6 with orientation, 0 without posture control or
+    without a null space (a 6-DOF arm holding the full pose)."""
+    press = imptune.load_scenario(EXAMPLE)
+    assert Kn.kernel_key(prepare(press).plan)[-1] == 3
+    pose = with_values(press, {"controller.orientation": "fixed"})
+    assert Kn.kernel_key(prepare(pose).plan)[-1] == 6
+    off = {"controller.null_space_stiffness": 0.0, "controller.null_space_damping": 0.0}
+    assert Kn.kernel_key(prepare(with_values(press, off)).plan)[-1] == 0
+    ur5 = imptune.load_scenario(EXAMPLE.parent / "ur5-tilted-plate.toml")
+    plan = prepare(ur5).plan
+    assert plan.controller.orientation
+    assert plan.run.q0.shape[0] == 6 and Kn.kernel_key(plan)[-1] == 0
