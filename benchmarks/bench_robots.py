@@ -11,11 +11,8 @@ Euler, Kelvin-Voigt plate):
    Also one rollout alone (a block with one live lane: the idle lanes are
    masked, not skipped) and ``imptune.evaluate`` on a batch, ``workers=1``.
 2. Our dynamics alone: forward kinematics, end-point Jacobian, RNEA bias
-   forces and the mass matrix in a compiled loop: batched as the kernel runs
-   them (``imptune.robot.lane_dynamics``, a block of ``LANES`` rollouts per
-   call, divided by ``LANES``), and one state at a time
-   (``imptune.robot.kernels``, what ``RobotModel`` calls), with the latter's
-   pieces.
+   forces and the mass matrix (what the generic path computes per step) in
+   a compiled loop, per call.
 3. Pinocchio (``pin``) on its own model of the same file, reduced to the same
    chain: per-call times of ``rnea``, ``crba``, ``aba``, ``nle``,
    ``computeJointJacobians`` and ``framesForwardKinematics`` from a Python
@@ -38,12 +35,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from numba import literally, njit
+from numba import njit
 
 import imptune
-from imptune.numba_setup import as_constant
 from imptune.robot import kernels as K
-from imptune.robot import lane_dynamics as LD
 from imptune.robot.description import (
     DESCRIPTION_PRESETS,
     build_pinocchio_model,
@@ -91,29 +86,6 @@ def _dynamics_loop(joints, base_R, base_p, com, inertia, mass, armature, gravity
         K.rnea(joints, z, o, c, Iw, mass, armature, gravity, qd, zero, 1.0, h, work)
         K.mass_matrix(joints, z, o, c, Iw, mass, armature, M, work)
         acc += M[0, 0] + h[0] + J[0, 0]
-    return acc
-
-
-@njit(cache=True, nogil=True)
-def _lane_dynamics_loop(robot, n, q, qd, count):
-    """``count`` evaluations of p, J, M, h, g for a block of LANES rollouts, as in the kernel
-    (``n`` a compile-time constant there too)."""
-    literally(n)
-    n = as_constant(n)
-    L = LD.LANES
-    _, J0, M0, H0, G0, rows = Kn.dynamics_rows(n)
-    Y, YD, DYN = 0, n, 2 * n
-    G = DYN + rows
-    w = np.zeros((G + LD.generic_rows(n)[12]) * L)
-    for i in range(n):
-        for lane in range(L):
-            w[(Y + i) * L + lane] = q[i] + 0.01 * lane
-            w[(YD + i) * L + lane] = qd[i]
-    acc = 0.0
-    for k in range(count):
-        w[(Y + k % n) * L] += 1e-9
-        LD.dynamics(robot, n, w, G, Y, YD, DYN, J0, M0, H0, G0)
-        acc += w[(DYN + M0) * L] + w[(DYN + H0) * L] + w[(DYN + J0) * L]
     return acc
 
 
@@ -192,17 +164,9 @@ def main() -> None:
         np.ascontiguousarray(robot.armature), np.ascontiguousarray(robot.gravity_vector),
         np.ascontiguousarray(robot.tool), q, qd,
     )  # fmt: skip
-    robot_data = prepare(scenario).plan.robot
-    _lane_dynamics_loop(robot_data, robot.n_joints, q, qd, 10)
-    blocks = count // Kn.LANES
-    t_lanes = best(
-        lambda: _lane_dynamics_loop(robot_data, robot.n_joints, q, qd, blocks), args.repeats
-    )
-    rows.append(("our p, J, M, h, g batched as in the kernel (per rollout)",
-                 t_lanes / (blocks * Kn.LANES)))  # fmt: skip
     _dynamics_loop(*call, 10)
     t_dyn = best(lambda: _dynamics_loop(*call, count), args.repeats)
-    rows.append(("our p, J, M, h one state at a time (compiled loop, per call)", t_dyn / count))
+    rows.append(("our p, J, M, h (compiled loop, per call)", t_dyn / count))
     parts = ["forward kinematics", "link inertias to world", "end point + Jacobian", "RNEA (h)",
              "mass matrix"]  # fmt: skip
     for part, name in enumerate(parts):
