@@ -141,7 +141,7 @@ class ControllerData(NamedTuple):
     feedforward: int  # FF_DESIRED, FF_MEASURED, FF_GRAVITY or FF_NONE
     torque_limit: np.ndarray  # (n,) [N m], inf for none
     # null-space posture control (generic path): N^T (K (q_d - q) - D qd), see
-    # imptune.robot.kernels.null_space_torque
+    # _posture_projector (its scalar twin: imptune.robot.kernels.null_space_torque)
     null_space: bool
     null_stiffness: np.ndarray  # (n,) [N m/rad]
     null_damping: np.ndarray  # (n,) [N m s/rad]
