@@ -711,18 +711,11 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
     fx, fy, fz = _contact(n, model, shape, surf, w, l, v0, v1, v2)
     ok = _cholesky_rows(n, w, l, DYN + M0, CH)
     for i in range(n):
-        acc = (w[(TAU + i) * LANES + l] - w[(DYN + H0 + i) * LANES + l]) + (
+        w[(QDD + i) * LANES + l] = (w[(TAU + i) * LANES + l] - w[(DYN + H0 + i) * LANES + l]) + (
             w[(DYN + J0 + i) * LANES + l] * fx + w[(DYN + J0 + n + i) * LANES + l] * fy
             + w[(DYN + J0 + 2 * n + i) * LANES + l] * fz
         )  # fmt: skip
-        for kk in range(i):
-            acc -= w[(CH + i * n + kk) * LANES + l] * w[(QDD + kk) * LANES + l]
-        w[(QDD + i) * LANES + l] = acc * w[(CH + i * n + i) * LANES + l]
-    for i in range(n - 1, -1, -1):
-        acc = w[(QDD + i) * LANES + l]
-        for kk in range(i + 1, n):
-            acc -= w[(CH + kk * n + i) * LANES + l] * w[(QDD + kk) * LANES + l]
-        w[(QDD + i) * LANES + l] = acc * w[(CH + i * n + i) * LANES + l]
+    _cholesky_solve_rows(n, w, l, CH, QDD)
     return ok
 
 
