@@ -146,6 +146,32 @@ def test_kernel_with_orientation_matches_the_numpy_reference(press):
         assert res.metrics["max_orientation_error_rad"] > 1e-3  # the law had work to do
 
 
+def test_a_six_joint_arm_holding_the_full_pose_gets_no_posture_torque():
+    """The UR5 holds all six pose coordinates: no null space is left, so posture control
+    adds nothing; the kernel agrees with the reference and with posture control off."""
+    pytest.importorskip("pinocchio")
+    import imptune
+    from imptune.gains import to_axes
+    from imptune.scenario import with_values
+    from imptune.sim.plan import prepare
+    from imptune.sim.reference import reference_rollout
+
+    base = imptune.load_scenario(EXAMPLES / "ur5-tilted-plate.toml")
+    short = {"task.segments[0].duration": 0.1, "task.segments[1].duration": 0.05}
+    held = with_values(base, short | {"controller.null_space_stiffness": 20.0,
+                                      "controller.null_space_damping": 3.0})  # fmt: skip
+    prepared = prepare(held)
+    assert prepared.plan.controller.null_space and prepared.plan.controller.orientation
+    gains = to_axes(held.controller.gains, "gains")[0]
+    ref = reference_rollout(prepared, gains, n_steps=150)
+    res = imptune.simulate(held)
+    np.testing.assert_allclose(res.q[:150], ref["q"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.tau[:150], ref["tau"], rtol=0, atol=1e-7)
+    free = imptune.simulate(with_values(base, short))
+    np.testing.assert_allclose(res.tau, free.tau, rtol=0, atol=1e-9)
+    assert res.metrics["max_orientation_error_rad"] > 1e-4  # the law had work to do
+
+
 def posture_step(press, orientation):
     """One kernel step from a disturbed Panda pose, posture control on and off.
 

@@ -61,3 +61,41 @@ def sincos(x):
         sin_x = math.nan
         cos_x = math.nan
     return sin_x, cos_x
+
+
+# arctangent without libm calls: Cephes' atan (S. Moshier), its rational
+# approximation on [-0.42, 0.66] after reducing [0.66, 1] by pi/4; within 1 ulp of
+# libm on [0, 1] (tests/test_vecmath.py)
+_ATAN_P = (
+    -8.750608600031904122785e-1,
+    -1.615753718733365076637e1,
+    -7.500855792314704667340e1,
+    -1.228866684490136173410e2,
+    -6.485021904942025371773e1,
+)
+_ATAN_Q = (
+    2.485846490142306297962e1,
+    1.650270098316988542046e2,
+    4.328810604912902668951e2,
+    4.853903996359136964868e2,
+    1.945506571482613964425e2,
+)
+_PIO4 = 0.78539816339744830962
+_PIO2 = 1.57079632679489661923
+_PIO2_LOW = 6.123233995736765886130e-17  # pi/2 - _PIO2
+
+
+@njit(**_INLINE)
+def atan2_nonnegative(y, x):
+    """``atan2(y, x)`` for ``y, x >= 0`` (an angle in ``[0, pi/2]``), vectorisable; 0 at (0, 0)."""
+    flip = y > x  # atan2 = pi/2 - atan(x / y): the ratio stays in [0, 1]
+    big = y if flip else x
+    t = (x if flip else y) / (big if big > 0.0 else 1.0)
+    reduce = t > 0.66  # atan t = pi/4 + atan((t - 1) / (t + 1))
+    u = (t - 1.0) / (t + 1.0) if reduce else t
+    z = u * u
+    p = (((_ATAN_P[0] * z + _ATAN_P[1]) * z + _ATAN_P[2]) * z + _ATAN_P[3]) * z + _ATAN_P[4]
+    q = ((((z + _ATAN_Q[0]) * z + _ATAN_Q[1]) * z + _ATAN_Q[2]) * z + _ATAN_Q[3]) * z + _ATAN_Q[4]
+    a = u + u * (z * p / q)
+    a = (_PIO4 + (a + 0.5 * _PIO2_LOW)) if reduce else a
+    return (_PIO2 - a) + _PIO2_LOW if flip else a

@@ -488,39 +488,72 @@ def _cholesky_solve_rows(n, w, l, L, x):
 
 
 @njit(**_INLINE)
-def _posture_torque(plan, n, s, w, l, G, scratch):
-    """Add lane ``l``'s orientation and joint-limit torques to the posture torque in rows ``N``.
+def _pose_torques(from_projector, plan, n, s, w, G):
+    """Every lane's orientation and joint-limit torques added to rows ``N``.
 
-    Scalar code, so it runs in a lane loop of its own and only when one of
-    the two is on: the lane's ``q, qd``, joint axes and tool rotation are
-    copied from the workspace into ``scratch`` (``R, q, qd, z, tau``), where the
-    scalar kernels of :mod:`imptune.sim.orientation` read them.
+    Rows ``N`` hold the posture torque when ``from_projector`` (the projector
+    wrote them this step) and start from zero otherwise. Joint-outer and
+    lane-inner like :mod:`imptune.robot.lane_dynamics`, the laws of
+    :mod:`imptune.sim.orientation` on each lane's scalars; the tool's angular
+    velocity and moment use the projector's work rows ``P``, free by now.
     """
     (_, _, Y, YD, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
-    R0, _, Z0 = LD.generic_rows(n)[:3]
-    N = G + LD.generic_rows(n)[10]
-    R, ql, qdl, z, tau = scratch
+    rows = LD.generic_rows(n)
+    R0, Z0 = rows[0], rows[2]
+    N, P = G + rows[10], G + rows[11]
     ct = plan.controller
-    for i in range(n):
-        ql[i] = w[(Y + i) * LANES + l]
-        qdl[i] = w[(YD + i) * LANES + l]
-        # the projector rewrote rows N this step; without it they hold the last step's sum
-        tau[i] = w[(N + i) * LANES + l] if ct.null_space else 0.0
-        for r in range(3):
-            z[i, r] = w[(G + Z0 + 3 * i + r) * LANES + l]
-    for r in range(9):
-        R[n, r // 3, r % 3] = w[(G + R0 + 9 * n + r) * LANES + l]
+    if not from_projector:
+        for i in range(n):
+            for l in range(LANES):
+                w[(N + i) * LANES + l] = 0.0
     if ct.orientation:
+        joints = plan.robot.joints
         target = ct.orientation_target
         R_d = target[s] if target.shape[0] > 1 else target[0]
-        OR.add_orientation_torque(plan.robot.joints, R, z, qdl, R_d, ct.orientation_stiffness,
-                                  ct.orientation_damping, True, tau)  # fmt: skip
+        # the lane-invariant numbers as scalars: loads from arrays that might alias
+        # the workspace would stay in the loop
+        Rd = (R_d[0, 0], R_d[0, 1], R_d[0, 2], R_d[1, 0], R_d[1, 1], R_d[1, 2], R_d[2, 0],
+              R_d[2, 1], R_d[2, 2])  # fmt: skip
+        k, d = ct.orientation_stiffness, ct.orientation_damping
+        stiffness, damping = (k[0], k[1], k[2]), (d[0], d[1], d[2])
+        for r in range(3):  # omega = J_w qd: revolute joints turn the tool about their axes
+            for l in range(LANES):
+                w[(P + r) * LANES + l] = 0.0
+        for i in range(n):
+            if joints[i, 0] == 0.0:
+                for r in range(3):
+                    for l in range(LANES):
+                        w[(P + r) * LANES + l] += (w[(G + Z0 + 3 * i + r) * LANES + l]
+                                                   * w[(YD + i) * LANES + l])  # fmt: skip
+        T = G + R0 + 9 * n  # the tool frame's rotation
+        for l in range(LANES):
+            mx, my, mz = OR.tool_moment(
+                (w[T * LANES + l], w[(T + 1) * LANES + l], w[(T + 2) * LANES + l],
+                 w[(T + 3) * LANES + l], w[(T + 4) * LANES + l], w[(T + 5) * LANES + l],
+                 w[(T + 6) * LANES + l], w[(T + 7) * LANES + l], w[(T + 8) * LANES + l]),
+                Rd, w[P * LANES + l], w[(P + 1) * LANES + l], w[(P + 2) * LANES + l],
+                stiffness, damping,
+            )  # fmt: skip
+            w[(P + 3) * LANES + l] = mx
+            w[(P + 4) * LANES + l] = my
+            w[(P + 5) * LANES + l] = mz
+        for i in range(n):  # J_w^T m
+            if joints[i, 0] == 0.0:
+                for l in range(LANES):
+                    u = 0.0
+                    for r in range(3):
+                        u += w[(G + Z0 + 3 * i + r) * LANES + l] * w[(P + 3 + r) * LANES + l]
+                    w[(N + i) * LANES + l] += u
     if ct.joint_limits:
-        OR.add_limit_torque(ql, qdl, ct.limit_lo, ct.limit_hi, ct.limit_margin,
-                            ct.limit_stiffness, ct.limit_damping, ct.velocity_limit,
-                            ct.velocity_damping, True, tau)  # fmt: skip
-    for i in range(n):
-        w[(N + i) * LANES + l] = tau[i]
+        margin, kl, dl = ct.limit_margin, ct.limit_stiffness, ct.limit_damping
+        vd = ct.velocity_damping
+        for i in range(n):
+            lo, hi, vmax = ct.limit_lo[i], ct.limit_hi[i], ct.velocity_limit[i]
+            for l in range(LANES):
+                w[(N + i) * LANES + l] += OR.joint_limit_torque(
+                    w[(Y + i) * LANES + l], w[(YD + i) * LANES + l], lo, hi, margin, kl, dl,
+                    vmax, vd,
+                )  # fmt: skip
 
 
 @njit(**_INLINE)
@@ -792,14 +825,14 @@ def _other_laws_of_family(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_
     return other_laws
 
 
-def _generic_dynamics(dynamics, posture_rows, plan, n, control, s, w, G, scratch):
+def _generic_dynamics(dynamics, posture_rows, plan, n, control, s, w, G):
     """The generic path's ``p, J, M, h, g`` and posture torques on every lane; nothing on the
     closed form's. ``posture_rows`` (3 or 6, 0 for none) is the projector's row count."""
     raise NotImplementedError("compiled code only (imptune.sim.kernel)")
 
 
 @overload(_generic_dynamics, prefer_literal=True, jit_options=JIT, inline="always")
-def _generic_dynamics_of_kind(dynamics, posture_rows, plan, n, control, s, w, G, scratch):
+def _generic_dynamics_of_kind(dynamics, posture_rows, plan, n, control, s, w, G):
     # by type: the closed-form kernel never types the chain's dynamics and the
     # projector (typed in a folded branch, they doubled its first compile, measured),
     # and a generic kernel types the projector only for the row count it uses
@@ -809,25 +842,24 @@ def _generic_dynamics_of_kind(dynamics, posture_rows, plan, n, control, s, w, G,
         return None
     if dynamics.literal_value != GENERIC:
 
-        def none(dynamics, posture_rows, plan, n, control, s, w, G, scratch):
+        def none(dynamics, posture_rows, plan, n, control, s, w, G):
             return None
 
         return none
     m = posture_rows.literal_value
     if m == 0:  # no posture control, or no null space (m >= n): rows N stay zero
 
-        def without_projector(dynamics, posture_rows, plan, n, control, s, w, G, scratch):
+        def without_projector(dynamics, posture_rows, plan, n, control, s, w, G):
             (_, _, Y, YD, DYN, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
             _, J0, M0, H0, G0, _ = dynamics_rows(n)
             LD.dynamics(plan.robot, n, w, G, Y, YD, DYN, J0, M0, H0, G0)
             ct = plan.controller
             if control and (ct.orientation | ct.joint_limits):
-                for l in range(LANES):
-                    _posture_torque(plan, n, s, w, l, G, scratch)
+                _pose_torques(False, plan, n, s, w, G)
 
         return without_projector
 
-    def generic(dynamics, posture_rows, plan, n, control, s, w, G, scratch):
+    def generic(dynamics, posture_rows, plan, n, control, s, w, G):
         (_, _, Y, YD, DYN, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
         _, J0, M0, H0, G0, _ = dynamics_rows(n)
         LD.dynamics(plan.robot, n, w, G, Y, YD, DYN, J0, M0, H0, G0)
@@ -838,15 +870,14 @@ def _generic_dynamics_of_kind(dynamics, posture_rows, plan, n, control, s, w, G,
             for l in range(LANES):
                 _posture_projector(m, n, plan, s, w, l, G)
         if control and (ct.orientation | ct.joint_limits):
-            for l in range(LANES):
-                _posture_torque(plan, n, s, w, l, G, scratch)
+            _pose_torques(True, plan, n, s, w, G)
 
     return generic
 
 
 @njit(**_INLINE)
 def _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, posture_rows, control,
-           plan, w, gains, Kc, step, scratch):  # fmt: skip
+           plan, w, gains, Kc, step):  # fmt: skip
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
     With ``control`` (stage 0) the sensor reads (:class:`SensorData`; the
@@ -900,7 +931,7 @@ def _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, postur
                       ct.force_limit, plan.run.dt)  # fmt: skip
     with_null = kind == GENERIC
     if kind == GENERIC:
-        _generic_dynamics(dynamics, posture_rows, plan, n, control, s, w, G, scratch)
+        _generic_dynamics(dynamics, posture_rows, plan, n, control, s, w, G)
     for l in range(LANES):
         if kind == CLOSED_FORM:
             _dynamics_closed_form(pattern, Kc, w, DYN, Y, YD, l)
@@ -1006,10 +1037,6 @@ def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows,
         for l in range(LANES):
             w[(Q + i) * LANES + l] = run.q0[i]
             w[(QD + i) * LANES + l] = run.qd0[i]
-    # the scalar orientation and joint-limit kernels' inputs, one lane at a time:
-    # R (frames), q, qd, z (joint axes), their torque
-    scratch = (np.zeros((n + 1, 3, 3)), np.zeros(n), np.zeros(n), np.zeros((n, 3)),
-               np.zeros(n))  # fmt: skip
     n_stages = 1 if run.integrator == SEMI_IMPLICIT_EULER else 4
     # the sensor's history of true end points, velocities and forces: slot s % H
     # holds step s's, 9 rows of LANES each
@@ -1055,8 +1082,7 @@ def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows,
                         w[(QD + i) * LANES + l] + a * w[(KV + prev * n + i) * LANES + l]
                     )
             _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, posture_rows,
-                   stage == 0, plan, w, gains, Kc, s,
-                   scratch)  # fmt: skip
+                   stage == 0, plan, w, gains, Kc, s)  # fmt: skip
             if stage == 0 and delayed:
                 ws = s % H
                 for r in range(3):

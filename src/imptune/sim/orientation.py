@@ -19,9 +19,10 @@ The stiffness acts on the rotation vector itself, so a constant external
 moment ``m`` (tool frame) is balanced at the rotation vector ``K^-1 m``
 exactly, at any angle below pi (tests/test_orientation.py).
 
-:func:`add_orientation_torque` is what the compiled kernel runs (generic
-path, one lane at a time); :func:`orientation_torque` is its NumPy twin for
-the reference simulation, with the logarithm taken by SciPy.
+:func:`tool_moment` is the law, which the compiled kernel runs across lanes
+(generic path) and :func:`add_orientation_torque` for one state;
+:func:`orientation_torque` is its NumPy twin for the reference simulation,
+with the logarithm taken by SciPy.
 """
 
 from __future__ import annotations
@@ -34,14 +35,16 @@ from numpy.typing import NDArray
 
 from imptune.numba_setup import JIT
 from imptune.robot import kernels as K
+from imptune.vecmath import atan2_nonnegative
 
 FloatArray = NDArray[np.float64]
 
-# as imptune.robot.kernels: cached, called (not inlined) from the generic path
+# as imptune.robot.kernels: cached, called (not inlined); the laws themselves inline
 _JIT = {"cache": JIT["cache"], "nogil": True, "error_model": "numpy"}
+_INLINE = {**JIT, "inline": "always"}
 
 
-@njit(**_JIT)
+@njit(**_INLINE)
 def rotation_log(e00, e01, e02, e10, e11, e12, e20, e21, e22):
     """Rotation vector ``log(E)`` of the rotation matrix ``E`` (row-major scalars).
 
@@ -49,66 +52,81 @@ def rotation_log(e00, e01, e02, e10, e11, e12, e20, e21, e22):
     division by a small number), taken with ``w >= 0``: the angle
     ``2 atan2(|v|, w)`` is then in ``[0, pi]`` and accurate near 0 and near pi,
     where the trace formula ``acos((tr E - 1) / 2)`` loses half the digits.
+    Written as selects, one square root and one division whatever the pivot, and
+    :func:`imptune.vecmath.atan2_nonnegative`: a loop over lanes vectorises.
     """
     tr = e00 + e11 + e22
-    if tr >= e00 and tr >= e11 and tr >= e22:
-        w = 0.5 * math.sqrt(1.0 + tr)
-        f = 0.25 / w
-        x = (e21 - e12) * f
-        y = (e02 - e20) * f
-        z = (e10 - e01) * f
-    elif e00 >= e11 and e00 >= e22:
-        x = 0.5 * math.sqrt(1.0 + e00 - e11 - e22)
-        f = 0.25 / x
-        w = (e21 - e12) * f
-        y = (e01 + e10) * f
-        z = (e02 + e20) * f
-    elif e11 >= e22:
-        y = 0.5 * math.sqrt(1.0 - e00 + e11 - e22)
-        f = 0.25 / y
-        w = (e02 - e20) * f
-        x = (e01 + e10) * f
-        z = (e12 + e21) * f
-    else:
-        z = 0.5 * math.sqrt(1.0 - e00 - e11 + e22)
-        f = 0.25 / z
-        w = (e10 - e01) * f
-        x = (e02 + e20) * f
-        y = (e12 + e21) * f
-    if w < 0.0:  # q and -q are the same rotation: take the short way round
-        w, x, y, z = -w, -x, -y, -z
+    # the pivot: 4 w^2, 4 x^2, 4 y^2 or 4 z^2, whichever is largest
+    on_w = (tr >= e00) & (tr >= e11) & (tr >= e22)
+    on_x = ~on_w & (e00 >= e11) & (e00 >= e22)
+    on_y = ~on_w & ~on_x & (e11 >= e22)
+    pivot = 1.0 - e00 - e11 + e22
+    pivot = 1.0 - e00 + e11 - e22 if on_y else pivot
+    pivot = 1.0 + e00 - e11 - e22 if on_x else pivot
+    pivot = 1.0 + tr if on_w else pivot
+    h = 0.5 * math.sqrt(pivot)
+    f = 0.25 / h
+    a, b, c = (e21 - e12) * f, (e02 - e20) * f, (e10 - e01) * f  # w x, w y, w z over 4 h
+    d, e, g = (e01 + e10) * f, (e02 + e20) * f, (e12 + e21) * f  # x y, x z, y z over 4 h
+    # pivot w: (h, a, b, c); x: (a, h, d, e); y: (b, d, h, g); z: (c, e, g, h)
+    w = h if on_w else (a if on_x else (b if on_y else c))
+    x = a if on_w else (h if on_x else (d if on_y else e))
+    y = b if on_w else (d if on_x else (h if on_y else g))
+    z = c if on_w else (e if on_x else (g if on_y else h))
+    sign = -1.0 if w < 0.0 else 1.0  # q and -q are the same rotation: take the short way round
+    w, x, y, z = sign * w, sign * x, sign * y, sign * z
     s = math.sqrt(x * x + y * y + z * z)
     # theta / sin(theta / 2); at s = 0 its limit 2 / w (w = 1 there)
-    k = 2.0 * math.atan2(s, w) / s if s > 0.0 else 2.0 / w
+    k = 2.0 * atan2_nonnegative(s, w) / s if s > 0.0 else 2.0 / w
     return k * x, k * y, k * z
+
+
+@njit(**_INLINE)
+def tool_moment(T, R_d, w0, w1, w2, stiffness, damping):
+    """World moment ``T (K e - D T^T omega)`` with ``e = log(T^T R_d)`` [N m].
+
+    ``T`` and ``R_d`` are the tool's and the desired world rotations as 9-tuples
+    (row-major), ``omega = (w0, w1, w2)`` the tool's world angular velocity,
+    ``stiffness``/``damping`` 3-tuples about the tool axes. Scalars in and out, so
+    one lane's law is straight-line code.
+    """
+    t00, t01, t02, t10, t11, t12, t20, t21, t22 = T
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R_d
+    # E = T^T R_d: the rotation from the tool frame to the desired one, in the tool frame
+    e0, e1, e2 = rotation_log(
+        t00 * r00 + t10 * r10 + t20 * r20,
+        t00 * r01 + t10 * r11 + t20 * r21,
+        t00 * r02 + t10 * r12 + t20 * r22,
+        t01 * r00 + t11 * r10 + t21 * r20,
+        t01 * r01 + t11 * r11 + t21 * r21,
+        t01 * r02 + t11 * r12 + t21 * r22,
+        t02 * r00 + t12 * r10 + t22 * r20,
+        t02 * r01 + t12 * r11 + t22 * r21,
+        t02 * r02 + t12 * r12 + t22 * r22,
+    )
+    # angular velocity in the tool frame, then the moment there and back to the world
+    u0 = t00 * w0 + t10 * w1 + t20 * w2
+    u1 = t01 * w0 + t11 * w1 + t21 * w2
+    u2 = t02 * w0 + t12 * w1 + t22 * w2
+    m0 = stiffness[0] * e0 - damping[0] * u0
+    m1 = stiffness[1] * e1 - damping[1] * u1
+    m2 = stiffness[2] * e2 - damping[2] * u2
+    return (t00 * m0 + t01 * m1 + t02 * m2, t10 * m0 + t11 * m1 + t12 * m2,
+            t20 * m0 + t21 * m1 + t22 * m2)  # fmt: skip
 
 
 @njit(**_JIT)
 def add_orientation_torque(joints, R, z, qd, R_d, stiffness, damping, accumulate, out):
-    """Joint torque of the orientation impedance into ``out`` (n,).
+    """Joint torque of the orientation impedance into ``out`` (n,), one state at a time.
 
     ``R`` (n+1, 3, 3) world rotations of the frames (the tool frame is the
     last), ``z`` (n, 3) world joint axes, ``qd`` (n,) joint speeds, ``R_d``
     (3, 3) desired tool rotation, ``stiffness``/``damping`` (3,) about the
-    tool axes. ``out`` is added to when ``accumulate`` (it holds the
-    null-space torque), overwritten otherwise. Returns nothing; see the
-    module docstring for the law.
+    tool axes. ``out`` is added to when ``accumulate``, overwritten otherwise.
+    The compiled kernel runs the same law (:func:`tool_moment`) across lanes.
     """
     n = z.shape[0]
     T = R[n]
-    # E = T^T R_d: the rotation from the tool frame to the desired one, in the tool frame
-    # (scalars: nothing is allocated per step)
-    e0, e1, e2 = rotation_log(
-        T[0, 0] * R_d[0, 0] + T[1, 0] * R_d[1, 0] + T[2, 0] * R_d[2, 0],
-        T[0, 0] * R_d[0, 1] + T[1, 0] * R_d[1, 1] + T[2, 0] * R_d[2, 1],
-        T[0, 0] * R_d[0, 2] + T[1, 0] * R_d[1, 2] + T[2, 0] * R_d[2, 2],
-        T[0, 1] * R_d[0, 0] + T[1, 1] * R_d[1, 0] + T[2, 1] * R_d[2, 0],
-        T[0, 1] * R_d[0, 1] + T[1, 1] * R_d[1, 1] + T[2, 1] * R_d[2, 1],
-        T[0, 1] * R_d[0, 2] + T[1, 1] * R_d[1, 2] + T[2, 1] * R_d[2, 2],
-        T[0, 2] * R_d[0, 0] + T[1, 2] * R_d[1, 0] + T[2, 2] * R_d[2, 0],
-        T[0, 2] * R_d[0, 1] + T[1, 2] * R_d[1, 1] + T[2, 2] * R_d[2, 1],
-        T[0, 2] * R_d[0, 2] + T[1, 2] * R_d[1, 2] + T[2, 2] * R_d[2, 2],
-    )
     w0 = 0.0
     w1 = 0.0
     w2 = 0.0
@@ -117,16 +135,13 @@ def add_orientation_torque(joints, R, z, qd, R_d, stiffness, damping, accumulate
             w0 += z[i, 0] * qd[i]
             w1 += z[i, 1] * qd[i]
             w2 += z[i, 2] * qd[i]
-    # angular velocity in the tool frame, then the moment there and back to the world
-    t0 = T[0, 0] * w0 + T[1, 0] * w1 + T[2, 0] * w2
-    t1 = T[0, 1] * w0 + T[1, 1] * w1 + T[2, 1] * w2
-    t2 = T[0, 2] * w0 + T[1, 2] * w1 + T[2, 2] * w2
-    m0 = stiffness[0] * e0 - damping[0] * t0
-    m1 = stiffness[1] * e1 - damping[1] * t1
-    m2 = stiffness[2] * e2 - damping[2] * t2
-    mx = T[0, 0] * m0 + T[0, 1] * m1 + T[0, 2] * m2
-    my = T[1, 0] * m0 + T[1, 1] * m1 + T[1, 2] * m2
-    mz = T[2, 0] * m0 + T[2, 1] * m1 + T[2, 2] * m2
+    mx, my, mz = tool_moment(
+        (T[0, 0], T[0, 1], T[0, 2], T[1, 0], T[1, 1], T[1, 2], T[2, 0], T[2, 1], T[2, 2]),
+        (R_d[0, 0], R_d[0, 1], R_d[0, 2], R_d[1, 0], R_d[1, 1], R_d[1, 2], R_d[2, 0], R_d[2, 1],
+         R_d[2, 2]),
+        w0, w1, w2, (stiffness[0], stiffness[1], stiffness[2]),
+        (damping[0], damping[1], damping[2]),
+    )  # fmt: skip
     for i in range(n):
         u = 0.0
         if joints[i, 0] == 0.0:
@@ -203,23 +218,27 @@ def orientation_errors(model: object, q: FloatArray, R_d: FloatArray) -> FloatAr
     return np.linalg.norm(rotation_error(R, targets), axis=-1)
 
 
+@njit(**_INLINE)
+def joint_limit_torque(q, qd, lo, hi, margin, stiffness, damping, v_limit, v_damping):
+    """One joint's limit torque (see :func:`limit_torque`), as selects: a loop over lanes
+    vectorises."""
+    below = (lo + margin) - q  # > 0 inside the lower band
+    above = q - (hi - margin)  # > 0 inside the upper band
+    u = -stiffness * above - damping * qd if above > 0.0 else 0.0
+    u = stiffness * below - damping * qd if below > 0.0 else u
+    excess = qd - v_limit if qd > v_limit else 0.0
+    excess = qd + v_limit if qd < -v_limit else excess
+    return u - v_damping * excess
+
+
 @njit(**_JIT)
 def add_limit_torque(q, qd, lo, hi, margin, stiffness, damping, v_limit, v_damping, accumulate,
                      out):  # fmt: skip
     """Joint-limit torques into ``out`` (n,): a spring and damper near each position limit
     and a damper on speed beyond the velocity limit (see :func:`limit_torque`)."""
-    n = q.shape[0]
-    for i in range(n):
-        below = (lo[i] + margin) - q[i]  # > 0 inside the lower band
-        above = q[i] - (hi[i] - margin)  # > 0 inside the upper band
-        u = 0.0
-        if below > 0.0:
-            u = stiffness * below - damping * qd[i]
-        elif above > 0.0:
-            u = -stiffness * above - damping * qd[i]
-        excess = qd[i] - v_limit[i] if qd[i] > v_limit[i] else 0.0
-        excess = qd[i] + v_limit[i] if qd[i] < -v_limit[i] else excess
-        u -= v_damping * excess
+    for i in range(q.shape[0]):
+        u = joint_limit_torque(q[i], qd[i], lo[i], hi[i], margin, stiffness, damping, v_limit[i],
+                               v_damping)  # fmt: skip
         out[i] = out[i] + u if accumulate else u
 
 
