@@ -380,7 +380,8 @@ def _posture_projector(m, n, plan, s, w, l, G):
     J^T`` (``M = L L^T``, the Cholesky factor left in rows ``CH``, where
     :func:`_accelerate` factors ``M`` again). Zero where ``M`` or ``J M^-1
     J^T`` is singular (the projector is undefined at a kinematic
-    singularity), and exactly zero for ``m >= n`` (no null space).
+    singularity). Never compiled for ``m >= n``: no null space is left and
+    :func:`kernel_key` gives the kernel no projector.
     """
     (_, _, Y, YD, DYN, _, _, _, _, _, CH, _, _, _, _, _, _, _, _, _) = layout(n)
     _, J0, M0, _, _, _ = dynamics_rows(n)
@@ -392,10 +393,6 @@ def _posture_projector(m, n, plan, s, w, l, G):
     LA = A + 36
     B = LA + 36
     ctrl = plan.controller
-    if m >= n:
-        for i in range(n):
-            w[(N + i) * LANES + l] = 0.0
-        return
     q_d, kq, kd = plan.task.q_d[s], ctrl.null_stiffness, ctrl.null_damping
     joints = plan.robot.joints
     for i in range(n):
