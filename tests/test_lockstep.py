@@ -34,6 +34,30 @@ def test_blocks_lanes_and_threads_do_not_change_a_result(short):
         assert imptune.simulate(short, g[k]).objective == one[k]
 
 
+def _evaluate_in_child(short, g, out):
+    out.put(imptune.evaluate(short, g, workers=2))
+
+
+def test_a_forked_process_gets_threads_of_its_own(short):
+    """The evaluation threads are kept for later batches; a child forked after them
+    inherits the pool but not its threads, and must not wait on them forever."""
+    import multiprocessing
+
+    g = gains(40)
+    parent = imptune.evaluate(short, g, workers=2)  # the pool now exists, with its threads
+    ctx = multiprocessing.get_context("fork")
+    out = ctx.Queue()
+    child = ctx.Process(target=_evaluate_in_child, args=(short, g, out))
+    child.start()
+    try:
+        got = out.get(timeout=120)
+    finally:
+        child.join(timeout=30)
+        if child.is_alive():
+            child.kill()
+    assert np.array_equal(got, parent)
+
+
 def test_a_diverging_neighbour_leaves_the_others_alone(short):
     g = gains(16)
     calm = np.delete(g, 5, axis=0)

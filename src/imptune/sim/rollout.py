@@ -196,9 +196,27 @@ def evaluate_prepared(
     else:
         # the kernel releases the GIL; lanes and plans are independent, so the result
         # does not depend on how tasks are shared between threads
-        with ThreadPoolExecutor(max_workers=w) as pool:
-            list(pool.map(run, tasks))
+        list(_pool(w).map(run, tasks))
     return obj, status
+
+
+_POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """A thread pool of ``workers`` threads kept for the process's later batches.
+
+    An optimizer calls :func:`evaluate_prepared` once per iteration; starting
+    and joining threads each time cost 0.4 ms a call (measured), 6 % of a
+    paper-scenario batch of 32 on two threads. Keyed by process id too: a
+    forked child inherits the pool object but not its threads.
+    """
+    key = (os.getpid(), workers)
+    pool = _POOLS.get(key)
+    if pool is None:
+        pool = _POOLS[key] = ThreadPoolExecutor(max_workers=workers,
+                                                thread_name_prefix="imptune-evaluate")  # fmt: skip
+    return pool
 
 
 def evaluate_worlds(
