@@ -484,7 +484,9 @@ def test_a_dask_address_that_never_answers_fails_in_bounded_time(
     argv = ["optimize", "--resume", str(run), "--iterations", "6"]
     rc, err = cli([*argv, "--dask", f"127.0.0.1:{silent_port}"], capsys)
     elapsed = time.monotonic() - t0
-    assert rc == 2 and elapsed < 6.0, (elapsed, err)
+    # bounded: Dask's own default would wait 30 s; the margin is for a loaded machine
+    # (the suite runs on two workers)
+    assert rc == 2 and elapsed < 12.0, (elapsed, err)
     assert (
         f"--dask: the scheduler at tcp://127.0.0.1:{silent_port} did not answer within 1.5 s"
         in (err)

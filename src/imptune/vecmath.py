@@ -64,8 +64,8 @@ def sincos(x):
 
 
 # arctangent without libm calls: Cephes' atan (S. Moshier), its rational
-# approximation on [-0.42, 0.66] after reducing [0.66, 1] by pi/4; within 1 ulp of
-# libm on [0, 1] (tests/test_vecmath.py)
+# approximation on [-0.205, 0.66] after reducing [0.66, 1] by pi/4; within 2 ulp of
+# libm for finite arguments, 1 ulp but at about 1 point in 10^5 (tests/test_vecmath.py)
 _ATAN_P = (
     -8.750608600031904122785e-1,
     -1.615753718733365076637e1,
@@ -87,7 +87,8 @@ _PIO2_LOW = 6.123233995736765886130e-17  # pi/2 - _PIO2
 
 @njit(**_INLINE)
 def atan2_nonnegative(y, x):
-    """``atan2(y, x)`` for ``y, x >= 0`` (an angle in ``[0, pi/2]``), vectorisable; 0 at (0, 0)."""
+    """``atan2(y, x)`` for finite ``y, x >= 0`` (an angle in ``[0, pi/2]``), vectorisable; 0 at
+    (0, 0)."""
     flip = y > x  # atan2 = pi/2 - atan(x / y): the ratio stays in [0, 1]
     big = y if flip else x
     t = (x if flip else y) / (big if big > 0.0 else 1.0)
@@ -97,5 +98,9 @@ def atan2_nonnegative(y, x):
     p = (((_ATAN_P[0] * z + _ATAN_P[1]) * z + _ATAN_P[2]) * z + _ATAN_P[3]) * z + _ATAN_P[4]
     q = ((((z + _ATAN_Q[0]) * z + _ATAN_Q[1]) * z + _ATAN_Q[2]) * z + _ATAN_Q[3]) * z + _ATAN_Q[4]
     a = u + u * (z * p / q)
-    a = (_PIO4 + (a + 0.5 * _PIO2_LOW)) if reduce else a
-    return (_PIO2 - a) + _PIO2_LOW if flip else a
+    # the result is offset + sign * a, with the offset's low part added to a first: one
+    # rounding of the sum (two, reduced and then flipped, cost up to 2 ulp)
+    offset = _PIO4 if reduce else (_PIO2 if flip else 0.0)  # pi/2 - pi/4 = pi/4 exactly
+    low = (0.5 * _PIO2_LOW if reduce else _PIO2_LOW) if flip else (0.5 * _PIO2_LOW if reduce else 0.0)
+    sign = -1.0 if flip else 1.0
+    return offset + (sign * a + low)

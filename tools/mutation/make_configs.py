@@ -31,7 +31,7 @@ MODULES = {
 
 
 def config(paths, tests, timeout):
-    command = "python -m pytest -x -q -p no:cacheprovider " + " ".join(tests)
+    command = "python -m pytest -x -q -n 0 -p no:cacheprovider " + " ".join(tests)
     return (
         "[cosmic-ray]\n"
         f"module-path = {paths!r}\n"

@@ -52,19 +52,22 @@ def rotation_log(e00, e01, e02, e10, e11, e12, e20, e21, e22):
     division by a small number), taken with ``w >= 0``: the angle
     ``2 atan2(|v|, w)`` is then in ``[0, pi]`` and accurate near 0 and near pi,
     where the trace formula ``acos((tr E - 1) / 2)`` loses half the digits.
-    Written as selects, one square root and one division whatever the pivot, and
+    Written as selects (the pivot is chosen, not branched on; the same square
+    roots and divisions follow whatever it is) and
     :func:`imptune.vecmath.atan2_nonnegative`: a loop over lanes vectorises.
     """
     tr = e00 + e11 + e22
     # the pivot: 4 w^2, 4 x^2, 4 y^2 or 4 z^2, whichever is largest
     on_w = (tr >= e00) & (tr >= e11) & (tr >= e22)
-    on_x = ~on_w & (e00 >= e11) & (e00 >= e22)
-    on_y = ~on_w & ~on_x & (e11 >= e22)
+    on_x = (not on_w) & (e00 >= e11) & (e00 >= e22)
+    on_y = (not on_w) & (not on_x) & (e11 >= e22)
     pivot = 1.0 - e00 - e11 + e22
     pivot = 1.0 - e00 + e11 - e22 if on_y else pivot
     pivot = 1.0 + e00 - e11 - e22 if on_x else pivot
     pivot = 1.0 + tr if on_w else pivot
-    h = 0.5 * math.sqrt(pivot)
+    # the four pivots sum to 4, so the largest is >= 1; abs() only lets the compiler
+    # prove the root real and use the SIMD square root instead of a call
+    h = 0.5 * math.sqrt(abs(pivot))
     f = 0.25 / h
     a, b, c = (e21 - e12) * f, (e02 - e20) * f, (e10 - e01) * f  # w x, w y, w z over 4 h
     d, e, g = (e01 + e10) * f, (e02 + e20) * f, (e12 + e21) * f  # x y, x z, y z over 4 h
@@ -75,7 +78,7 @@ def rotation_log(e00, e01, e02, e10, e11, e12, e20, e21, e22):
     z = c if on_w else (e if on_x else (g if on_y else h))
     sign = -1.0 if w < 0.0 else 1.0  # q and -q are the same rotation: take the short way round
     w, x, y, z = sign * w, sign * x, sign * y, sign * z
-    s = math.sqrt(x * x + y * y + z * z)
+    s = math.sqrt(abs(x * x + y * y + z * z))
     # theta / sin(theta / 2); at s = 0 its limit 2 / w (w = 1 there)
     k = 2.0 * atan2_nonnegative(s, w) / s if s > 0.0 else 2.0 / w
     return k * x, k * y, k * z

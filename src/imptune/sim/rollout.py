@@ -189,13 +189,14 @@ def evaluate_prepared(
         s, a, b = task
         obj[s, a:b], status[s, a:b], steps[s, a:b] = Kn.run_block(plans[s].plan, g[a:b])
 
-    w = min(w, max(len(tasks), 1))
-    if w == 1:
+    if min(w, len(tasks)) <= 1:
         for task in tasks:
             run(task)
     else:
         # the kernel releases the GIL; lanes and plans are independent, so the result
         # does not depend on how tasks are shared between threads
+        # one pool per requested count, not per batch size: a pool starts a thread
+        # only when a task finds none idle
         list(_pool(w).map(run, tasks))
     return obj, status
 
