@@ -230,7 +230,8 @@ def test_non_finite_penalty():
 
 
 def _bridge_threads():
-    return [t for t in threading.enumerate() if t.name.startswith("imptune-")]
+    # the bridges' threads only: evaluate's pool keeps its threads on purpose
+    return [t for t in threading.enumerate() if t.name.startswith("imptune-bridge-")]
 
 
 def test_bridge_threads_stop_on_close_and_on_garbage_collection():

@@ -20,7 +20,8 @@ def test_atan2_of_nonnegative_arguments_is_within_two_ulp_of_libm_and_mostly_one
     x = rng.uniform(0.0, 1.0, 40000)
     near = np.column_stack([x * rng.uniform(0.6, 1.6, 40000), x])
     seams = [(0.66, 1.0), (1.0, 0.66), (1.0, 1.0), (1.0, 0.0), (0.0, 1.0), (1e-300, 1.0),
-             (math.nextafter(0.66, 1.0), 1.0), (2.0, 3.0), (0.60562725504895, 0.43222565698414)]  # fmt: skip
+             (math.nextafter(0.66, 1.0), 1.0), (2.0, 3.0),
+             (0.60562725504895, 0.43222565698414)]  # fmt: skip
     over_one = 0
     points = list(yx) + list(near) + seams
     for y, x in points:

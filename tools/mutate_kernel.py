@@ -142,7 +142,8 @@ DEFAULT_SUITES = {
     "default": "tests/test_kernel_vs_reference.py tests/test_objective.py tests/test_one_dof.py "
     "tests/test_simulation.py tests/test_closed_form.py",
 }
-PYTEST = ["-x", "-q", "-n", "0", "-p", "no:cacheprovider", "-k", "not regenerated and not generator"]
+PYTEST = ["-x", "-q", "-n", "0", "-p", "no:cacheprovider",
+          "-k", "not regenerated and not generator"]  # fmt: skip
 
 
 def check_table(root: Path, mutants=MUTANTS) -> list[str]:

@@ -101,6 +101,7 @@ def atan2_nonnegative(y, x):
     # the result is offset + sign * a, with the offset's low part added to a first: one
     # rounding of the sum (two, reduced and then flipped, cost up to 2 ulp)
     offset = _PIO4 if reduce else (_PIO2 if flip else 0.0)  # pi/2 - pi/4 = pi/4 exactly
-    low = (0.5 * _PIO2_LOW if reduce else _PIO2_LOW) if flip else (0.5 * _PIO2_LOW if reduce else 0.0)
+    half_low = 0.5 * _PIO2_LOW
+    low = (half_low if reduce else _PIO2_LOW) if flip else (half_low if reduce else 0.0)
     sign = -1.0 if flip else 1.0
     return offset + (sign * a + low)

@@ -76,7 +76,9 @@ class _ThreadBridge:
         self._driver = driver
         self._to_main: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
         self._to_worker: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._run, name=f"imptune-{name}", daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, name=f"imptune-bridge-{name}", daemon=True
+        )
         self._closed = False
 
     def start(self) -> tuple[str, Any]:
