@@ -35,7 +35,11 @@ def settings(sc, iterations=6, seed=3):
 
 def test_resume_after_kill_equals_uninterrupted(quick, tmp_path):
     """A run killed mid-way and resumed ends with exactly the uninterrupted result."""
-    full = tune(quick, settings(quick, iterations=12), progress=False, figures=False)
+    # long enough (about 2 s here) that the kill lands mid-way even when the test's own
+    # polling is slowed by other work (the suite runs on two workers): 12 iterations
+    # were once all done before the poll saw the third
+    n = 200
+    full = tune(quick, settings(quick, iterations=n), progress=False, figures=False)
     scen = tmp_path / "quick.toml"
     save_scenario(quick, scen)
     out = tmp_path / "run"
@@ -47,7 +51,7 @@ def test_resume_after_kill_equals_uninterrupted(quick, tmp_path):
         "-s",
         str(scen),
         "--iterations",
-        "12",
+        str(n),
         "--seed",
         "3",
         "--out",
@@ -68,11 +72,11 @@ def test_resume_after_kill_equals_uninterrupted(quick, tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done = load_checkpoint(ckpt).checkpoint.nit
-    assert 3 <= done < 12, "the run should have been killed mid-way"
+    assert 3 <= done < n, "the run should have been killed mid-way"
     assert not (out / "results.json").exists()
     resumed = tune(
         quick,
-        settings(quick, iterations=12),
+        settings(quick, iterations=n),
         out_dir=out,
         resume=True,
         progress=False,
