@@ -39,3 +39,34 @@ def test_sincos_is_within_two_ulp_of_libm_and_nan_past_its_limit():
         assert abs(s - math.sin(x)) <= 2 * math.ulp(1.0) * max(abs(math.sin(x)), 1e-300) + 1e-300
         assert abs(c - math.cos(x)) <= 2 * math.ulp(1.0) * max(abs(math.cos(x)), 1e-300) + 1e-300
     assert all(math.isnan(v) for v in sincos(2e6))
+
+
+def test_the_orientation_law_compiles_to_simd_code_across_lanes():
+    """A loop over lanes of the orientation law (rotation log, arctangent, moment) with
+    the kernels' options, in the optimised LLVM IR: vector square roots and divisions,
+    and no libm call left (a call, as libm's ``atan2`` or ``sqrt``, keeps the loop
+    scalar)."""
+    import re
+
+    from numba import njit
+
+    from imptune.numba_setup import JIT
+    from imptune.sim import orientation as OR
+
+    @njit(**{k: v for k, v in JIT.items() if k != "cache"})
+    def lanes(w, out):
+        Rd = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        for l in range(16):
+            T = (w[l], w[16 + l], w[32 + l], w[48 + l], w[64 + l], w[80 + l], w[96 + l],
+                 w[112 + l], w[128 + l])  # fmt: skip
+            m = OR.tool_moment(T, Rd, w[144 + l], w[160 + l], w[176 + l], (1.0, 2.0, 3.0),
+                               (0.1, 0.2, 0.3))  # fmt: skip
+            out[l], out[16 + l], out[32 + l] = m
+
+    w, out = np.random.default_rng(0).random(192), np.zeros(48)
+    lanes(w, out)
+    ir = lanes.inspect_llvm(lanes.signatures[0])
+    called = set(re.findall(r"call [^@]*@([\w.]+)", ir))
+    assert any(re.fullmatch(r"llvm\.sqrt\.v\d+f64", c) for c in called), sorted(called)
+    assert re.search(r"fdiv [\w ]*<\d+ x double>", ir)
+    assert not called & {"atan2", "atan", "sqrt", "sin", "cos"}, sorted(called)
