@@ -105,6 +105,9 @@ JIT = {
     "error_model": "numpy",
     "fastmath": {"contract"},
 }
+#: The same, for the small functions the kernels inline (Numba copies their IR into
+#: the caller, so the compiler sees one function and can vectorise the loop over lanes).
+INLINE = {**JIT, "inline": "always"}
 
 
 @intrinsic

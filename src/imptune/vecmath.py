@@ -11,9 +11,7 @@ import math
 
 from numba import njit
 
-from imptune.numba_setup import JIT
-
-_INLINE = {**JIT, "inline": "always"}
+from imptune.numba_setup import INLINE
 
 # sine and cosine without libm calls (which do not vectorise): Cody-Waite
 # reduction by pi/2 in three parts, then fdlibm's minimax polynomials on
@@ -37,7 +35,7 @@ _C4, _C5, _C6 = (
 )
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def sincos(x):
     """``(sin x, cos x)``, vectorisable; NaN for ``|x| >= SINCOS_LIMIT`` (a diverged angle)."""
     n = math.floor(x * _TWO_OVER_PI + 0.5)
@@ -85,7 +83,7 @@ _PIO2 = 1.57079632679489661923
 _PIO2_LOW = 6.123233995736765886130e-17  # pi/2 - _PIO2
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def atan2_nonnegative(y, x):
     """``atan2(y, x)`` for finite ``y, x >= 0`` (an angle in ``[0, pi/2]``), vectorisable; 0 at
     (0, 0)."""

@@ -28,7 +28,7 @@ from __future__ import annotations
 from numba import njit
 
 from imptune.gains import GainLayout
-from imptune.numba_setup import JIT
+from imptune.numba_setup import INLINE
 
 NAME = "admittance"
 LAYOUT = GainLayout(
@@ -44,10 +44,9 @@ DEFAULT_P_MAX = (20.0, 1000.0, 5000.0, 5000.0, 300.0)
 STATE = 2  # z [m], z' [m/s]
 READS_FORCE = True
 
-_INLINE = {**JIT, "inline": "always"}
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def step(m_a, d_a, k_a, z, zd, force_error, dt):
     """The virtual mass one control step on: ``(z, z')`` after it."""
     acc = (force_error - d_a * zd - k_a * z) / m_a

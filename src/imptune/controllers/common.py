@@ -4,19 +4,17 @@ from __future__ import annotations
 
 from numba import njit
 
-from imptune.numba_setup import JIT
-
-_INLINE = {**JIT, "inline": "always"}
+from imptune.numba_setup import INLINE
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def clamp(x, limit):
     """``x`` held within ``[-limit, limit]`` (written as selects: the lane loop stays SIMD)."""
     x = -limit if x < -limit else x
     return limit if x > limit else x
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def smoothstep(x):
     """``3 x^2 - 2 x^3`` on [0, 1], 0 below and 1 above (C1: no jump in the gains' rate)."""
     x = 0.0 if x < 0.0 else x

@@ -25,7 +25,7 @@ from numba import njit
 
 from imptune.controllers.common import clamp
 from imptune.gains import GainLayout
-from imptune.numba_setup import JIT
+from imptune.numba_setup import INLINE
 
 NAME = "force-tracking"
 LAYOUT = GainLayout(
@@ -41,10 +41,9 @@ DEFAULT_SHIFT_LIMIT = 0.1  # [m]
 STATE = 1  # u [m]
 READS_FORCE = True
 
-_INLINE = {**JIT, "inline": "always"}
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def shift(kf, ki, u, f_d, f_m, select, limit, dt):
     """``(u, delta)`` after this step: the clamped integral and the reference's shift [m]."""
     err = f_d - f_m

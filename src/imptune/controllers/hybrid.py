@@ -25,7 +25,7 @@ from numba import njit
 
 from imptune.controllers.common import clamp
 from imptune.gains import GainLayout
-from imptune.numba_setup import JIT
+from imptune.numba_setup import INLINE
 
 NAME = "hybrid"
 LAYOUT = GainLayout(
@@ -41,10 +41,9 @@ DEFAULT_INTEGRAL_LIMIT = 100.0  # [N]
 STATE = 1  # u [N]
 READS_FORCE = True
 
-_INLINE = {**JIT, "inline": "always"}
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def normal_command(kf, ki, dn, u, f_d, f_m, vn, select, limit, dt):
     """``(u, F_n)`` after this step: the clamped integral and the force along ``n``."""
     err = f_d - f_m

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from imptune.gains import PER_AXIS, SCALAR
-from imptune.numba_setup import JIT
+from imptune.numba_setup import INLINE
 
 NAME = "impedance"
 LAYOUTS = (SCALAR, PER_AXIS)
@@ -24,10 +24,9 @@ DEFAULT_P_MAX = (250.0, 50.0, 20.0)
 STATE = 0  # no state beyond the integral every law has
 READS_FORCE = False
 
-_INLINE = {**JIT, "inline": "always"}
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def axis_force(k, b, i, e, ed, integral, ff):
     """One axis of eq. 12 + eq. 16 [N] (the kernel's order of operations)."""
     return k * e + b * ed + i * integral + ff

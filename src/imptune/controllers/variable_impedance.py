@@ -25,7 +25,7 @@ from numba import njit
 
 from imptune.controllers.common import smoothstep
 from imptune.gains import SCALAR
-from imptune.numba_setup import JIT
+from imptune.numba_setup import INLINE
 
 NAME = "variable-impedance"
 PER_SEGMENT = SCALAR
@@ -36,7 +36,6 @@ DEFAULT_TRANSITION = 0.1  # [s]
 STATE = 0
 READS_FORCE = False
 
-_INLINE = {**JIT, "inline": "always"}
 
 
 def layouts(n_segments: int):
@@ -49,7 +48,7 @@ def expand(gains: list[float], n_segments: int) -> list[float]:
     return list(gains) * n_segments if len(gains) == 3 else list(gains)
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def blended(ga, gb, beta):
     """The gain ``beta`` of the way from ``ga`` to ``gb``."""
     return ga + beta * (gb - ga)

@@ -26,16 +26,15 @@ from __future__ import annotations
 
 from numba import njit
 
-from imptune.numba_setup import JIT
+from imptune.numba_setup import INLINE
 from imptune.vecmath import sincos
 
 #: Rollouts per compiled block (the SIMD batch width; ``imptune.sim.kernel.LANES``).
 LANES = 16
 
-_INLINE = {**JIT, "inline": "always"}
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def generic_rows(n):
     """Row offsets in the generic dynamics' area of the workspace, and its row count.
 
@@ -68,7 +67,7 @@ def generic_rows(n):
     return R0, O0, Z0, C0, I0, W0, A0, L0, K0, F0, N0, P0, P0 + 7 * n + 78
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def dynamics(robot, n, w, G, Y, YD, DYN, J0, M0, H0, G0):
     """``p, J, M, h, g`` of every lane into rows ``DYN`` (``h`` with viscous joint damping)."""
     kinematics(robot, n, w, G, Y)
@@ -77,7 +76,7 @@ def dynamics(robot, n, w, G, Y, YD, DYN, J0, M0, H0, G0):
     mass_matrix_gravity(robot, n, w, G, DYN + M0, DYN + G0)
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def kinematics(robot, n, w, G, Y):
     """World rotations and origins of frames 0..n, joint axes, link centres and inertias."""
     R0, O0, Z0 = generic_rows(n)[:3]
@@ -144,7 +143,7 @@ def kinematics(robot, n, w, G, Y):
         _link_inertia(robot, n, w, G, i)
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _link_inertia(robot, n, w, G, i):
     """Link ``i``'s world centre ``o_{i+1} + R_{i+1} com`` and inertia ``R I R^T``."""
     R0, O0, _, C0, I0 = generic_rows(n)[:5]
@@ -186,7 +185,7 @@ def _link_inertia(robot, n, w, G, i):
         w[(ib + 5) * LANES + l] = r10 * c0 + r11 * c1 + r12 * c2
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def end_point_jacobian(robot, n, w, G, P, J):
     """End point (rows ``P``) and its translational Jacobian (rows ``J``, row-major 3 x n)."""
     R0, O0, Z0 = generic_rows(n)[:3]
@@ -216,7 +215,7 @@ def end_point_jacobian(robot, n, w, G, P, J):
             w[(J + 2 * n + j) * LANES + l] = (zx * dy - zy * dx) if revolute else zz
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def bias_forces(robot, n, w, G, YD, H):
     """Recursive Newton-Euler ``h = c(q, qd) qd + g(q)`` plus ``damping * qd`` into rows ``H``.
 
@@ -351,7 +350,7 @@ def bias_forces(robot, n, w, G, YD, H):
             w[(H + i) * LANES + l] = t + damping * w[(YD + i) * LANES + l]
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def mass_matrix_gravity(robot, n, w, G, M, GR):
     """Mass matrix (rows ``M``, row-major n x n, armature on its diagonal) and gravity torques
     (rows ``GR``) by the composite-rigid-body algorithm.

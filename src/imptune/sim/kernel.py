@@ -52,7 +52,7 @@ from numba.extending import overload
 from imptune import controllers as C
 from imptune.controllers import admittance, force_tracking, hybrid, impedance
 from imptune.controllers import variable_impedance as variable
-from imptune.numba_setup import JIT, announce_compile, as_constant
+from imptune.numba_setup import INLINE, JIT, announce_compile, as_constant
 from imptune.robot import closed_form_pattern as CFP
 from imptune.robot import lane_dynamics as LD
 from imptune.sim import laws
@@ -249,10 +249,9 @@ def empty_recording(n: int, steps: int = 0) -> Recording:
     )  # fmt: skip
 
 
-_INLINE = {**JIT, "inline": "always"}
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def dynamics_rows(n):
     """Row offsets of ``p, J, M, h, g`` in a dynamics block and its row count.
 
@@ -267,7 +266,7 @@ def dynamics_rows(n):
     return P0, J0, M0, H0, G0, G0 + n
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def layout(n):
     """Rows of the lane workspace (each ``LANES`` wide) and where its per-step area starts.
 
@@ -309,7 +308,7 @@ def layout(n):
 SENSOR_ROWS = 18
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def sensor_rows(n):
     """Rows of the measured end point ``MP``, velocity ``MV`` and force ``MF`` (3 each)
     and of the delayed true values ``DP, DV, DF`` copied in from the history."""
@@ -317,19 +316,19 @@ def sensor_rows(n):
     return MP, MP + 3, MP + 6, MP + 9, MP + 12, MP + 15
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def law_rows(n):
     """First of the control law's ``controllers.STATE_ROWS`` state rows (after the sensor's)."""
     return layout(n)[18] + 1 + SENSOR_ROWS
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def end_code_row(n):
     """The row of each lane's end code of the step just taken (a status, as a float)."""
     return law_rows(n) + C.STATE_ROWS
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _dynamics_closed_form(pattern, Kc, w, DYN, Y, YD, l):
     """``p, J, M, h, g`` of lane ``l`` from the RRR closed form (straight-line, SIMD-able)."""
     # the terms compiled for the robot's zero coefficients (imptune.robot.closed_form_pattern)
@@ -369,7 +368,7 @@ def _dynamics_closed_form(pattern, Kc, w, DYN, Y, YD, l):
     w[d + 26 * LANES] = g2
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _posture_projector(m, n, plan, s, w, l, G):
     """Lane ``l``'s null-space posture torque ``N^T (K (q_d - q) - D qd)`` into rows ``N``.
 
@@ -438,7 +437,7 @@ def _posture_projector(m, n, plan, s, w, l, G):
         w[(N + i) * LANES + l] = out if ok else 0.0
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _cholesky_rows(n, w, l, A, L):
     """Lane ``l``'s lower Cholesky factor of the n x n matrix at rows ``A`` into rows ``L``,
     with the reciprocals of the pivots on its diagonal.
@@ -468,7 +467,7 @@ def _cholesky_rows(n, w, l, A, L):
     return ok
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _cholesky_solve_rows(n, w, l, L, x):
     """Solve ``L L^T x = b`` in place for lane ``l``: ``b`` in rows ``x``, ``L`` from
     :func:`_cholesky_rows`."""
@@ -484,7 +483,7 @@ def _cholesky_solve_rows(n, w, l, L, x):
         w[(x + i) * LANES + l] = acc * w[(L + i * n + i) * LANES + l]
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _pose_torques(from_projector, plan, n, s, w, G):
     """Every lane's orientation and joint-limit torques added to rows ``N``.
 
@@ -553,7 +552,7 @@ def _pose_torques(from_projector, plan, n, s, w, G):
                 )  # fmt: skip
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal, p0,
              p1, p2, v0, v1, v2, null, with_null):  # fmt: skip
     """Eqs. 12, 15, 16 for lane ``l``: interaction force and clipped torque into ``w``.
@@ -586,7 +585,7 @@ def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
     _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null)
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
                  normal, p0, p1, p2, v0, v1, v2, null, with_null, f_m, f_d, sched, select, flim,
                  dt):  # fmt: skip
@@ -676,7 +675,7 @@ def _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, def
     _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null)
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null):
     """Eq. 15 for lane ``l``: ``tau = tau_id + J^T F``, clipped, into ``w``."""
     (_, _, _, _, DYN, _, _, _, _, TAU, _, _, _, _, _, _, _, _, _, _) = layout(n)
@@ -700,7 +699,7 @@ def _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null):
         w[(TAU + i) * LANES + l] = lim if t > lim else t
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _contact(n, model, shape, surf, w, l, v0, v1, v2):
     """Plate force on lane ``l`` at its stage state into ``fc``: ``(fx, fy, fz)``."""
     DYN, FC = layout(n)[4], layout(n)[8]
@@ -729,7 +728,7 @@ def _contact(n, model, shape, surf, w, l, v0, v1, v2):
     return fx, fy, fz
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
     """Plate force on lane ``l`` and its joint accelerations ``qdd``; False if M is singular.
 
@@ -872,7 +871,7 @@ def _generic_dynamics_of_kind(dynamics, posture_rows, plan, n, control, s, w, G)
     return generic
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, posture_rows, control,
            plan, w, gains, Kc, step):  # fmt: skip
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
@@ -992,7 +991,7 @@ def _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, postur
             w[OK_ * LANES + l] = w[OK_ * LANES + l] if good else 0.0
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows, plan, gains,
               active, record, rec, objective, status, steps):  # fmt: skip
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.

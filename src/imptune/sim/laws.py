@@ -14,7 +14,7 @@ import math
 from numba import njit, types
 from numba.extending import overload
 
-from imptune.numba_setup import JIT
+from imptune.numba_setup import INLINE, JIT
 
 KELVIN_VOIGT, HUNT_CROSSLEY = 0, 1
 #: surface shapes (:func:`surface_contact`)
@@ -29,10 +29,9 @@ HEIGHTMAP_NEWTON_STEPS = 5
 #: above rounding and far below any physical deflection (k = 1e6 N/m: 1 uN).
 CONTACT_DEPTH_TOL = 1e-12
 
-_INLINE = {**JIT, "inline": "always"}
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def catmull_rom(t):
     """Weights of the nodes ``-1, 0, 1, 2`` at ``t`` in [0, 1], and their first and second
     derivatives in ``t``: the cubic Catmull-Rom spline, C1, exact on straight lines."""
@@ -47,7 +46,7 @@ def catmull_rom(t):
     return w, d, s
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def _cell(g, nodes):
     """Cell index and local coordinate of grid coordinate ``g``; 0 outside (level there)."""
     # selects that send NaN (a diverged lane) to the edge: no index from garbage
@@ -59,7 +58,7 @@ def _cell(g, nodes):
     return i, min(max(t, 0.0), 1.0), 1.0 if inside else 0.0
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def heightmap_height(heights, grid, x, y):
     """Height ``h`` of the map at ``(x, y)`` and ``h_x, h_y, h_xx, h_xy, h_yy``.
 
@@ -91,7 +90,7 @@ def heightmap_height(heights, grid, x, y):
             hyy * iny / (dy * dy))  # fmt: skip
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def heightmap_contact(heights, grid, p0, p1, p2):
     """Depth [m] below the height map (its closest point) and the outward normal there.
 
@@ -151,7 +150,7 @@ def _map_contact(heights, grid, p0, p1, p2):
     return no_map
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def surface_contact(shape, geometry, heights, p0, p1, p2):
     """Penetration depth [m] and outward unit normal of the surface at the end point.
 
@@ -191,7 +190,7 @@ def surface_contact(shape, geometry, heights, p0, p1, p2):
     return radius - rho, r0 * inv, r1 * inv, r2 * inv
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def normal_force(model, k, c, expo, depth, rate):
     """Plate force along the normal [N] at penetration ``depth`` [m] and its rate [m/s].
 
@@ -205,7 +204,7 @@ def normal_force(model, k, c, expo, depth, rate):
     return f if ((depth > CONTACT_DEPTH_TOL) & (f > 0.0)) else 0.0
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def friction_scale(fn, mu, v_eps, t0, t1, t2):
     """Factor ``s`` of the friction force ``s v_t`` against the tangential velocity.
 
@@ -215,7 +214,7 @@ def friction_scale(fn, mu, v_eps, t0, t1, t2):
     return -mu * fn / math.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + v_eps * v_eps)
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def plate_deflection(model, k, expo, force):
     """Penetration [m] at which the plate pushes back with a steady ``force`` [N].
 
@@ -228,7 +227,7 @@ def plate_deflection(model, k, expo, force):
     return (force / k) ** (1.0 / expo)
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def virtual_offset(deflection, force, kn):
     """How far below the surface to aim so the steady push equals ``force`` [m].
 

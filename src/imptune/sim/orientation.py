@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from imptune.numba_setup import JIT
+from imptune.numba_setup import INLINE, JIT
 from imptune.robot import kernels as K
 from imptune.vecmath import atan2_nonnegative
 
@@ -41,10 +41,9 @@ FloatArray = NDArray[np.float64]
 
 # as imptune.robot.kernels: cached, called (not inlined); the laws themselves inline
 _JIT = {"cache": JIT["cache"], "nogil": True, "error_model": "numpy"}
-_INLINE = {**JIT, "inline": "always"}
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def rotation_log(e00, e01, e02, e10, e11, e12, e20, e21, e22):
     """Rotation vector ``log(E)`` of the rotation matrix ``E`` (row-major scalars).
 
@@ -84,7 +83,7 @@ def rotation_log(e00, e01, e02, e10, e11, e12, e20, e21, e22):
     return k * x, k * y, k * z
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def tool_moment(T, R_d, w0, w1, w2, stiffness, damping):
     """World moment ``T (K e - D T^T omega)`` with ``e = log(T^T R_d)`` [N m].
 
@@ -221,7 +220,7 @@ def orientation_errors(model: object, q: FloatArray, R_d: FloatArray) -> FloatAr
     return np.linalg.norm(rotation_error(R, targets), axis=-1)
 
 
-@njit(**_INLINE)
+@njit(**INLINE)
 def joint_limit_torque(q, qd, lo, hi, margin, stiffness, damping, v_limit, v_damping):
     """One joint's limit torque (see :func:`limit_torque`), as selects: a loop over lanes
     vectorises."""

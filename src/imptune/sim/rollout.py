@@ -208,9 +208,9 @@ def _pool(workers: int) -> ThreadPoolExecutor:
     """A thread pool of ``workers`` threads kept for the process's later batches.
 
     An optimizer calls :func:`evaluate_prepared` once per iteration; starting
-    and joining threads each time cost 0.4 ms a call (measured), 6 % of a
-    paper-scenario batch of 32 on two threads. Keyed by process id too: a
-    forked child inherits the pool object but not its threads.
+    and joining two threads each time cost 0.38 ms when timed alone (about 5 %
+    of a paper-scenario batch of 32; docs/performance.md). Keyed by process id
+    too: a forked child inherits the pool object but not its threads.
     """
     key = (os.getpid(), workers)
     pool = _POOLS.get(key)
