@@ -48,12 +48,14 @@ from typing import NamedTuple
 import numpy as np
 from numba import literally, njit, typeof, types
 from numba.extending import overload
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from imptune import controllers as C
 from imptune.controllers import admittance, force_tracking, hybrid, impedance
 from imptune.controllers import variable_impedance as variable
 from imptune.numba_setup import INLINE, JIT, announce_compile, as_constant
 from imptune.robot import closed_form_pattern as CFP
+from imptune.robot import closed_form_rrr as CF
 from imptune.robot import lane_dynamics as LD
 from imptune.sim import laws
 from imptune.sim import orientation as OR
@@ -468,6 +470,50 @@ def _cholesky_rows(n, w, l, A, L):
 
 
 @njit(**INLINE)
+def _ldlt_rows(n, w, l, A, L):
+    """Lane ``l``'s ``A = L D L^T`` into rows ``L``: the unit lower factor below the
+    diagonal, ``1 / D`` on it, ``L D`` (by rows) above it.
+
+    No square roots, unlike Cholesky (a SIMD square root costs as much as a division);
+    False if a pivot falls below 1e-12 of its diagonal entry (singular), and the pivot
+    is then taken as 1 so that what follows stays finite.
+    """
+    ok = True
+    for j in range(n):
+        ajj = w[(A + j * n + j) * LANES + l]
+        acc = ajj
+        for k in range(j):
+            acc -= w[(L + j * n + k) * LANES + l] * w[(L + k * n + j) * LANES + l]
+        good = acc > 1e-12 * ajj
+        ok = ok & good
+        inv = 1.0 / (acc if good else 1.0)
+        w[(L + j * n + j) * LANES + l] = inv
+        for i in range(j + 1, n):
+            acc = w[(A + i * n + j) * LANES + l]
+            for k in range(j):
+                acc -= w[(L + i * n + k) * LANES + l] * w[(L + k * n + j) * LANES + l]
+            w[(L + j * n + i) * LANES + l] = acc
+            w[(L + i * n + j) * LANES + l] = acc * inv
+    return ok
+
+
+@njit(**INLINE)
+def _ldlt_solve_rows(n, w, l, L, x):
+    """Solve ``L D L^T x = b`` in place for lane ``l``: ``b`` in rows ``x``, the factor
+    from :func:`_ldlt_rows`."""
+    for i in range(n):
+        acc = w[(x + i) * LANES + l]
+        for k in range(i):
+            acc -= w[(L + i * n + k) * LANES + l] * w[(x + k) * LANES + l]
+        w[(x + i) * LANES + l] = acc
+    for i in range(n - 1, -1, -1):
+        acc = w[(x + i) * LANES + l] * w[(L + i * n + i) * LANES + l]
+        for k in range(i + 1, n):
+            acc -= w[(L + k * n + i) * LANES + l] * w[(x + k) * LANES + l]
+        w[(x + i) * LANES + l] = acc
+
+
+@njit(**INLINE)
 def _cholesky_solve_rows(n, w, l, L, x):
     """Solve ``L L^T x = b`` in place for lane ``l``: ``b`` in rows ``x``, ``L`` from
     :func:`_cholesky_rows`."""
@@ -738,13 +784,13 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
     (_, _, _, _, DYN, _, _, _, _, TAU, CH, QDD, _, _, _, _, _, _, _, _) = layout(n)
     _, J0, M0, H0, _, _ = dynamics_rows(n)
     fx, fy, fz = _contact(n, model, shape, surf, w, l, v0, v1, v2)
-    ok = _cholesky_rows(n, w, l, DYN + M0, CH)
+    ok = _ldlt_rows(n, w, l, DYN + M0, CH)
     for i in range(n):
         w[(QDD + i) * LANES + l] = (w[(TAU + i) * LANES + l] - w[(DYN + H0 + i) * LANES + l]) + (
             w[(DYN + J0 + i) * LANES + l] * fx + w[(DYN + J0 + n + i) * LANES + l] * fy
             + w[(DYN + J0 + 2 * n + i) * LANES + l] * fz
         )  # fmt: skip
-    _cholesky_solve_rows(n, w, l, CH, QDD)
+    _ldlt_solve_rows(n, w, l, CH, QDD)
     return ok
 
 
@@ -992,6 +1038,17 @@ def _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, postur
 
 
 @njit(**INLINE)
+def _coefficients(K):
+    """The closed form's ``CF.N_CONSTANTS`` coefficients as a tuple (zeros for a plan
+    without a closed form, whose array is empty)."""
+    source = K if K.shape[0] >= CF.N_CONSTANTS else np.zeros(CF.N_CONSTANTS)
+    return to_fixed_tuple(source, 115)  # a literal length; CF.N_CONSTANTS, checked below
+
+
+assert CF.N_CONSTANTS == 115, "_coefficients' tuple length must be CF.N_CONSTANTS"
+
+
+@njit(**INLINE)
 def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows, plan, gains,
               active, record, rec, objective, status, steps):  # fmt: skip
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
@@ -1024,7 +1081,10 @@ def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows,
     task, run = plan.task, plan.run
     S = task.x_d.shape[0]
     dt = run.dt
-    Kc = plan.closed_form
+    # the closed form's coefficients as values, not loads: read from the plan's array in
+    # the step they were reloaded and spilled every step (the compiler cannot tell that
+    # the workspace's stores leave them alone), 4 % of the paper arm's step
+    Kc = _coefficients(plan.closed_form)
     (Q, QD, Y, YD, DYN, _, E, FI, FC, TAU, _, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
      SIZE) = layout(n)  # fmt: skip
     # the generic path's rows after the rest (imptune.robot.lane_dynamics.generic_rows)
