@@ -778,8 +778,12 @@ def _contact(n, model, shape, surf, w, l, v0, v1, v2):
 def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
     """Plate force on lane ``l`` and its joint accelerations ``qdd``; False if M is singular.
 
-    ``qdd = M^-1 (tau - h + J^T f)`` by a Cholesky solve; a pivot below 1e-12
-    of its diagonal entry (lost to rounding) means M is singular here.
+    ``qdd = M^-1 (tau - h + J^T f)`` by an L D L^T solve; a pivot below 1e-12
+    of its diagonal entry (lost to rounding) means M is singular here, the test
+    a Cholesky pivot's square would pass or fail. (For three joints the adjugate,
+    one division instead of three in a chain, was 1.02x faster on the paper arm
+    and moved the Bees search of docs/reproduction.md onto another path by its
+    rounding: taken back.)
     """
     (_, _, _, _, DYN, _, _, _, _, TAU, CH, QDD, _, _, _, _, _, _, _, _) = layout(n)
     _, J0, M0, H0, _, _ = dynamics_rows(n)
