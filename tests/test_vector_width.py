@@ -12,15 +12,20 @@ import pytest
 AVX512 = bool(llvm.get_host_cpu_features().get("avx512f", False))
 needs_avx512 = pytest.mark.skipif(not AVX512, reason="the CPU has no AVX-512")
 
+# the width asked for and what Numba's code generator was given (prefer-256-bit or not)
 REPORT = (
-    "import numba, imptune.numba_setup as s; "
-    "print('BITS', s.VECTOR_BITS, repr(numba.config.CPU_FEATURES or '')[-20:])"
+    "import imptune.numba_setup as s; from numba.core import registry; "
+    "f = registry.cpu_target.target_context.codegen()._tm_features; "
+    "print('BITS', s.VECTOR_BITS, '-prefer-256-bit' in f.split(','))"
 )
 
 
+USERS_CPU_CHOICE = ("IMPTUNE_VECTOR_BITS", "NUMBA_CPU_FEATURES", "NUMBA_CPU_NAME",
+                    "NUMBA_ENABLE_AVX")  # fmt: skip
+
+
 def _run(code: str, **env: str) -> subprocess.CompletedProcess[str]:
-    base = {k: v for k, v in os.environ.items()
-            if k not in ("IMPTUNE_VECTOR_BITS", "NUMBA_CPU_FEATURES")}  # fmt: skip
+    base = {k: v for k, v in os.environ.items() if k not in USERS_CPU_CHOICE}
     return subprocess.run([sys.executable, "-c", code], env={**base, **env},
                           capture_output=True, text=True, timeout=300)  # fmt: skip
 
@@ -30,34 +35,35 @@ def _bits(res: subprocess.CompletedProcess[str]) -> str:
     return next(x for x in res.stdout.splitlines() if x.startswith("BITS"))
 
 
-def test_256_keeps_llvm_default_features():
-    line = _bits(_run(REPORT, IMPTUNE_VECTOR_BITS="256"))
-    assert line == "BITS 256 ''"
+@needs_avx512
+def test_avx512_cpu_compiles_for_512_bit_vectors_by_default():
+    assert _bits(_run(REPORT)) == "BITS 512 True"
 
 
 @needs_avx512
-def test_avx512_cpu_compiles_for_512_bit_vectors_by_default():
-    line = _bits(_run(REPORT))
-    assert line.startswith("BITS 512 ") and line.endswith("-prefer-256-bit'")
-
-
-def test_a_bad_value_is_named_and_import_goes_on():
+def test_a_bad_value_is_named_and_the_default_used():
     res = _run(REPORT, IMPTUNE_VECTOR_BITS="wide")
-    _bits(res)
+    assert _bits(res) == "BITS 512 True"
     assert "IMPTUNE_VECTOR_BITS='wide' is not 256 or 512" in res.stderr
 
 
-def test_the_users_own_cpu_features_are_left_alone():
-    features = llvm.get_host_cpu_features().flatten()
-    line = _bits(_run(REPORT, NUMBA_CPU_FEATURES=features))
-    assert line.startswith("BITS 256 ") and "prefer-256-bit" not in line
+@needs_avx512
+@pytest.mark.parametrize("env", [
+    {"IMPTUNE_VECTOR_BITS": "256"},
+    {"NUMBA_CPU_NAME": "generic"},  # a portable cache: no AVX-512 code under that name
+    {"NUMBA_CPU_FEATURES": ""},
+    {"NUMBA_CPU_FEATURES": llvm.get_host_cpu_features().flatten()},
+    {"NUMBA_ENABLE_AVX": "0"},
+])  # fmt: skip
+def test_the_users_own_cpu_choice_is_left_alone(env):
+    assert _bits(_run(REPORT, **env)) == "BITS 256 False"
 
 
+@needs_avx512
 def test_too_late_to_change_when_numba_code_generation_has_started():
     # a Numba function defined first creates Numba's code generator with its features
     code = "import numba\n@numba.njit\ndef f(x):\n    return x\n" + REPORT.replace("; ", "\n")
-    line = _bits(_run(code))
-    assert line == "BITS 256 ''"
+    assert _bits(_run(code)) == "BITS 256 False"
 
 
 @needs_avx512

@@ -27,40 +27,51 @@ from numba.extending import intrinsic
 
 
 def _vector_bits() -> int:
-    """Let the compiler use 512-bit vectors where the CPU has AVX-512; the width it uses.
+    """Let the compiler use 512-bit vectors where the CPU has AVX-512; 512, or 256 where
+    LLVM's own choice stands (256-bit or narrower, whatever the CPU has).
 
     LLVM prefers 256-bit vectors on AVX-512 CPUs by default (some throttle their
     clock on 512-bit code). The kernel's lane loop is dense arithmetic, and on this
-    project's machines it runs 8 rollouts per instruction about 10 % faster than 4
+    project's machines 8 rollouts per instruction run 7-20 % faster than 4
     (docs/performance.md); the numbers are bit for bit the same (each lane's
-    arithmetic does not depend on the width). ``IMPTUNE_VECTOR_BITS=256`` keeps
-    LLVM's default; a ``NUMBA_CPU_FEATURES`` of the user's own is left alone. The
-    setting is Numba's, so it holds for the process: it only takes effect if
-    imptune is imported before anything else defines a Numba function, and then
-    applies to other compiled code in the process too (a vector-width preference,
-    nothing that changes results).
+    arithmetic does not depend on the width; Numba's vector maths library, SVML,
+    is not used here). ``IMPTUNE_VECTOR_BITS=256`` keeps LLVM's default. So does
+    any CPU choice of the user's own (``NUMBA_CPU_NAME``, ``NUMBA_CPU_FEATURES``,
+    even empty, or ``NUMBA_ENABLE_AVX=0``, which Numba also applies on CPUs whose
+    AVX it distrusts). The setting is Numba's, so it holds for the process: it
+    only takes effect if imptune is imported before anything else defines a Numba
+    function, and then applies to other compiled code in the process too (a
+    vector-width preference, nothing that changes results).
     """
     asked = os.environ.get("IMPTUNE_VECTOR_BITS", "512").strip()
     if asked not in ("256", "512"):
         print(f"imptune: IMPTUNE_VECTOR_BITS={asked!r} is not 256 or 512; using 512 where "
               "the CPU has AVX-512", file=sys.stderr)  # fmt: skip
         asked = "512"
-    if asked == "256" or numba.config.CPU_FEATURES:
+    config = numba.config
+    users_own = (
+        "NUMBA_CPU_FEATURES" in os.environ
+        or config.CPU_FEATURES is not None
+        or config.CPU_NAME is not None
+        or not config.ENABLE_AVX
+    )
+    if asked == "256" or users_own:
         return 256
     from numba.core import registry
 
     if "_toplevel_target_context" in vars(registry.cpu_target):
         return 256  # Numba's code generator exists already: too late to change it
-    import llvmlite.binding as llvm
+    from numba.core.codegen import get_host_cpu_features
 
-    features = llvm.get_host_cpu_features()
-    if not features.get("avx512f", False):
+    features = get_host_cpu_features()  # Numba's own view ("" where LLVM cannot tell)
+    if "+avx512f" not in features.split(","):
         return 256
-    numba.config.CPU_FEATURES = features.flatten() + ",-prefer-256-bit"
+    config.CPU_FEATURES = features + ",-prefer-256-bit"
     return 512
 
 
-#: the widest vectors the kernels are compiled for (bits; see _vector_bits)
+#: 512 where the kernels are compiled for 512-bit vectors, 256 where LLVM's default
+#: stands (see _vector_bits)
 VECTOR_BITS = _vector_bits()
 
 _PACKAGE = Path(__file__).resolve().parent

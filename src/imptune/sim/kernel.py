@@ -1302,6 +1302,12 @@ def kernel_key(plan: KernelPlan) -> tuple[int, int, int, int, bool, int, str, in
     control or without a null space, ``rows >= n``, where the posture torque is zero)."""
     law = plan.controller.law
     closed_form = plan.dynamics == CLOSED_FORM
+    if closed_form and plan.closed_form.shape != (CF.N_CONSTANTS,):
+        raise ValueError(
+            f"KernelPlan.closed_form: the closed-form dynamics need {CF.N_CONSTANTS} "
+            f"coefficients (imptune.sim.plan.closed_form_constants), got shape "
+            f"{plan.closed_form.shape}"
+        )
     n = plan.run.q0.shape[0]
     ct = plan.controller
     rows = 6 if ct.orientation else 3
