@@ -1273,9 +1273,10 @@ def _call_block(key: tuple[int, int, int, int, bool, int, str, int], args: tuple
     if direct is not None:
         direct(*key, *args)
         return
-    # measured (docs/performance.md): the paper's about 25 s of CPU with the path planner,
-    # a general chain's 60-95 s (its dynamics and projector are unrolled for its joints)
-    estimate = 25.0 if key[0] == CLOSED_FORM else 90.0
+    # measured (docs/performance.md): the paper's kernel 15-17 s of CPU (the path planner's
+    # 5 s more, announced on its own), a general chain's 60-95 s (its dynamics and
+    # projector are unrolled for its joints)
+    estimate = 20.0 if key[0] == CLOSED_FORM else 90.0
     announce_compile(_block, "the simulation kernel", estimate)
     # compiled (or loaded from the cache) for the literal signature itself: a call
     # through the dispatcher would first try, and fail, to compile it non-literal
