@@ -251,8 +251,6 @@ def empty_recording(n: int, steps: int = 0) -> Recording:
     )  # fmt: skip
 
 
-
-
 @njit(**INLINE)
 def dynamics_rows(n):
     """Row offsets of ``p, J, M, h, g`` in a dynamics block and its row count.
@@ -278,7 +276,8 @@ def layout(n):
     loop over lanes without run-time alias checks (which it gives up on).
     Rows: state ``q, qd``; stage state ``y, yd``; dynamics (:func:`dynamics_rows`);
     end-point velocity; reference error ``e``; interaction force ``Fi``; plate force ``fc`` (3 and
-    its normal part); torque; Cholesky factor; ``qdd``; integrator slopes
+    its normal part); torque; the mass matrix's factor (the projector's Cholesky, then the
+    step's L D L^T); ``qdd``; integrator slopes
     ``kq, kv`` (4 stages); task-path error ``dx``; its integral; objective;
     flags ``ok`` and ``alive`` (1.0 or 0.0); then the sensor's rows
     (:func:`sensor_rows`) and the control law's state (:func:`law_rows`).
@@ -378,10 +377,10 @@ def _posture_projector(m, n, plan, s, w, l, G):
     point's, or 6, ``[J_v; J_w]`` with orientation impedance: franka_ros'
     convention) and ``n``, vectorised across lanes: ``N^T tau0 = tau0 - J^T
     Lambda J M^-1 tau0`` with ``Lambda^-1 = J M^-1 J^T = V^T V``, ``V = L^-1
-    J^T`` (``M = L L^T``, the Cholesky factor left in rows ``CH``, where
-    :func:`_accelerate` factors ``M`` again). Zero where ``M`` or ``J M^-1
-    J^T`` is singular (the projector is undefined at a kinematic
-    singularity). Never compiled for ``m >= n``: no null space is left and
+    J^T`` (``M = L L^T``, the Cholesky factor in rows ``CH``, which
+    :func:`_accelerate` then overwrites with its own L D L^T factor of
+    ``M``). Zero where ``M`` or ``J M^-1 J^T`` is singular (the projector is
+    undefined at a kinematic singularity). Never compiled for ``m >= n``: no null space is left and
     :func:`kernel_key` gives the kernel no projector.
     """
     (_, _, Y, YD, DYN, _, _, _, _, _, CH, _, _, _, _, _, _, _, _, _) = layout(n)
