@@ -9,6 +9,16 @@ temporary folder; when none is writable, kernels compile uncached (with a
 notice). A user's own ``NUMBA_CACHE_DIR`` is used as the first root (with the
 same hash-named folder inside). This module must be imported before any
 module that defines a kernel.
+
+Inside that folder each module's kernels sit under the module's path in the
+package (``sim/``, ``robot/``), not under a hash of where the package is
+installed (Numba's own layout), so a cache compiled when the wheel was built
+is valid wherever the wheel is installed: an install ships one
+(``imptune/_prebuilt``, written by :mod:`imptune.prebuild`), and it is copied
+into the cache folder at import, file by file where the folder has none
+(``IMPTUNE_PREBUILT=0`` turns that off). Numba still checks each entry
+against this CPU, Numba's version and the function's bytecode, and compiles
+what does not match.
 """
 
 from __future__ import annotations
@@ -16,13 +26,14 @@ from __future__ import annotations
 import copy
 import hashlib
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
 
 import numba
 import numba.core.ir
-from numba.core import types
+from numba.core import caching, types
 from numba.extending import intrinsic
 
 
@@ -136,9 +147,104 @@ def _cache_dir() -> Path | None:
     return None
 
 
+class _PackageCacheLocator(caching._CacheLocator):
+    """Numba's cache locator for imptune's own modules: ``CACHE_DIR/<module's folder>``.
+
+    The path inside the cache folder is the module's path in the package, so a
+    cache folder can be moved with the package (the prebuilt kernels of an
+    install). The source stamp is a hash of the module's bytes, not its time
+    stamp, which an install rewrites. Other code's kernels keep Numba's locators.
+    """
+
+    def __init__(self, py_func: object, py_file: str, folder: Path) -> None:
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        self._cache_path = str(folder)
+
+    @classmethod
+    def from_function(cls, py_func: object, py_file: str) -> _PackageCacheLocator | None:
+        if CACHE_DIR is None:
+            return None
+        try:
+            rel = Path(py_file).resolve().relative_to(_PACKAGE)
+        except (OSError, ValueError):
+            return None  # not one of imptune's modules
+        self = cls(py_func, py_file, CACHE_DIR.joinpath(*rel.parent.parts))
+        try:
+            self.ensure_cache_path()
+        except OSError:
+            return None
+        return self
+
+    def get_cache_path(self) -> str:
+        return self._cache_path
+
+    def get_source_stamp(self) -> str:
+        return _file_hash(self._py_file)
+
+    def get_disambiguator(self) -> str:
+        return str(self._lineno)
+
+
+_file_hashes: dict[str, str] = {}
+
+
+def _file_hash(path: str) -> str:
+    if path not in _file_hashes:
+        _file_hashes[path] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return _file_hashes[path]
+
+
+def _use_package_locator() -> bool:
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    classes = getattr(impl, "_locator_classes", None)
+    if not isinstance(classes, list):
+        return False
+    if _PackageCacheLocator not in classes:
+        classes.insert(0, _PackageCacheLocator)
+    return True
+
+
+#: the kernels an install ships, compiled when its wheel was built (imptune.prebuild)
+PREBUILT_DIR = _PACKAGE / "_prebuilt"
+
+
+def _seed_from_prebuilt(cache: Path) -> int:
+    """Copy the install's prebuilt kernels for these sources into ``cache``; files copied.
+
+    A file the cache folder already has is left alone (it may hold more entries
+    than the shipped one: another CPU's, another vector width's). Each copy is
+    written under a temporary name and renamed, so a process loading the cache
+    meanwhile never reads half a file.
+    """
+    shipped = PREBUILT_DIR / cache.name
+    if os.environ.get("IMPTUNE_PREBUILT", "1").strip() == "0" or not shipped.is_dir():
+        return 0
+    try:
+        if shipped.resolve() == cache.resolve():
+            return 0
+        copied = 0
+        for src in shipped.rglob("*.nb[ic]"):
+            dest = cache / src.relative_to(shipped)
+            if dest.exists():
+                continue
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            tmp = dest.with_name(f"{dest.name}.{os.getpid()}.tmp")
+            shutil.copyfile(src, tmp)
+            os.replace(tmp, dest)
+            copied += 1
+        return copied
+    except OSError as exc:  # a full disk, say: the kernels compile as without a prebuilt cache
+        print(f"imptune: could not copy the prebuilt kernels into {cache}: {exc}",
+              file=sys.stderr)  # fmt: skip
+        return 0
+
+
 CACHE_DIR = _cache_dir()
 if CACHE_DIR is not None:
-    numba.config.CACHE_DIR = str(CACHE_DIR)
+    if not _use_package_locator():  # pragma: no cover - a Numba without the locator list
+        numba.config.CACHE_DIR = str(CACHE_DIR)
+    _seed_from_prebuilt(CACHE_DIR)
 else:  # pragma: no cover - needs an unwritable home and temp
     print(
         "imptune: no writable cache folder (set IMPTUNE_CACHE_DIR); kernels compile "
