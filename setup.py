@@ -35,10 +35,13 @@ class BuildPyWithKernels(build_py):
             print("imptune: IMPTUNE_PREBUILD=0, the wheel ships no compiled kernels")
             return
         target.mkdir(parents=True)
-        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        # Numba's and imptune's settings of the build's shell are not the users' (NUMBA_OPT=0
+        # or a CPU choice would be compiled into every install): the defaults, always
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "IMPTUNE_"))}
         path = [str(Path(self.build_lib).resolve()), env.get("PYTHONPATH", "")]
         env |= {"PYTHONPATH": os.pathsep.join(p for p in path if p),
-                "IMPTUNE_CACHE_DIR": str(target), "IMPTUNE_PREBUILT": "0"}  # fmt: skip
+                "IMPTUNE_CACHE_DIR": str(target), "IMPTUNE_PREBUILT": "0",
+                "PYTHONDONTWRITEBYTECODE": "1"}  # fmt: skip
         print("imptune: compiling the paper scenarios' kernels for the wheel (about 25 s)")
         res = subprocess.run([sys.executable, "-m", "imptune.prebuild", str(target)], env=env)
         if res.returncode != 0:

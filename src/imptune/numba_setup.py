@@ -24,11 +24,14 @@ what does not match.
 from __future__ import annotations
 
 import copy
+import functools
+import glob
 import hashlib
 import os
 import shutil
 import sys
 import tempfile
+import uuid
 from pathlib import Path
 
 import numba
@@ -107,11 +110,19 @@ KERNEL_SOURCES = (
     "controllers/admittance.py",
     "controllers/hybrid.py",
     "controllers/force_tracking.py",
+    # the gain layouts' constants (PER_AXIS, SCALAR) are frozen into the kernels
+    "gains.py",
 )
 
 
 def _sources_hash() -> str:
-    h = hashlib.sha1(numba.__version__.encode())
+    import llvmlite
+    import numpy
+
+    # the compiler's versions too: Numba's code generation branches on numpy's version,
+    # and a prebuilt cache (imptune.prebuild) must not be used under another one
+    numpy_minor = ".".join(numpy.__version__.split(".")[:2])
+    h = hashlib.sha1(f"{numba.__version__} {llvmlite.__version__} {numpy_minor}".encode())
     for rel in KERNEL_SOURCES:
         try:
             h.update((_PACKAGE / rel).read_bytes())
@@ -163,7 +174,7 @@ class _PackageCacheLocator(caching._CacheLocator):
 
     @classmethod
     def from_function(cls, py_func: object, py_file: str) -> _PackageCacheLocator | None:
-        if CACHE_DIR is None:
+        if CACHE_DIR is None or not os.path.isfile(py_file):  # a zip or frozen app: Numba's
             return None
         try:
             rel = Path(py_file).resolve().relative_to(_PACKAGE)
@@ -180,22 +191,30 @@ class _PackageCacheLocator(caching._CacheLocator):
         return self._cache_path
 
     def get_source_stamp(self) -> str:
-        return _file_hash(self._py_file)
+        st = os.stat(self._py_file)
+        return _file_hash(self._py_file, st.st_mtime_ns, st.st_size)
 
     def get_disambiguator(self) -> str:
         return str(self._lineno)
 
 
-_file_hashes: dict[str, str] = {}
+@functools.cache
+def _file_hash(path: str, mtime_ns: int, size: int) -> str:
+    # keyed on the time stamp and size too, so a module edited in a running process
+    # (a reload) is hashed again; the stamp itself is the hash
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _file_hash(path: str) -> str:
-    if path not in _file_hashes:
-        _file_hashes[path] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    return _file_hashes[path]
+_LOCATOR = f"{__name__}._PackageCacheLocator"
 
 
 def _use_package_locator() -> bool:
+    """Put imptune's locator first in Numba's list; False where Numba has no such list."""
+    users_list = getattr(numba.config, "CACHE_LOCATOR_CLASSES", None)
+    if users_list:  # NUMBA_CACHE_LOCATOR_CLASSES replaces Numba's list: ours goes first in it
+        if _LOCATOR not in users_list.split(","):
+            numba.config.CACHE_LOCATOR_CLASSES = f"{_LOCATOR},{users_list}"
+        return True
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
     classes = getattr(impl, "_locator_classes", None)
     if not isinstance(classes, list):
@@ -212,10 +231,13 @@ PREBUILT_DIR = _PACKAGE / "_prebuilt"
 def _seed_from_prebuilt(cache: Path) -> int:
     """Copy the install's prebuilt kernels for these sources into ``cache``; files copied.
 
-    A file the cache folder already has is left alone (it may hold more entries
-    than the shipped one: another CPU's, another vector width's). Each copy is
-    written under a temporary name and renamed, so a process loading the cache
-    meanwhile never reads half a file.
+    A function's index (``.nbi``) and its data files (``.N.nbc``) go as one: only
+    where the cache folder has none of them (it may hold more entries than the
+    shipped one: another CPU's, another vector width's, and Numba does not check
+    that a data file belongs to its index), data first and index last. Each file
+    is written under a temporary name and linked into place without replacing
+    what another process wrote meanwhile, so a process loading the cache never
+    reads half a file.
     """
     shipped = PREBUILT_DIR / cache.name
     if os.environ.get("IMPTUNE_PREBUILT", "1").strip() == "0" or not shipped.is_dir():
@@ -224,20 +246,40 @@ def _seed_from_prebuilt(cache: Path) -> int:
         if shipped.resolve() == cache.resolve():
             return 0
         copied = 0
-        for src in shipped.rglob("*.nb[ic]"):
-            dest = cache / src.relative_to(shipped)
-            if dest.exists():
+        for index in sorted(shipped.rglob("*.nbi")):
+            base = index.name[: -len(".nbi")]
+            data = sorted(index.parent.glob(f"{glob.escape(base)}.*.nbc"))
+            folder = cache / index.parent.relative_to(shipped)
+            if (folder / index.name).exists() or any(folder.glob(f"{glob.escape(base)}.*.nbc")):
                 continue
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            tmp = dest.with_name(f"{dest.name}.{os.getpid()}.tmp")
-            shutil.copyfile(src, tmp)
-            os.replace(tmp, dest)
-            copied += 1
+            folder.mkdir(parents=True, exist_ok=True)
+            for src in [*data, index]:
+                if not _copy_new(src, folder / src.name):
+                    break  # another process is writing this function's cache: its own
+                copied += 1
         return copied
     except OSError as exc:  # a full disk, say: the kernels compile as without a prebuilt cache
         print(f"imptune: could not copy the prebuilt kernels into {cache}: {exc}",
               file=sys.stderr)  # fmt: skip
         return 0
+
+
+def _copy_new(src: Path, dest: Path) -> bool:
+    """Copy ``src`` to ``dest`` unless ``dest`` exists (also if it appears meanwhile)."""
+    tmp = dest.with_name(f"{dest.name}.{uuid.uuid4().hex[:16]}.tmp")
+    shutil.copyfile(src, tmp)
+    try:
+        os.link(tmp, dest)  # fails if dest exists: never replaces another process's file
+        return True
+    except FileExistsError:
+        return False
+    except OSError:  # no hard links on this file system
+        if dest.exists():
+            return False
+        os.replace(tmp, dest)
+        return True
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 CACHE_DIR = _cache_dir()
@@ -284,26 +326,49 @@ def as_constant(typingctx, value):
     return ty(value), codegen
 
 
-_announced: set[str] = set()
+_announced: set[tuple[str, object]] = set()
 
 
-def announce_compile(dispatcher: object, what: str, seconds: float) -> None:
+def announce_compile(
+    dispatcher: object, what: str, seconds: float, signature: tuple | None = None
+) -> None:
     """Say so, once, before ``dispatcher`` compiles because no cached machine code exists.
 
     A first run otherwise waits in silence while Numba compiles; later
-    processes load the cache and print nothing.
+    processes load the cache and print nothing. With ``signature`` (the one
+    about to be compiled), the cache's index is asked for that signature on
+    this CPU; without it, for any entry of this CPU. An index copied from an
+    install built on another CPU, or for another vector width, holds none.
     """
     name = getattr(dispatcher, "__qualname__", str(dispatcher))
-    if name in _announced or getattr(dispatcher, "signatures", None):
+    if (name, signature) in _announced:
         return
-    _announced.add(name)
-    if CACHE_DIR is not None and any(CACHE_DIR.rglob(f"*.{name}-*.nbi")):
+    _announced.add((name, signature))
+    if signature is None and getattr(dispatcher, "signatures", None):
+        return  # compiled in this process already
+    if CACHE_DIR is not None and _cached(dispatcher, signature):
         return
     where = f"cached in {CACHE_DIR}" if CACHE_DIR is not None else "not cached"
     print(
         f"imptune: compiling {what} for the first run, about {seconds:.0f} s; {where}",
         file=sys.stderr,
     )
+
+
+def _cached(dispatcher: object, signature: tuple | None) -> bool:
+    """Whether Numba's cache index of ``dispatcher`` holds ``signature`` (any, if None) for
+    this CPU; where Numba's internals differ, whether the index file exists."""
+    name = getattr(dispatcher, "__qualname__", str(dispatcher))
+    try:
+        cache = dispatcher._cache
+        codegen = dispatcher.targetctx.codegen()
+        entries = cache._cache_file._load_index()
+        if signature is not None:
+            return cache._index_key(signature, codegen) in entries
+        magic = codegen.magic_tuple()
+        return any(key[1] == magic for key in entries)
+    except Exception:  # a Numba whose cache is laid out otherwise
+        return CACHE_DIR is not None and any(CACHE_DIR.rglob(f"*.{name}-*.nbi"))
 
 
 class _OneScopeCopy:

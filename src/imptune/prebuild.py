@@ -39,6 +39,12 @@ def prebuild(target: Path) -> dict[str, object]:
             f"imptune.prebuild: IMPTUNE_CACHE_DIR must be {target} (the kernels are "
             f"cached in {cache})"
         )
+    if target.resolve().parent != numba_setup._PACKAGE:
+        raise SystemExit(
+            f"imptune.prebuild: {target} is not the _prebuilt folder of the imptune imported "
+            f"({numba_setup._PACKAGE}): its sources hash would not be the install's"
+        )
+    import llvmlite
     import numpy as np
     from numba.core.registry import cpu_target
 
@@ -50,15 +56,20 @@ def prebuild(target: Path) -> dict[str, object]:
         imptune.simulate(scenario)  # the recording path
         gains = np.asarray(scenario.controller.gains, dtype=float)
         imptune.evaluate(scenario, np.stack([gains, gains * 1.1]))  # the lockstep path
+    files = sorted(str(p.relative_to(cache)) for p in cache.rglob("*.nb[ic]"))
+    if not any(f.startswith("sim/kernel._block-") and f.endswith(".nbi") for f in files):
+        raise SystemExit(f"imptune.prebuild: no simulation kernel was cached in {cache}")
     manifest = {
         "sources": cache.name,
         "numba": numba_setup.numba.__version__,
+        "llvmlite": llvmlite.__version__,
+        "numpy": np.__version__,
         "python": platform.python_version(),
         "cpu": list(map(str, cpu_target.target_context.codegen().magic_tuple())),
         "vector_bits": numba_setup.VECTOR_BITS,
         "scenarios": list(SCENARIOS),
         "cpu_seconds": round(time.process_time() - start, 1),
-        "files": sorted(str(p.relative_to(cache)) for p in cache.rglob("*.nb[ic]")),
+        "files": files,
     }
     (target / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     return manifest

@@ -1276,10 +1276,10 @@ def _call_block(key: tuple[int, int, int, int, bool, int, str, int], args: tuple
     # 5 s more, announced on its own), a general chain's 60-95 s (its dynamics and
     # projector are unrolled for its joints)
     estimate = 20.0 if key[0] == CLOSED_FORM else 90.0
-    announce_compile(_block, "the simulation kernel", estimate)
     # compiled (or loaded from the cache) for the literal signature itself: a call
     # through the dispatcher would first try, and fail, to compile it non-literal
     signature = tuple(types.literal(v) for v in key) + tuple(typeof(a) for a in args)
+    announce_compile(_block, "the simulation kernel", estimate, signature)
     _block.compile(signature)
     direct = _SPECIALISED.setdefault(layout_key, _block.get_overload(signature))
     direct(*key, *args)
