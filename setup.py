@@ -43,7 +43,10 @@ class BuildPyWithKernels(build_py):
                 "IMPTUNE_CACHE_DIR": str(target), "IMPTUNE_PREBUILT": "0",
                 "PYTHONDONTWRITEBYTECODE": "1"}  # fmt: skip
         print("imptune: compiling the paper scenarios' kernels for the wheel (about 25 s)")
-        res = subprocess.run([sys.executable, "-m", "imptune.prebuild", str(target)], env=env)
+        # run in the built package's folder: a .numba_config.yaml of the build's own
+        # folder is not applied either
+        res = subprocess.run([sys.executable, "-m", "imptune.prebuild", str(target)], env=env,
+                             cwd=target)  # fmt: skip
         if res.returncode != 0:
             shutil.rmtree(target, ignore_errors=True)
             print(f"imptune: WARNING: compiling the kernels failed (exit {res.returncode}); "

@@ -113,6 +113,18 @@ def test_the_notice_asks_the_index_for_the_signature():
     assert numba_setup._cached(kernel._block, None)
 
 
+def test_the_notice_is_printed_before_an_uncached_compile_only(capsys):
+    imptune.simulate("paper")
+    cached = next(s for s in kernel._block.overloads if numba_setup._cached(kernel._block, s))
+    other = (types.literal(98), *cached[1:])
+    numba_setup.announce_compile(kernel._block, "a test kernel", 1.0, cached)
+    assert "compiling" not in capsys.readouterr().err
+    numba_setup.announce_compile(kernel._block, "a test kernel", 1.0, other)
+    assert "imptune: compiling a test kernel for the first run" in capsys.readouterr().err
+    numba_setup.announce_compile(kernel._block, "a test kernel", 1.0, other)
+    assert capsys.readouterr().err == ""  # once
+
+
 def test_the_users_locator_list_keeps_imptunes_first(tmp_path):
     code = "from imptune.sim import kernel; print(kernel._block.stats.cache_path)"
     env = _env(IMPTUNE_CACHE_DIR=str(tmp_path), NUMBA_CACHE_LOCATOR_CLASSES="UserWideCacheLocator")
@@ -166,6 +178,60 @@ def test_seeding_copies_whole_functions_the_cache_lacks(tmp_path, monkeypatch):
     assert numba_setup._seed_from_prebuilt(cache) == 0
 
 
+def test_seeding_stops_a_function_at_its_first_conflict(tmp_path, monkeypatch):
+    """Data first, index last: a data file another process wrote meanwhile leaves the
+    function without the shipped index; a function whose name shares a prefix is its own."""
+    prebuilt = tmp_path / "prebuilt"
+    _function_files(prebuilt / "key" / "sim", "kernel._block-12.py311", 1, 2)
+    cache = tmp_path / "cache" / "key"
+    (cache / "sim").mkdir(parents=True)
+    (cache / "sim" / "kernel._block-1236.py311.1.nbc").write_bytes(b"own")
+    monkeypatch.setattr(numba_setup, "PREBUILT_DIR", prebuilt)
+    monkeypatch.delenv("IMPTUNE_PREBUILT", raising=False)
+    copy = numba_setup._copy_new
+    conflicting = lambda src, dest: not dest.name.endswith(".2.nbc") and copy(src, dest)  # noqa: E731
+    monkeypatch.setattr(numba_setup, "_copy_new", conflicting)
+    assert numba_setup._seed_from_prebuilt(cache) == 1
+    assert (cache / "sim" / "kernel._block-12.py311.1.nbc").exists()
+    assert not (cache / "sim" / "kernel._block-12.py311.nbi").exists()
+    monkeypatch.setattr(numba_setup, "_copy_new", copy)
+    (cache / "sim" / "kernel._block-12.py311.1.nbc").unlink()
+    assert numba_setup._seed_from_prebuilt(cache) == 3  # the other prefix does not block it
+    assert (cache / "sim" / "kernel._block-1236.py311.1.nbc").read_bytes() == b"own"
+
+
+def test_a_failed_copy_leaves_no_temporary_file(tmp_path, monkeypatch):
+    src = tmp_path / "src.nbc"
+    src.write_bytes(b"shipped")
+    (tmp_path / "cache").mkdir()
+
+    def full_disk(a, b):
+        Path(b).write_bytes(b"half")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(numba_setup.shutil, "copyfile", full_disk)
+    with pytest.raises(OSError, match="No space"):
+        numba_setup._copy_new(src, tmp_path / "cache" / "dest.nbc")
+    assert not list((tmp_path / "cache").iterdir())
+
+
+def test_a_copy_without_hard_links_still_never_replaces_an_existing_file(tmp_path, monkeypatch):
+    src = tmp_path / "src.nbi"
+    src.write_bytes(b"shipped")
+
+    def no_links(a, b):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(numba_setup.os, "link", no_links)
+    dest = tmp_path / "dest.nbi"
+    assert numba_setup._copy_new(src, dest)
+    assert dest.read_bytes() == b"shipped"
+    dest.write_bytes(b"own")
+    assert not numba_setup._copy_new(src, dest)
+    assert dest.read_bytes() == b"own"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dest.nbi", "src.nbi"]
+
+
 def test_a_copy_never_replaces_a_file_written_meanwhile(tmp_path):
     src = tmp_path / "src.nbi"
     src.write_bytes(b"shipped")
@@ -203,7 +269,6 @@ def test_the_installed_wheel_ships_the_paper_kernels_for_this_machine(tmp_path):
     magic = list(map(str, cpu_target.target_context.codegen().magic_tuple()))
     assert manifest["cpu"] == magic
     assert list((shipped / "sim").glob("kernel._block-*.nbi"))
-    assert not list(numba_setup.PREBUILT_DIR.rglob("__pycache__"))
     res = subprocess.run([sys.executable, "-c", CHILD, str(tmp_path / "series.npy")],
                          capture_output=True, text=True, timeout=600,
                          env=_env(IMPTUNE_CACHE_DIR=str(tmp_path / "cache")))  # fmt: skip

@@ -211,7 +211,11 @@ _LOCATOR = f"{__name__}._PackageCacheLocator"
 def _use_package_locator() -> bool:
     """Put imptune's locator first in Numba's list; False where Numba has no such list."""
     users_list = getattr(numba.config, "CACHE_LOCATOR_CLASSES", None)
-    if users_list:  # NUMBA_CACHE_LOCATOR_CLASSES replaces Numba's list: ours goes first in it
+    # NUMBA_CACHE_LOCATOR_CLASSES replaces Numba's list: ours goes first in it. (Numba
+    # re-reads its settings when a NUMBA_* variable changes in a running process; kernels
+    # defined after that use the user's list alone, as the vector width falls back to
+    # LLVM's default: slower or recompiled, never wrong.)
+    if users_list:
         if _LOCATOR not in users_list.split(","):
             numba.config.CACHE_LOCATOR_CLASSES = f"{_LOCATOR},{users_list}"
         return True
@@ -247,11 +251,11 @@ def _seed_from_prebuilt(cache: Path) -> int:
             return 0
         copied = 0
         for index in sorted(shipped.rglob("*.nbi")):
-            base = index.name[: -len(".nbi")]
-            data = sorted(index.parent.glob(f"{glob.escape(base)}.*.nbc"))
+            base = glob.escape(index.name[: -len(".nbi")])  # "<module>.<name>-<line>.py311"
             folder = cache / index.parent.relative_to(shipped)
-            if (folder / index.name).exists() or any(folder.glob(f"{glob.escape(base)}.*.nbc")):
+            if (folder / index.name).exists() or any(folder.glob(f"{base}.*.nbc")):
                 continue
+            data = sorted(index.parent.glob(f"{base}.*.nbc"))
             folder.mkdir(parents=True, exist_ok=True)
             for src in [*data, index]:
                 if not _copy_new(src, folder / src.name):
@@ -265,18 +269,20 @@ def _seed_from_prebuilt(cache: Path) -> int:
 
 
 def _copy_new(src: Path, dest: Path) -> bool:
-    """Copy ``src`` to ``dest`` unless ``dest`` exists (also if it appears meanwhile)."""
+    """Copy ``src`` to ``dest`` unless ``dest`` exists (also if it appears meanwhile, where
+    the file system has hard links; without them, a file that appears between the check
+    and the rename is replaced)."""
     tmp = dest.with_name(f"{dest.name}.{uuid.uuid4().hex[:16]}.tmp")
-    shutil.copyfile(src, tmp)
     try:
-        os.link(tmp, dest)  # fails if dest exists: never replaces another process's file
-        return True
-    except FileExistsError:
-        return False
-    except OSError:  # no hard links on this file system
-        if dest.exists():
+        shutil.copyfile(src, tmp)  # a full disk raises, to the caller, with tmp removed
+        try:
+            os.link(tmp, dest)  # fails if dest exists: never replaces another process's file
+        except FileExistsError:
             return False
-        os.replace(tmp, dest)
+        except OSError:  # no hard links on this file system
+            if dest.exists():
+                return False
+            os.replace(tmp, dest)
         return True
     finally:
         tmp.unlink(missing_ok=True)
