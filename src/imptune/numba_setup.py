@@ -15,8 +15,8 @@ package (``sim/``, ``robot/``), not under a hash of where the package is
 installed (Numba's own layout), so a cache compiled when the wheel was built
 is valid wherever the wheel is installed: an install ships one
 (``imptune/_prebuilt``, written by :mod:`imptune.prebuild`), and it is copied
-into the cache folder at import, file by file where the folder has none
-(``IMPTUNE_PREBUILT=0`` turns that off). Numba still checks each entry
+into the cache folder at import, a function at a time where the folder has
+none of its files (``IMPTUNE_PREBUILT=0`` turns that off). Numba still checks each entry
 against this CPU, Numba's version and the function's bytecode, and compiles
 what does not match.
 """

@@ -77,7 +77,10 @@ def prebuild(target: Path) -> dict[str, object]:
 
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
-    if len(args) != 1:
+    if args in (["-h"], ["--help"]):
+        print(__doc__)
+        return 0
+    if len(args) != 1 or args[0].startswith("-"):
         print("usage: IMPTUNE_CACHE_DIR=DIR python -m imptune.prebuild DIR", file=sys.stderr)
         return 2
     manifest = prebuild(Path(args[0]))
