@@ -139,9 +139,13 @@ def run_simulate(args: argparse.Namespace) -> int:
     for text in result.warnings:
         print(f"warning: {text}")
     from imptune.runfolder import locked, staged
+    from imptune.safety import screen
 
+    report = screen(result) if scenario.safety.enabled else None
+    if report is not None:
+        print("\n".join(report.lines()))
     with locked(args.out, "simulate"), staged(args.out) as stage:
-        written = result.save(stage, figures=not args.no_figures)
+        written = result.save(stage, figures=not args.no_figures, screen=report)
     print(f"wrote {len(written)} files to {args.out}/: " + ", ".join(p.name for p in written))
     return 1 if result.diverged else 0
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from imptune.cli import read_scenario, register, scenario_arg
@@ -151,7 +152,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         if len(names) == len(r.x):
             g = ", ".join(f"{n} = {v:.4g}" for n, v in zip(names, r.x)) + f" ({law})"
     print(f"optimizer  {settings.optimizer} (seed {settings.seed}), {r.evaluator}")
-    print(f"best gains {g}")
+    print(f"{'best gains' if r.recommended else 'UNSAFE    '} {g}")
     print(
         f"objective  {r.fun:.6g}  ({r.optimize.nfev} evaluations, {r.optimize.nit} iterations, "
         f"{r.elapsed_s:.1f} s)"
@@ -167,10 +168,31 @@ def run_optimize(args: argparse.Namespace) -> int:
             f"point(s) ({'stable' if c.stable else 'UNSTABLE'}); largest stable plate "
             f"stiffness {c.max_stable_plate_stiffness:.4g} ({c.stable_stiffness_ratio:.4g} x)"
         )
+    print_screen(r.screen)
     if not r.already_complete:
         figures = "" if args.no_figures else ", convergence.png and the best run's figures"
         print(f"wrote {out}/results.json, history.npz{figures}")
+    if not r.recommended:
+        print(
+            "error: no searched point passes the safety screen; nothing is recommended "
+            '(see the failed checks above and docs/tuning.md, "The safety screen")',
+            file=sys.stderr,
+        )
+        return NOT_SAFE
     return 0
+
+
+#: exit status of a command whose answer fails the safety screen
+NOT_SAFE = 3
+
+
+def print_screen(report) -> None:
+    """The safety screen's verdicts, one line each (nothing with the screen off)."""
+    if report is None:
+        print("safety     not screened ([safety] enabled = false)")
+        return
+    for line in report.lines():
+        print(line)
 
 
 def _print_robust(r) -> None:
@@ -204,14 +226,22 @@ def _print_tradeoff(r) -> None:
         line += "  (nominal plate)"
         if r.start_run is not None and r.robust_start:
             gain = 100.0 * (1.0 - r.fun / r.robust_start)
-            line += f"  (robust objective {gain:+.1f} % better than the scenario's gains)"
+            if r.recommended:
+                line += f"  (robust objective {gain:+.1f} % better than the scenario's gains)"
+            else:
+                line += f"  (robust objective {gain:+.1f} % against the start, NOT SAFE)"
         print(line)
         if r.start_run is not None:
             print(f"start      {position_text(r.start_run.metrics)}  (nominal plate)")
     elif r.start_run is not None:
         s = r.start_run
         gain = 100.0 * (1.0 - r.fun / s.objective) if s.objective else float("nan")
-        line += f"  (objective {gain:+.1f} % better than the scenario's gains)"
+        if r.best_run.diverged:
+            line += "  (the run DIVERGED: its objective is the divergence penalty)"
+        elif not r.recommended:
+            line += f"  (objective {gain:+.1f} % against the scenario's gains, NOT SAFE)"
+        else:
+            line += f"  (objective {gain:+.1f} % better than the scenario's gains)"
         print(line)
         print(f"start      {position_text(s.metrics)}  (objective {s.objective:.6g})")
     else:

@@ -590,6 +590,41 @@ class UncertaintySpec(_Spec):
         return out
 
 
+class SafetySpec(_Spec):
+    """The safety screen every gain vector the tool recommends must pass.
+
+    ``[safety]`` in a scenario file; see docs/tuning.md, "The safety screen", for
+    each check, its default and why. ``reason`` says why a scenario's limits
+    differ from the defaults (the bundled paper scenarios loosen the path limits
+    for the paper's own task) and is printed with every verdict.
+    """
+
+    enabled: bool = True
+    reason: str = ""
+    rms_position_error_m: PositiveFloat = 0.02  # [m]
+    max_position_error_m: PositiveFloat = 0.05  # [m]
+    #: largest plate force anywhere in the run, over the largest target force [-]
+    force_ratio: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 1.5
+    #: the same as an absolute bound [N]; required to check a task without a force target
+    max_force_n: PositiveFloat | None = None
+    #: largest |tau| over the torque limit (the controller clips at 1) [-]
+    torque_fraction: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.9
+    #: largest |qd| over the velocity limit [-]
+    velocity_fraction: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 1.0
+    joint_limit_margin: NonNegFloat = 0.0  # [rad] (m for a prismatic joint) kept from limits
+    elbow_flips: Annotated[int, Field(ge=0, le=1000)] = 0
+    #: smallest manipulability over the arm's largest [-]
+    manipulability_fraction: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.05
+    stability: Literal["required", "off"] = "required"
+    #: largest factor a disturbance may grow by at an operating point of the certificate,
+    #: over the time left on its contact segment [-]
+    stability_growth: Annotated[float, Field(ge=1, le=1e6, allow_inf_nan=False)] = 1.1
+    #: best distinct points of a search screened to pick the recommendation
+    candidates: Annotated[int, Field(ge=1, le=4096)] = 64
+    #: evaluations of the screened local refinement when the search's best fails (0: none)
+    refine_evals: Annotated[int, Field(ge=0, le=100_000)] = 300
+
+
 class Scenario(_Spec):
     name: str = "scenario"
     description: str = ""
@@ -605,6 +640,7 @@ class Scenario(_Spec):
     sensor: SensorSpec = SensorSpec()
     #: the unknowns of the plant; None: a nominal (certain) scenario
     uncertainty: UncertaintySpec | None = None
+    safety: SafetySpec = SafetySpec()
 
     @model_validator(mode="before")
     @classmethod

@@ -23,6 +23,7 @@ METRIC_NAMES = (
     "rms_position_error_m",
     "iae_position_m_s",
     "time_in_contact_s",
+    "max_normal_force_n",
     "force_peak_max_n",
     "force_peak_min_n",
     "time_of_force_peak_max_s",
@@ -39,6 +40,8 @@ METRIC_NAMES = (
     "time_over_velocity_limit_s",
     "max_velocity_limit_ratio",
     "time_at_torque_limit_s",
+    "max_torque_limit_ratio",
+    "min_joint_limit_margin_rad",
     "max_orientation_error_rad",
     "rms_orientation_error_rad",
     "min_manipulability",
@@ -84,18 +87,31 @@ def limit_metrics(
       ``max_position_limit_excess_rad`` how far outside at most [rad or m];
     - ``time_over_velocity_limit_s``: time with any joint faster than its limit,
       ``max_velocity_limit_ratio`` the largest ``|qd| / limit``;
-    - ``time_at_torque_limit_s``: time with any joint's torque clipped.
+    - ``time_at_torque_limit_s``: time with any joint's torque clipped,
+      ``max_torque_limit_ratio`` the largest ``|tau| / limit`` (1: clipped; 0 for
+      joints without a limit);
+    - ``min_joint_limit_margin_rad``: the smallest distance of any joint to the
+      nearer end of its range over the run [rad or m] (negative: past it; ``inf``
+      when no joint has a finite limit).
     """
     lo, hi = position_limits[:, 0], position_limits[:, 1]
     excess = np.maximum(lo[None, :] - q, q - hi[None, :]) if q.size else np.zeros((0, 1))
     ratio = np.abs(qd) / velocity_limit[None, :] if qd.size else np.zeros((0, 1))
     clipped = np.abs(tau) >= torque_limit[None, :] * (1.0 - 1e-12) if tau.size else ratio > 1.0
+    finite_tau = np.isfinite(torque_limit)
+    tau_ratio = (
+        np.abs(tau[:, finite_tau]) / torque_limit[None, finite_tau]
+        if tau.size and finite_tau.any()
+        else np.zeros((0, 1))
+    )
     return {
         "time_past_position_limit_s": float(np.count_nonzero(np.any(excess > 0.0, axis=1)) * dt),
         "max_position_limit_excess_rad": float(max(excess.max(initial=0.0), 0.0)),
         "time_over_velocity_limit_s": float(np.count_nonzero(np.any(ratio > 1.0, axis=1)) * dt),
         "max_velocity_limit_ratio": float(ratio.max(initial=0.0)),
         "time_at_torque_limit_s": float(np.count_nonzero(np.any(clipped, axis=1)) * dt),
+        "max_torque_limit_ratio": float(tau_ratio.max(initial=0.0)),
+        "min_joint_limit_margin_rad": float(-excess.max()) if excess.size else float("inf"),
     }
 
 
@@ -210,6 +226,8 @@ def run_metrics(
         "rms_position_error_m": float(np.sqrt(np.mean(err**2))) if err.size else 0.0,
         "iae_position_m_s": float(np.sum(err) * dt),
         "time_in_contact_s": float(np.sum(touching) * dt),
+        # anywhere in the run, free legs included (an impact there is not in eq. 17)
+        "max_normal_force_n": float(normal_force.max(initial=0.0)),
     }
     first = np.flatnonzero(touching)
     window = contact_segment.copy()

@@ -121,7 +121,8 @@ class SimulationResult:
         np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
         return path
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self, screen=None) -> dict[str, object]:
+        """The run's summary; ``screen``: its safety screen (``imptune.safety.screen``)."""
         return {
             "scenario": self.scenario.name,
             "gains": self.gains.tolist(),
@@ -133,6 +134,7 @@ class SimulationResult:
             "metrics": self.metrics,
             "warnings": self.warnings,
             "notes": self.notes,
+            "screen": None if screen is None else screen.to_dict(),
         }
 
     def plot(self, kind: str = "all", out_dir: str | Path | None = None, dpi: int = 150):
@@ -141,13 +143,14 @@ class SimulationResult:
 
         return plotting.plot_result(self, kind=kind, out_dir=out_dir, dpi=dpi)
 
-    def save(self, out_dir: str | Path, figures: bool = True) -> list[Path]:
-        """CSV time series, JSON summary and (optionally) PNG figures into ``out_dir``."""
+    def save(self, out_dir: str | Path, figures: bool = True, screen=None) -> list[Path]:
+        """CSV time series, JSON summary (with ``screen``, the run's safety screen, when
+        given) and (optionally) PNG figures into ``out_dir``."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         written = [self.to_csv(out / "timeseries.csv")]
         summary = out / "summary.json"
-        summary.write_text(jsonio.dumps(self.to_dict(), indent=2))
+        summary.write_text(jsonio.dumps(self.to_dict(screen), indent=2))
         written.append(summary)
         if figures:
             written += self.plot(out_dir=out)

@@ -24,6 +24,7 @@ from imptune.optim import (
     minimize,
 )
 from imptune.runfolder import FolderLock, staged, write_bytes, write_text
+from imptune.safety import ScreenReport, Selection, select
 from imptune.scenario.loader import scenario_to_dict
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
@@ -180,6 +181,19 @@ class TuningResult:
     robust_start: float | None = None
     #: the stability certificate of the best gains, when asked for (``certificate``)
     stability: StabilityCertificate | None = None
+    #: the safety screen's pick among the searched points (:mod:`imptune.safety.select`):
+    #: ``x``, ``fun`` and ``best_run`` are its recommendation
+    selection: Selection | None = None
+
+    @property
+    def screen(self) -> ScreenReport | None:
+        """The safety screen of the recommended gains (None: ``[safety] enabled = false``)."""
+        return None if self.selection is None else self.selection.report
+
+    @property
+    def recommended(self) -> bool:
+        """Whether ``x`` passed the safety screen (always True with the screen off)."""
+        return self.selection is None or self.selection.passed
 
     @property
     def feasible(self) -> bool:
@@ -205,11 +219,27 @@ class TuningResult:
 
     @property
     def warnings(self) -> list[str]:
-        """Position-for-force trade warnings (see :mod:`imptune.tuning.tradeoff`) and the
-        best run's singular passes (:attr:`SimulationResult.warnings`)."""
+        """The safety screen's failures, position-for-force trade warnings (see
+        :mod:`imptune.tuning.tradeoff`) and the best run's singular passes
+        (:attr:`SimulationResult.warnings`)."""
         start = None if self.start_run is None else self.start_run.metrics
         b = self.best_run
-        return position_warnings(b.metrics, start, b.scenario) + b.warnings
+        out = []
+        sel = self.selection
+        if sel is not None and not sel.passed:
+            out.append(
+                f"NO SEARCHED POINT PASSES THE SAFETY SCREEN ({sel.screened} screened); the "
+                f"gains shown are the search's best and are not safe to try: {sel.report.why()}"
+            )
+        elif sel is not None and sel.replaced_best:
+            out.append(
+                "the search's best point "
+                f"({', '.join(f'{v:.4g}' for v in sel.best_x)}; objective "
+                f"{sel.best_objective:.6g}) fails the safety screen ({sel.best_report.why()}); "
+                "the recommendation is the best point that passes"
+                + (" (the scenario's starting gains)" if sel.from_start else "")
+            )
+        return out + position_warnings(b.metrics, start, b.scenario) + b.warnings
 
     def to_dict(self) -> dict[str, Any]:
         h = self.optimize.history
@@ -245,6 +275,10 @@ class TuningResult:
             "history": {"file": HISTORY, "nfev": h.nfev, "nit": h.nit},
             "scenario": scenario_to_dict(self.best_run.scenario),
             "stability": None if self.stability is None else self.stability.to_dict(),
+            # the safety screen of best_gains, and the search's best when it was rejected
+            "recommended": self.recommended,
+            "screen": None if self.screen is None else self.screen.to_dict(),
+            "selection": None if self.selection is None else self.selection.to_dict(),
             "versions": package_versions(),
         }
 
@@ -491,29 +525,77 @@ def _run(
         raise RunInterrupted(out, res.nit, res.nfev)
     if point is not None and point.message is not None and point.finished_budget:
         res.message = point.message  # the stop message of the run that reached its budget
-    best = simulate(scenario, res.x)
+    x, fun = np.asarray(res.x, dtype=float), float(res.fun)
+    selection = None
+    start_gains = scenario.controller.gains
+    start = np.asarray(start_gains, dtype=float) if len(start_gains) == len(x) else None
+    if scenario.safety.enabled:
+        h = res.history
+        selection = select(
+            scenario, h.X, h.f, h.violation, x, workers=_screen_workers(evaluator), start=start
+        )
+        x, best = selection.x, selection.run
+        if selection.from_start:
+            fun = best.objective
+            if scenario.uncertainty is not None:
+                from imptune.tuning.robust import robust_objective
+
+                fun = robust_objective(scenario, x)
+        else:
+            fun = selection.objective
+    else:
+        best = simulate(scenario, x)
     limits = [c.metric for c in constraints_of(scenario)]
     add_requested_metrics(best, limits)  # a limit on a stability metric is reported too
     result = TuningResult(
-        np.asarray(res.x), float(res.fun), res, best, settings, elapsed, description, out,
-        already_complete=complete,
+        x, fun, res, best, settings, elapsed, description, out,
+        already_complete=complete, selection=selection,
     )  # fmt: skip
     result.start_run = _start_run(scenario, len(res.x))
     if scenario.uncertainty is not None:
         from imptune.tuning.robust import robust_objective, robust_report
 
-        result.robust = robust_report(scenario, res.x)
+        result.robust = robust_report(scenario, x)
         if result.start_run is not None:
             result.robust_start = robust_objective(scenario, scenario.controller.gains)
+        if selection is not None:
+            _screen_worlds(selection, result.robust)
     if certificate:
-        result.stability = stability(
-            scenario, res.x, check_steps=False, result=best, backend="kernel"
-        )
+        result.stability = stability(scenario, x, check_steps=False, result=best, backend="kernel")
     if out is not None and not complete:
         _write_outputs(result, out, bound, figures)
     elif out is not None:
         result.files = [out / RESULTS, out / HISTORY]
     return result
+
+
+def _screen_workers(evaluator: Any) -> int:
+    """Threads for the screening runs: the local evaluator's, else every core."""
+    from imptune.sim.rollout import default_workers
+
+    w = getattr(evaluator, "workers", None)
+    return int(w) if isinstance(w, int) and w >= 1 else default_workers()
+
+
+def _screen_worlds(selection: Selection, robust: dict[str, Any]) -> None:
+    """A recommendation must not diverge in any sampled world of ``[uncertainty]``."""
+    from imptune.safety.screen import FAIL, PASS, Check
+
+    worlds = robust["worlds"]
+    bad = [k for k, w in enumerate(worlds) if w["diverged"]]
+    n = len(worlds)
+    if bad:
+        text = (
+            f"the run diverged in {len(bad)} of {n} worlds of [uncertainty] (world(s) "
+            f"{', '.join(str(k) for k in bad[:8])}{' ...' if len(bad) > 8 else ''}): the "
+            "robust objective counts them at simulation.divergence_penalty"
+        )
+        check = Check("worlds_divergence", FAIL, float(len(bad)), 0.0, -float(len(bad)), "", text)
+    else:
+        check = Check("worlds_divergence", PASS, 0.0, 0.0, 0.0, "", f"no divergence in {n} worlds")
+    selection.report.checks.insert(1, check)
+    if bad and selection.index is not None:
+        selection.index = None  # a failed recommendation is reported as such
 
 
 def _write_outputs(result: TuningResult, out: Path, bound: dict, figures: bool) -> None:

@@ -1,0 +1,270 @@
+"""The best screened point of a search: what a tuning recommends.
+
+A search ranks its candidates by the objective and the scenario's own limits
+(``[[objective.constraints]]``, feasibility-first). The screen then walks the
+search's distinct points in that order, best first: each is run once and
+judged by the metric checks of :mod:`imptune.safety.screen`, and the first
+that passes them is certified for stability; the first that passes every
+check is the recommendation. The search's own best, when it fails, is kept
+beside it with the reasons.
+
+Why a walk rather than the screen inside the ranking: the search ranks with
+the batch kernel's objective alone (about 50 times cheaper per candidate on
+the paper arm than a recorded run with metrics); limits the search itself must
+respect go into ``[[objective.constraints]]``, which the ranking honours. The
+walk screens at most ``safety.candidates`` points (64 by default), plus the
+scenario's starting gains as the last resort.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imptune.optim.feasibility import feasibility_rank
+from imptune.safety.screen import METRIC_CHECKS, ScreenReport, _Context, screen
+from imptune.scenario.schema import ConstraintSpec, Scenario
+from imptune.sim.result import SimulationResult
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["Selection", "select"]
+
+
+@dataclass
+class Selection:
+    """The recommendation of a search, and what was rejected on the way to it."""
+
+    #: index into the candidates of the recommended point; None: nothing passed
+    index: int | None
+    x: FloatArray
+    objective: float
+    run: SimulationResult
+    report: ScreenReport
+    #: the search's own best point, its objective, run and screen
+    best_x: FloatArray
+    best_objective: float
+    best_run: SimulationResult
+    best_report: ScreenReport
+    screened: int = 0  # points run and screened
+    refined_evals: int = 0  # evaluations of the screened refinement
+    #: the recommendation is the scenario's starting gains (no searched point passed)
+    from_start: bool = False
+    rejected: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return self.index is not None
+
+    @property
+    def replaced_best(self) -> bool:
+        """The recommendation is not the search's own best point."""
+        return self.passed and not np.array_equal(self.x, self.best_x)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "passed": self.passed,
+            "screened_points": self.screened,
+            "refinement_evaluations": self.refined_evals,
+            "recommended_is_search_best": not self.replaced_best,
+            "recommended_is_start": self.from_start,
+            "search_best": {
+                "gains": self.best_x.tolist(),
+                "objective": self.best_objective,
+                "screen": self.best_report.to_dict(),
+            },
+            "rejected": self.rejected[:10],
+        }
+
+
+def _distinct_order(
+    X: FloatArray, f: FloatArray, violation: FloatArray | None, first: FloatArray, limit: int
+) -> list[int]:
+    """Indices of distinct points, best first by the search's own ranking."""
+    rank = feasibility_rank(f, violation)
+    order = np.argsort(rank, kind="stable")
+    span = np.ptp(X, axis=0) if len(X) else np.ones(X.shape[1])
+    span = np.where(span > 0, span, 1.0)
+    lo = X.min(axis=0)
+    seen: set[tuple[int, ...]] = set()
+    out: list[int] = []
+    first_i = [int(i) for i in np.flatnonzero(np.all(X == first[None, :], axis=1))[:1]]
+    for i in [*first_i, *order.tolist()]:
+        if not np.isfinite(f[i]):
+            continue
+        # points closer than 1e-4 of the searched span on every axis are one point
+        key = tuple(np.round((X[i] - lo) / span * 1e4).astype(np.int64).tolist())
+        if key in seen:
+            continue
+        seen.add(key)
+        out.append(int(i))
+        if len(out) >= limit:
+            break
+    return out
+
+
+def screen_limits(scenario: Scenario, context: _Context) -> list[ConstraintSpec]:
+    """The screen's metric checks as ``[[objective.constraints]]`` limits (for a search).
+
+    Stability is not among them (it is checked on the refinement's best points).
+    """
+    s = scenario.safety
+    out = [
+        ConstraintSpec(metric="rms_position_error_m", max=s.rms_position_error_m),
+        ConstraintSpec(metric="max_position_error_m", max=s.max_position_error_m),
+        ConstraintSpec(metric="elbow_flips", max=float(s.elbow_flips), scale=1.0),
+    ]
+    target = max((seg.force for seg in scenario.task.segments), default=0.0)
+    bounds = [v for v in (s.max_force_n, s.force_ratio * target if target > 0 else None) if v]
+    if bounds:
+        out.append(ConstraintSpec(metric="max_normal_force_n", max=min(bounds)))
+    if context.finite_torque:
+        out.append(ConstraintSpec(metric="max_torque_limit_ratio", max=s.torque_fraction))
+    if context.finite_speed:
+        out.append(ConstraintSpec(metric="max_velocity_limit_ratio", max=s.velocity_fraction))
+    if s.manipulability_fraction > 0 and context.w_max > 0:
+        w = s.manipulability_fraction * context.w_max
+        out.append(ConstraintSpec(metric="min_manipulability", min=w))
+    return out
+
+
+def _refine(
+    scenario: Scenario, x0: FloatArray, context: _Context, workers: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """A Hooke-Jeeves search from ``x0`` ranked by the screen's limits: its X, f, violation."""
+    from imptune.optim import minimize
+    from imptune.scenario.loader import with_values
+    from imptune.tuning.evaluators import LocalEvaluator
+
+    limits = [c.model_dump(exclude_none=True) for c in scenario.objective.constraints]
+    limits += [c.model_dump(exclude_none=True) for c in screen_limits(scenario, context)]
+    ranked = with_values(scenario, {"objective.constraints": limits})
+    t = scenario.tuning
+    lo, hi = np.asarray(t.p_min, dtype=float), np.asarray(t.p_max, dtype=float)
+    evaluator = LocalEvaluator(ranked, workers=workers)
+    try:
+        res = minimize(
+            None, list(zip(lo, hi, strict=True)), "hooke-jeeves",
+            max_evals=scenario.safety.refine_evals, evaluator=evaluator,
+            options={"x0": np.clip(x0, lo, hi).tolist(), "step": 0.05},
+        )  # fmt: skip
+    finally:
+        evaluator.close()
+    h = res.history
+    return h.X, h.f, h.violation
+
+
+def select(
+    scenario: Scenario,
+    X: FloatArray,
+    f: FloatArray,
+    violation: FloatArray | None,
+    best: FloatArray,
+    *,
+    workers: int = 1,
+    start: FloatArray | None = None,
+) -> Selection:
+    """The best point of a search that passes the safety screen.
+
+    Parameters
+    ----------
+    scenario : the scenario tuned
+    X, f, violation : the search's history (every evaluated point, objective, violation)
+    best : the search's own best point (screened first)
+    workers : threads for the screening runs
+    start : the scenario's starting gains, screened last when no searched point passes
+
+    Returns
+    -------
+    Selection (``passed`` False when nothing passed; the search's best is then the
+    recommendation's stand-in, reported as failed)
+    """
+    from imptune.sim.rollout import simulate
+    from imptune.tuning.evaluators import map_runs
+
+    X = np.asarray(X, dtype=float)
+    f = np.asarray(f, dtype=float)
+    best = np.asarray(best, dtype=float)
+    limit = scenario.safety.candidates
+    idx = _distinct_order(X, f, violation, best, limit) if len(X) else []
+    cand = [X[i] for i in idx]
+    objs = [float(f[i]) for i in idx]
+    if not cand or not np.array_equal(cand[0], best):
+        cand.insert(0, best)
+        objs.insert(0, float(f[idx[0]]) if idx and np.array_equal(X[idx[0]], best) else math.nan)
+        cand, objs = cand[:limit], objs[:limit]
+    best_run = simulate(scenario, best)
+    if math.isnan(objs[0]):
+        objs[0] = best_run.objective
+    ctx = _Context(best_run)
+
+    def metric_screen(r: SimulationResult) -> tuple[SimulationResult, ScreenReport]:
+        return r, screen(r, checks=METRIC_CHECKS, context=ctx)
+
+    pool = [(best_run, screen(best_run, checks=METRIC_CHECKS, context=ctx))]
+    if len(cand) > 1:
+        pool += map_runs(scenario, np.array(cand[1:]), metric_screen, workers)
+    screened = len(pool)
+    rejected: list[dict[str, Any]] = []
+    best_full: ScreenReport | None = None
+    chosen = None
+    for k, (run, rep) in enumerate(pool):
+        if rep.passed:
+            rep = screen(run, context=ctx)  # the stability check on top
+        if k == 0:
+            best_full = rep
+        if rep.passed:
+            chosen = (k, run, rep)
+            break
+        failed = [c.name for c in rep.failed]
+        rejected.append({"gains": cand[k].tolist(), "objective": objs[k], "failed": failed})
+    assert best_full is not None
+    if best_full.passed is False and not any(c.name == "stability" for c in best_full.checks):
+        best_full = screen(pool[0][0], context=ctx)
+    from_start = False
+    if chosen is None and start is not None and len(start) == len(best):
+        run = simulate(scenario, start)
+        rep = screen(run, context=ctx)
+        screened += 1
+        if rep.passed:
+            chosen, from_start = (len(cand), run, rep), True
+            cand.append(np.asarray(start, dtype=float))
+            objs.append(run.objective)
+    refined = 0
+    if (
+        scenario.safety.refine_evals > 0
+        and scenario.uncertainty is None
+        and (chosen is None or chosen[0] != 0)
+    ):
+        x0 = cand[chosen[0]] if chosen is not None else best
+        RX, Rf, Rv = _refine(scenario, np.asarray(x0, dtype=float), ctx, workers)
+        refined = len(Rf)
+        # the refinement's feasible points, best first, screened in full until one passes
+        ok = np.flatnonzero((Rv == 0.0) & np.isfinite(Rf))
+        ok = ok[np.argsort(Rf[ok], kind="stable")]
+        bar = math.inf if chosen is None else objs[chosen[0]]
+        for i in ok[:8]:
+            if not Rf[i] < bar:
+                break
+            run = simulate(scenario, RX[i])
+            rep = screen(run, context=ctx)
+            screened += 1
+            if rep.passed:
+                cand.append(np.asarray(RX[i], dtype=float))
+                objs.append(float(Rf[i]))
+                chosen, from_start = (len(cand) - 1, run, rep), False
+                break
+    if chosen is None:
+        return Selection(
+            None, best, objs[0], best_run, best_full, best, objs[0], best_run, best_full,
+            screened, refined, False, rejected,
+        )  # fmt: skip
+    k, run, rep = chosen
+    return Selection(
+        k, np.asarray(cand[k]), objs[k] if not from_start else run.objective, run, rep,
+        best, objs[0], best_run, best_full, screened, refined, from_start, rejected,
+    )  # fmt: skip
