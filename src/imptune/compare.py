@@ -13,8 +13,9 @@ from imptune.errors import InputError
 from imptune.optim import available_optimizers, get_optimizer_class, minimize
 from imptune.plotting import plot_convergence_bands
 from imptune.runfolder import locked, staged
+from imptune.safety import screened_best
 from imptune.scenario.schema import Scenario
-from imptune.sim.rollout import simulate
+from imptune.sim.rollout import default_workers, simulate
 from imptune.tuning.evaluators import check_dask_address, check_workers, make_evaluator
 from imptune.tuning.tradeoff import position_warnings
 
@@ -37,6 +38,8 @@ class CompareTable:
     metrics: dict[str, list[dict[str, float]]] = field(default_factory=dict)
     #: whether each run's best gains meet the scenario's constraints (None: unconstrained)
     feasible: dict[str, list[bool]] = field(default_factory=dict)
+    #: the safety screen of each run's answer (with the screen on)
+    screens: dict[str, list] = field(default_factory=dict)
     #: metrics at the scenario's own gains, the reference of the warnings
     start_metrics: dict[str, float] | None = None
     constrained: bool = False
@@ -61,11 +64,22 @@ class CompareTable:
         for name in self.best:
             if not self.metrics.get(name):
                 continue
-            m = self.metrics[name][self._best_run(name)]
+            k = self._best_run(name)
+            reps = self.screens.get(name)
+            if reps and not reps[k].passed:
+                out.append(
+                    f"{name}: NO RUN FOUND GAINS THAT PASS THE SAFETY SCREEN; its best run is "
+                    f"not safe to try: {reps[k].why()}"
+                )
+            m = self.metrics[name][k]
             out += [f"{name}: {w}" for w in position_warnings(m, self.start_metrics, scenario)]
             if robot is not None:
                 out += [f"{name}: {w}" for w in singularity_warnings(m, robot)]
         return out
+
+    def _feasible_header(self) -> str:
+        screened = self.scenario is not None and self.scenario.safety.enabled
+        return "runs that pass the safety screen and limits" if screened else "feasible runs"
 
     def rows(self) -> list[tuple[str, ...]]:
         out = [
@@ -79,7 +93,7 @@ class CompareTable:
                 "gains of the best run",
                 "its RMS / max position error [mm]",
             )
-            + (("feasible runs",) if self.constrained else ())
+            + ((self._feasible_header(),) if self.constrained else ())
         ]
 
         def rank(name: str) -> tuple[int, float]:
@@ -194,8 +208,10 @@ def _compare(scenario, optimizers, seeds, evals, out_dir, evaluator, progress) -
     t = scenario.tuning
     bounds = list(zip(t.p_min, t.p_max, strict=True))
     table = CompareTable(evals, seeds)
-    table.constrained = bool(scenario.objective.constraints)
+    # with the screen on, a run counts as feasible when its answer passes it
+    table.constrained = bool(scenario.objective.constraints) or scenario.safety.enabled
     table.scenario = scenario
+    threads = getattr(evaluator, "workers", None) or default_workers()
     if len(scenario.controller.gains) == len(t.p_min):
         table.start_metrics = simulate(scenario).metrics
     bar = None
@@ -227,11 +243,15 @@ def _compare(scenario, optimizers, seeds, evals, out_dir, evaluator, progress) -
                     options=options,
                     evaluator=evaluator,
                 )
+                x, fun, ok, pick = screened_best(scenario, r, workers=threads)
                 table.seconds[name].append(time.perf_counter() - t0)
-                table.best[name].append(float(r.fun))
-                table.gains[name].append(np.asarray(r.x).tolist())
-                table.metrics[name].append(simulate(scenario, r.x).metrics)
-                table.feasible[name].append(bool(r.feasible))
+                table.best[name].append(fun)
+                table.gains[name].append(np.asarray(x).tolist())
+                run = simulate(scenario, x) if pick is None else pick.run
+                table.metrics[name].append(run.metrics)
+                table.feasible[name].append(ok)
+                if pick is not None:
+                    table.screens.setdefault(name, []).append(pick.report)
                 c = np.asarray(r.history.best_per_eval, dtype=float)
                 # a method that stopped early keeps its best value to the budget
                 curves.append(np.concatenate([c, np.full(evals - len(c), c[-1])]))

@@ -2,9 +2,13 @@
 
 Every law is tuned on the same scenario (its task, surface, sensor and
 objective) by the same optimizer with the same seeds 0..N-1 and the same
-evaluation budget, in its own gain box (docs/controllers.md); the table
-gives the spread over seeds and the best run's contact metrics, the figure
-overlays the best runs' normal forces.
+evaluation budget, in its own gain box (docs/controllers.md). Each run's
+answer is its best point that passes the safety screen
+(:func:`imptune.safety.select`, the walk of the search's best points); the
+laws are ranked by how many of their runs found a screened point, then by
+the median objective. The table gives the spread over seeds and the best
+run's contact metrics, the figure overlays the best runs' normal forces, and
+the same warnings as ``compare --optimizers`` follow it.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from imptune import controllers, jsonio
 from imptune.errors import InputError
 from imptune.optim import available_optimizers, minimize
 from imptune.runfolder import locked, staged
+from imptune.safety import ScreenReport, screen, screened_best
 from imptune.scenario import scenario_from_dict, scenario_to_dict
 from imptune.scenario.schema import Scenario
 from imptune.sim.result import SimulationResult
@@ -62,11 +67,42 @@ class LawTable:
     constrained: bool = False
     #: the best run of each law (over the seeds; feasible first)
     runs: dict[str, SimulationResult] = field(default_factory=dict)
+    #: the safety screen of each law's best run
+    screens: dict[str, ScreenReport] = field(default_factory=dict)
+    #: the run at the scenario's own gains, the reference of the warnings
+    start_metrics: dict[str, float] | None = None
+    scenario: Scenario | None = None
+
+    def order(self) -> list[str]:
+        """Laws best first: most runs that pass the screen and limits, then median best."""
+        return sorted(
+            self.best, key=lambda n: (-sum(self.feasible[n]), float(np.median(self.best[n])))
+        )
+
+    def warnings(self) -> list[str]:
+        """Each law's best run: screen failures, position trade and singular passes."""
+        from imptune.sim.metrics import singularity_warnings
+        from imptune.tuning.tradeoff import position_warnings
+
+        out = []
+        for law in self.order():
+            run = self.runs[law]
+            rep = self.screens.get(law)
+            if rep is not None and not rep.passed:
+                out.append(
+                    f"{law}: NO RUN FOUND GAINS THAT PASS THE SAFETY SCREEN; its best run "
+                    f"is not safe to try: {rep.why()}"
+                )
+            sc = self.scenario if self.scenario is not None else run.scenario
+            out += [f"{law}: {w}" for w in position_warnings(run.metrics, self.start_metrics, sc)]
+            model = _robot(run)
+            out += [f"{law}: {w}" for w in singularity_warnings(run.metrics, model)]
+        return out
 
     def markdown(self) -> str:
         head = ["law", "median best", "IQR", "min", "max"] + [h for _, h, _ in SHOWN]
         head += ["max force anywhere [N]"]  # impacts on free legs count nowhere else
-        head += ["feasible runs"] if self.constrained else []
+        head += ["screened runs", "safety screen of the best run"]
         md = [
             f"Each law tuned by {self.optimizer}, {self.evals} evaluations, seeds "
             f"0..{self.seeds - 1} (objective: the scenario's eq. 17); metrics of each law's "
@@ -75,15 +111,16 @@ class LawTable:
             "| " + " | ".join(head) + " |",
             "|" + "---|" * len(head),
         ]
-        for law in sorted(self.best, key=lambda n: float(np.median(self.best[n]))):
+        for law in self.order():
             b = np.array(self.best[law])
             q1, q3 = np.percentile(b, [25, 75])
             m = self.runs[law].metrics
             cells = [law, f"{np.median(b):.4g}", f"{q1:.4g} - {q3:.4g}", f"{b.min():.4g}"]
             cells += [f"{b.max():.4g}"] + [f"{scale * m[key]:.3g}" for key, _, scale in SHOWN]
             cells.append(f"{float(np.max(self.runs[law].normal_force, initial=0.0)):.4g}")
-            if self.constrained:
-                cells.append(f"{sum(self.feasible[law])} of {len(b)}")
+            cells.append(f"{sum(self.feasible[law])} of {len(b)}")
+            rep = self.screens.get(law)
+            cells.append("not screened" if rep is None else rep.verdict)
             md.append("| " + " | ".join(cells) + " |")
         md.append("")
         for law in self.best:
@@ -92,13 +129,14 @@ class LawTable:
                 f"{n} = {v:.4g}" for n, v in zip(self.names[law], self.gains[law][k], strict=True)
             )
             md.append(f"- {law}: best gains {values}")
+        md += [f"\n**Warning:** {w}" for w in self.warnings()]
         return "\n".join(md)
 
     def best_seed(self, law: str) -> int:
-        """The seed whose run is best by Deb's rules (feasible first, then objective)."""
+        """The seed whose run is best by Deb's rules (screened and feasible first)."""
         b = np.array(self.best[law])
         ok = np.array(self.feasible[law], dtype=bool)
-        if self.constrained and ok.any():
+        if ok.any():
             return int(np.flatnonzero(ok)[np.argmin(b[ok])])
         return int(np.argmin(b))
 
@@ -111,8 +149,12 @@ class LawTable:
             "gains": self.gains,
             "gain_names": {k: list(v) for k, v in self.names.items()},
             "seconds": self.seconds,
-            "feasible": self.feasible if self.constrained else None,
+            # each run's answer passed the safety screen and the scenario's limits
+            "feasible": self.feasible,
+            "ranking": self.order(),
             "metrics_of_best": {law: r.metrics for law, r in self.runs.items()},
+            "screen_of_best": {law: rep.to_dict() for law, rep in self.screens.items()},
+            "warnings": self.warnings(),
         }
 
 
@@ -150,6 +192,9 @@ def compare_laws(
     scenarios = {law: law_scenario(scenario, law) for law in laws}  # all checked first
     table = LawTable(name, evals, seeds)
     table.constrained = bool(scenario.objective.constraints)
+    table.scenario = scenario
+    if len(scenario.controller.gains) == len(scenario.tuning.p_min):
+        table.start_metrics = simulate(scenario).metrics
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -189,16 +234,31 @@ def _tune_law(table, law, sc, name, seeds, evals, workers, bar) -> None:
                 None, bounds, name, seed=seed, max_evals=evals, options=options,
                 evaluator=evaluator,
             )  # fmt: skip
+            x, fun, ok, _ = screened_best(sc, r, workers=_threads(workers))
             table.seconds[law].append(time.perf_counter() - t0)
-            table.best[law].append(float(r.fun))
-            table.gains[law].append(np.asarray(r.x).tolist())
-            table.feasible[law].append(bool(r.feasible))
+            table.best[law].append(fun)
+            table.gains[law].append(np.asarray(x).tolist())
+            table.feasible[law].append(ok)
             if bar is not None:
                 bar.set_postfix(law=law, refresh=False)
                 bar.update(1)
     finally:
         evaluator.close()
-    table.runs[law] = simulate(sc, table.gains[law][table.best_seed(law)])
+    table.runs[law] = run = simulate(sc, table.gains[law][table.best_seed(law)])
+    if sc.safety.enabled:
+        table.screens[law] = screen(run)
+
+
+def _threads(workers: int | None) -> int:
+    from imptune.sim.rollout import default_workers
+
+    return default_workers() if workers is None else workers
+
+
+def _robot(run: SimulationResult):
+    from imptune.scenario.build import build_robot
+
+    return build_robot(run.scenario.robot)
 
 
 def plot_forces(runs: dict[str, SimulationResult], path: str | Path) -> Path:

@@ -5,6 +5,15 @@ screen", for the default limits and why.
 """
 
 from imptune.safety.screen import CHECKS, Check, ScreenReport, screen, screen_gains
-from imptune.safety.select import Selection, select
+from imptune.safety.select import Selection, screened_best, select
 
-__all__ = ["CHECKS", "Check", "ScreenReport", "Selection", "screen", "screen_gains", "select"]
+__all__ = [
+    "CHECKS",
+    "Check",
+    "ScreenReport",
+    "Selection",
+    "screen",
+    "screen_gains",
+    "screened_best",
+    "select",
+]

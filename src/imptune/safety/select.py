@@ -32,7 +32,7 @@ from imptune.sim.result import SimulationResult
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Selection", "select"]
+__all__ = ["Selection", "screened_best", "select"]
 
 
 @dataclass
@@ -167,6 +167,7 @@ def select(
     *,
     workers: int = 1,
     start: FloatArray | None = None,
+    refine: bool = True,
 ) -> Selection:
     """The best point of a search that passes the safety screen.
 
@@ -177,6 +178,8 @@ def select(
     best : the search's own best point (screened first)
     workers : threads for the screening runs
     start : the scenario's starting gains, screened last when no searched point passes
+    refine : run the screened refinement when the search's best fails (``compare``
+        screens each of its many runs by the walk alone)
 
     Returns
     -------
@@ -188,15 +191,17 @@ def select(
 
     X = np.asarray(X, dtype=float)
     f = np.asarray(f, dtype=float)
+    v = None if violation is None else np.asarray(violation, dtype=float)
     best = np.asarray(best, dtype=float)
     limit = scenario.safety.candidates
-    idx = _distinct_order(X, f, violation, best, limit) if len(X) else []
-    cand = [X[i] for i in idx]
-    objs = [float(f[i]) for i in idx]
-    if not cand or not np.array_equal(cand[0], best):
-        cand.insert(0, best)
-        objs.insert(0, float(f[idx[0]]) if idx and np.array_equal(X[idx[0]], best) else math.nan)
-        cand, objs = cand[:limit], objs[:limit]
+    idx = _distinct_order(X, f, v, best, limit) if len(X) else []
+    if not idx or not np.array_equal(X[idx[0]], best):
+        idx = [-1, *idx][:limit]  # -1: the search's best, not found in its history
+    cand = [best if i < 0 else X[i] for i in idx]
+    objs = [math.nan if i < 0 else float(f[i]) for i in idx]
+    viol = [0.0 if (i < 0 or v is None) else float(v[i]) for i in idx]
+    # with the scenario's own limits met somewhere, only points that meet them qualify
+    need_limits = v is not None and bool(np.any(v == 0.0))
     best_run = simulate(scenario, best)
     if math.isnan(objs[0]):
         objs[0] = best_run.objective
@@ -205,26 +210,24 @@ def select(
     def metric_screen(r: SimulationResult) -> tuple[SimulationResult, ScreenReport]:
         return r, screen(r, checks=METRIC_CHECKS, context=ctx)
 
-    pool = [(best_run, screen(best_run, checks=METRIC_CHECKS, context=ctx))]
-    if len(cand) > 1:
-        pool += map_runs(scenario, np.array(cand[1:]), metric_screen, workers)
-    screened = len(pool)
+    screened = 0
     rejected: list[dict[str, Any]] = []
-    best_full: ScreenReport | None = None
+    best_full = screen(best_run, context=ctx)
     chosen = None
-    for k, (run, rep) in enumerate(pool):
-        if rep.passed:
+    pool = [(best_run, best_full)]
+    for k in range(len(cand)):
+        if k == 1:  # the search's best failed: the rest of the walk, on the thread pool
+            pool += map_runs(scenario, np.array(cand[1:]), metric_screen, workers)
+        run, rep = pool[k]
+        screened += 1
+        if k > 0 and rep.passed:
             rep = screen(run, context=ctx)  # the stability check on top
-        if k == 0:
-            best_full = rep
-        if rep.passed:
+        qualifies = rep.passed and not (need_limits and viol[k] > 0)
+        if qualifies:
             chosen = (k, run, rep)
             break
-        failed = [c.name for c in rep.failed]
+        failed = [c.name for c in rep.failed] + (["objective.constraints"] if viol[k] else [])
         rejected.append({"gains": cand[k].tolist(), "objective": objs[k], "failed": failed})
-    assert best_full is not None
-    if best_full.passed is False and not any(c.name == "stability" for c in best_full.checks):
-        best_full = screen(pool[0][0], context=ctx)
     from_start = False
     if chosen is None and start is not None and len(start) == len(best):
         run = simulate(scenario, start)
@@ -236,7 +239,8 @@ def select(
             objs.append(run.objective)
     refined = 0
     if (
-        scenario.safety.refine_evals > 0
+        refine
+        and scenario.safety.refine_evals > 0
         and scenario.uncertainty is None
         and (chosen is None or chosen[0] != 0)
     ):
@@ -268,3 +272,20 @@ def select(
         k, np.asarray(cand[k]), objs[k] if not from_start else run.objective, run, rep,
         best, objs[0], best_run, best_full, screened, refined, from_start, rejected,
     )  # fmt: skip
+
+
+def screened_best(
+    scenario: Scenario, result: Any, *, workers: int = 1, refine: bool = False
+) -> tuple[FloatArray, float, bool, Selection | None]:
+    """The answer of one search (an :class:`~imptune.optim.OptimizeResult`) after the screen.
+
+    Returns the recommended point, its objective, whether it passes the screen and
+    meets the scenario's limits, and the selection (None with the screen off, when
+    the search's own best and its feasibility are returned).
+    """
+    if not scenario.safety.enabled:
+        return np.asarray(result.x, dtype=float), float(result.fun), bool(result.feasible), None
+    h = result.history
+    pick = select(scenario, h.X, h.f, h.violation, result.x, workers=workers, refine=refine)
+    meets = bool(result.feasible) if np.array_equal(pick.x, result.x) else True
+    return pick.x, float(pick.objective), bool(pick.passed) and meets, pick
