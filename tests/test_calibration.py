@@ -22,7 +22,9 @@ GAINS_B = [79.17, 32.41, 6.65]
 @pytest.fixture(scope="module")
 def quick():
     sc = imptune.paper_scenario()
-    return with_values(sc, {f"task.segments[{k}].duration": 0.5 for k in range(7)})
+    # tracked far outside any safety limit: the screen has its own tests (test_safety.py)
+    d = {f"task.segments[{k}].duration": 0.5 for k in range(7)}
+    return with_values(sc, {**d, "safety.enabled": False})
 
 
 def test_calibration_recovers_a_known_plate(quick, tmp_path):

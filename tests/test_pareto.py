@@ -19,7 +19,9 @@ from imptune.tuning.pareto import ParetoResult, _non_dominated, pareto_front, ru
 @pytest.fixture(scope="module")
 def quick():
     sc = imptune.paper_scenario()
-    return with_values(sc, {f"task.segments[{k}].duration": 0.4 for k in range(7)})
+    # tracked far outside any safety limit: the screen has its own tests (test_safety.py)
+    d = {f"task.segments[{k}].duration": 0.4 for k in range(7)}
+    return with_values(sc, {**d, "safety.enabled": False})
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,9 @@ from imptune.tuning.tradeoff import (
 @pytest.fixture(scope="module")
 def quick():
     sc = imptune.paper_scenario()
-    return with_values(sc, {f"task.segments[{k}].duration": 0.4 for k in range(7)})
+    # tracked far outside any safety limit: the screen has its own tests (test_safety.py)
+    d = {f"task.segments[{k}].duration": 0.4 for k in range(7)}
+    return with_values(sc, {**d, "safety.enabled": False})
 
 
 def m(rms, peak=0.1):

@@ -50,7 +50,9 @@ SRC = Path(imptune.__file__).parent
 def quick():
     """The paper scenario on a shorter task: a tuning iteration takes milliseconds."""
     sc = imptune.paper_scenario()
-    return with_values(sc, {f"task.segments[{k}].duration": 0.4 for k in range(7)})
+    # tracked far outside any safety limit: the screen has its own tests (test_safety.py)
+    d = {f"task.segments[{k}].duration": 0.4 for k in range(7)}
+    return with_values(sc, {**d, "safety.enabled": False})
 
 
 @pytest.fixture(scope="module")

@@ -26,7 +26,9 @@ from imptune.tuning.folder import load_checkpoint, load_history
 def quick():
     """The paper scenario on a shorter task, so a tuning run takes seconds."""
     sc = imptune.paper_scenario()
-    return with_values(sc, {f"task.segments[{k}].duration": 0.4 for k in range(7)})
+    # tracked far outside any safety limit: the screen has its own tests (test_safety.py)
+    d = {f"task.segments[{k}].duration": 0.4 for k in range(7)}
+    return with_values(sc, {**d, "safety.enabled": False})
 
 
 def settings(sc, iterations=6, seed=3):

@@ -35,7 +35,9 @@ GAINS = np.array([[238.84, 49.62, 10.66], [80.0, 30.0, 5.0], [20.0, 10.0, 1.0]])
 def quick():
     """The paper scenario on a shorter task, so runs take milliseconds."""
     sc = imptune.paper_scenario()
-    return with_values(sc, {f"task.segments[{k}].duration": 0.4 for k in range(7)})
+    # tracked far outside any safety limit: the screen has its own tests (test_safety.py)
+    d = {f"task.segments[{k}].duration": 0.4 for k in range(7)}
+    return with_values(sc, {**d, "safety.enabled": False})
 
 
 def _with_uncertainty(sc, table, constraints=None):

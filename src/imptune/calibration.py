@@ -638,6 +638,8 @@ def _calibrate(scenario, spec, out: Path | None, progress: bool) -> dict[str, An
                 "loss": float(res.fun),
                 "fitted": cal.parameter_values(res.x),
                 "table": table,
+                # the scenario's own gains on the fitted plant, screened
+                "screen": _screen_of(fitted),
                 "scenario": fitted,
             }
         )
@@ -657,6 +659,16 @@ def _calibrate(scenario, spec, out: Path | None, progress: bool) -> dict[str, An
     return {"results": results}
 
 
+def _screen_of(fitted: Scenario) -> dict[str, Any] | None:
+    """The safety screen of the fitted scenario's ``controller.gains`` (None: screen off)."""
+    if not fitted.safety.enabled:
+        return None
+    from imptune.safety import screen
+    from imptune.sim.rollout import simulate
+
+    return screen(simulate(fitted)).to_dict()
+
+
 def calibration_markdown(results: list[dict[str, Any]]) -> str:
     lines = ["# Calibration", ""]
     for rank, r in enumerate(results, 1):
@@ -664,6 +676,14 @@ def calibration_markdown(results: list[dict[str, Any]]) -> str:
         lines += [f"## {rank}. {v}: loss {r['loss']:.4g}", ""]
         fitted = ", ".join(f"`{k}` = {val:.6g}" for k, val in r["fitted"].items())
         lines += [f"Fitted: {fitted}", ""]
+        scr = r.get("screen")
+        if scr is not None:
+            failed = [c for c in scr["checks"] if c["verdict"] == "fail"]
+            lines += [
+                f"Safety screen of the scenario's gains on the fitted scenario: {scr['verdict']}"
+                + "".join(f"; {c['name']}: {c['detail']}" for c in failed),
+                "",
+            ]
         lines += ["| | what | target | achieved | error |", "|---|---|---|---|---|"]
         for row in r["table"]:
             if row["met"] is None:

@@ -264,7 +264,13 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="random seed (default: tuning.seed)")
     p.add_argument("--out", "-o", default="out/reproduce", help="output folder")
     p.add_argument(
-        "--resume", action="store_true", help="continue the Bees Algorithm run saved in --out"
+        "--resume", action="store_true", help="continue the Bees Algorithm runs saved in --out"
+    )
+    p.add_argument(
+        "--landscape",
+        default="paper-landscape",
+        help="scenario of the paper's optimisation, run into OUT/landscape (default: "
+        "paper-landscape; 'none' to skip)",
     )
     _run_folder_args(p)
     p.add_argument("--no-progress", action="store_true")
@@ -286,6 +292,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         progress=not args.no_progress,
         checkpoint_every=args.checkpoint_every,
+        landscape=None if args.landscape == "none" else read_scenario(args.landscape),
     )
     print(report.table())
     print(f"\nwrote {Path(args.out) / 'report.md'} with figures")
@@ -418,6 +425,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
             print(f"{row['kind']:8s} {row['what']}")
             print(f"{'':8s}   wanted {row['target_text']}; got {row['achieved_text']}: "
                   f"{'met' if row['met'] else 'NOT MET'}")  # fmt: skip
+    scr = best.get("screen")
+    if scr is not None:
+        print(f"safety screen of the scenario's gains on the fitted scenario: {scr['verdict']}")
+        for c in scr["checks"]:
+            print(f"  {c['verdict'].upper():11s} {c['name']:20s} {c['detail']}")
     print(f"wrote {args.out}/calibrated.toml, calibration.md, calibration.json")
     return 0
 

@@ -138,15 +138,25 @@ def run_pareto(args: argparse.Namespace) -> int:
         print("no feasible point: every run diverged or broke a limit")
         return 1
     for label, rule in (("picked", args.pick), ("knee", "knee")):
-        i = r.pick(rule)
+        i = r.screened_pick(rule)[0] if label == "picked" else r.pick(rule)
         g = ", ".join(f"{v:.4g}" for v in r.X[i])
         pos, force, effort = r.F[i]
         print(
             f"{label:7s} ({rule}) gains {g}: RMS position error {1000 * pos:.1f} mm, "
             f"RMS force error {force:.3f} N, RMS joint torque {effort:.2f} N m"
         )
+    i, report = r.screened_pick(args.pick)
+    if i != r.pick(args.pick):
+        first = ", ".join(f"{v:.4g}" for v in r.X[r.pick(args.pick)])
+        print(f"note: the rule's first choice ({first}) fails the safety screen; picked the next")
     print(f"position limit {1000 * position_limit_m(scenario):.1f} mm")
+    from imptune.commands import NOT_SAFE, print_screen
+
+    print_screen(report)
     print(f"wrote {args.out}/pareto.json, pareto.csv, pareto.png")
+    if report is not None and not report.passed:
+        print("error: no point of the front passes the safety screen", file=sys.stderr)
+        return NOT_SAFE
     return 0
 
 

@@ -105,9 +105,10 @@ class ParetoResult:
     settings: dict[str, Any]
     elapsed_s: float
     files: list[Path] = field(default_factory=list)
+    _screened: dict[str, tuple[int, Any]] = field(default_factory=dict, repr=False)
 
-    def pick(self, rule: str = "position-limit", limit_m: float | None = None) -> int:
-        """Index into ``X``/``F`` of the point the rule picks (see the module docstring)."""
+    def preference(self, rule: str = "position-limit", limit_m: float | None = None) -> list[int]:
+        """Indices into ``X``/``F``, the rule's pick first, then its next choices in order."""
         if rule not in PICK_RULES:
             raise InputError("rule", f"unknown {rule!r}; allowed: {', '.join(PICK_RULES)}")
         if len(self.F) == 0:
@@ -115,12 +116,46 @@ class ParetoResult:
         if rule == "knee":
             lo, hi = self.F.min(axis=0), self.F.max(axis=0)
             span = np.where(hi > lo, hi - lo, 1.0)
-            return int(np.argmin(np.linalg.norm((self.F - lo) / span, axis=1)))
+            return np.argsort(np.linalg.norm((self.F - lo) / span, axis=1), kind="stable").tolist()
         limit = position_limit_m(self.scenario) if limit_m is None else limit_m
         within = np.flatnonzero(self.F[:, 0] <= limit)
-        if within.size:
-            return int(within[np.argmin(self.F[within, 1])])
-        return int(np.argmin(self.F[:, 0]))
+        beyond = np.flatnonzero(self.F[:, 0] > limit)
+        first = within[np.argsort(self.F[within, 1], kind="stable")]
+        rest = beyond[np.argsort(self.F[beyond, 0], kind="stable")]
+        return [*first.tolist(), *rest.tolist()]
+
+    def pick(self, rule: str = "position-limit", limit_m: float | None = None) -> int:
+        """Index into ``X``/``F`` of the point the rule picks (see the module docstring)."""
+        return self.preference(rule, limit_m)[0]
+
+    def screened_pick(self, rule: str = "position-limit") -> tuple[int, Any]:
+        """The rule's first point that passes the safety screen, and its screen.
+
+        The front is walked in the rule's order (:meth:`preference`); each point
+        is run once and screened. When none passes, the rule's own pick is
+        returned with its failed screen. With ``[safety] enabled = false``: the
+        rule's pick and None.
+        """
+        if rule in self._screened:
+            return self._screened[rule]
+        from imptune.safety import screen
+        from imptune.sim.rollout import simulate
+
+        order = self.preference(rule)
+        if not self.scenario.safety.enabled:
+            self._screened[rule] = (order[0], None)
+            return self._screened[rule]
+        first = None
+        for i in order[: self.scenario.safety.candidates]:
+            rep = screen(simulate(self.scenario, self.X[i]))
+            if first is None:
+                first = (i, rep)
+            if rep.passed:
+                self._screened[rule] = (i, rep)
+                return self._screened[rule]
+        assert first is not None
+        self._screened[rule] = first
+        return first
 
     def table(self) -> list[dict[str, Any]]:
         """The front as rows (gains and objectives), by increasing position error."""
@@ -132,7 +167,7 @@ class ParetoResult:
 
     def to_dict(self, rule: str = "position-limit") -> dict[str, Any]:
         empty = len(self.F) == 0
-        picked = None if empty else self.pick(rule)
+        picked, report = (None, None) if empty else self.screened_pick(rule)
         return {
             "scenario": self.scenario.name,
             "objectives": list(OBJECTIVES),
@@ -147,6 +182,10 @@ class ParetoResult:
                 "position_limit_m": position_limit_m(self.scenario),
                 "gains": self.X[picked].tolist(),
                 **dict(zip(OBJECTIVES, self.F[picked].tolist(), strict=True)),
+                # the rule's first point that passes the safety screen
+                "rule_first_choice": self.X[self.pick(rule)].tolist(),
+                "recommended": report is None or report.passed,
+                "screen": None if report is None else report.to_dict(),
             },
             "knee": None if empty else {"gains": self.X[self.pick("knee")].tolist()},
         }
@@ -165,7 +204,7 @@ class ParetoResult:
         sc = ax.scatter(1000 * self.F[:, 0], self.F[:, 1], c=self.F[:, 2], s=30,
                         cmap="viridis", label="Pareto front")  # fmt: skip
         fig.colorbar(sc, ax=ax, label="RMS joint torque |tau| [N m]")
-        p, k = self.pick(rule), self.pick("knee")
+        p, k = self.screened_pick(rule)[0], self.pick("knee")
         ax.scatter(1000 * self.F[p, 0], self.F[p, 1], s=160, facecolors="none",
                    edgecolors="red", linewidths=2, label=f"picked ({rule})")  # fmt: skip
         ax.scatter(1000 * self.F[k, 0], self.F[k, 1], s=120, marker="x", c="black",
