@@ -72,6 +72,8 @@ def test_every_metric_on_a_hand_computed_series():
         "time_over_velocity_limit_s",
         "max_velocity_limit_ratio",
         "time_at_torque_limit_s",
+        "max_torque_limit_ratio",
+        "min_joint_limit_margin_rad",
     }
     singular = {"min_manipulability", "elbow_flips"}  # singularity_metrics (test_singularity)
     # orientation_metrics (test_orientation)

@@ -58,6 +58,7 @@ def test_reproduce_and_compare_show_position_errors(quick, tmp_path, capsys):
     scen = tmp_path / "quick.toml"
     save_scenario(quick, scen)
     argv = ["reproduce", "-s", str(scen), "--iterations", "2", "--out", str(tmp_path / "rep")]
+    argv += ["--landscape", "none"]  # the paper-landscape run has its own test
     assert main([*argv, "--no-progress"]) == 0
     out = capsys.readouterr().out
     initial = imptune.simulate(quick, (238.84, 49.62, 10.66)).metrics

@@ -164,6 +164,8 @@ def test_reproduce_and_compare_cli(quick, tmp_path, capsys):
                 "--out",
                 str(tmp_path / "rep"),
                 "--no-progress",
+                "--landscape",
+                "none",
             ]
         )
         == 0

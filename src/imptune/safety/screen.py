@@ -25,9 +25,12 @@ screen", gives the defaults and why):
     the certificate of :mod:`imptune.sim.stability` (the sampled loop
     linearised at the contact operating points). Its radius ``rho`` is a
     frozen-time reading, fragile near 1, so the verdict weighs it by the time
-    the run spends there: a disturbance grows by ``rho ** (T / dt)`` over the
-    time ``T`` left on the operating point's contact segment, and the check
-    passes while that factor stays at or below ``stability_growth``.
+    the run spends there: each operating point stands for the time ``T`` from
+    it to the next point of its contact segment (the last one: to the
+    segment's end), a growing mode there multiplies a disturbance by
+    ``rho ** (T / dt)``, the factors compound along the segment, and the check
+    passes while the largest segment's product stays at or below
+    ``stability_growth``.
 
 Each check has a verdict: ``pass``, ``fail`` or ``not checked`` (with the
 reason: a robot without torque limits, a law the certificate does not
@@ -300,26 +303,37 @@ def _stability(r, s, ctx) -> Check:
         text = "not certified: no contact operating point (the run never pressed)"
         return Check("stability", UNCHECKED, math.nan, math.nan, math.nan, "", text)
     dt = cert.dt
-    worst, worst_growth, worst_left = None, 0.0, 0.0
+    # each operating point stands for the time from it to the next one on its segment
+    # (the last: to the segment's end); a growing mode compounds over those intervals
+    by_segment: dict[int, list[Any]] = {}
     for p in cert.points:
-        left = max(ctx.segment_end(p.point.segment) - p.point.t, dt)
-        rho = p.spectral_radius
-        growth = math.exp(min(math.log(rho) * left / dt, 700.0)) if rho > 0 else 0.0
-        if worst is None or growth > worst_growth:
-            worst, worst_growth, worst_left = p, growth, left
-    assert worst is not None
-    rho = worst.spectral_radius
-    rate = math.log(rho) / dt if rho > 0 else -math.inf
+        by_segment.setdefault(p.point.segment, []).append(p)
+    worst_growth, worst_seg, worst_span = 0.0, None, 0.0
+    for j, pts in by_segment.items():
+        pts.sort(key=lambda p: p.point.t)
+        exponent, span = 0.0, 0.0
+        for a, p in enumerate(pts):
+            end = pts[a + 1].point.t if a + 1 < len(pts) else ctx.segment_end(j)
+            held = max(end - p.point.t, dt)
+            rho = p.spectral_radius
+            if rho > 1.0:
+                exponent += math.log(rho) * held / dt
+                span += held
+        growth = math.exp(min(exponent, 700.0))
+        if worst_seg is None or growth > worst_growth:
+            worst_growth, worst_seg, worst_span = growth, j, span
     ok = worst_growth <= s.stability_growth
-    radius = max(p.spectral_radius for p in cert.points)
+    top = max(cert.points, key=lambda p: p.spectral_radius)
+    radius = top.spectral_radius
     if radius <= 1.0:
         text = f"stable at all {len(cert.points)} operating points (spectral radius {radius:.6f})"
     else:
+        rate = math.log(radius) / dt
         text = (
-            f"spectral radius {rho:.6f} at t = {worst.point.t:.3f} s (a growth rate of "
-            f"{rate:.3g} 1/s): over the {worst_left:.3g} s left on its contact segment a "
-            f"disturbance grows {worst_growth:.4g}x, {'within' if ok else 'above'} the "
-            f"allowed {s.stability_growth:g}x"
+            f"spectral radius up to {radius:.6f} at t = {top.point.t:.3f} s (a growth rate of "
+            f"{rate:.3g} 1/s): over the {worst_span:.3g} s the run spends at growing points of "
+            f"contact segment {(worst_seg or 0) + 1} a disturbance grows {worst_growth:.4f}x, "
+            f"{'within' if ok else 'above'} the allowed {s.stability_growth:g}x"
         )
     return Check("stability", PASS if ok else FAIL, worst_growth, s.stability_growth,
                  s.stability_growth - worst_growth, "", text)  # fmt: skip
