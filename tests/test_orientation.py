@@ -246,29 +246,100 @@ def test_posture_torque_moves_neither_end_point_nor_tool_rotation_with_orientati
     np.testing.assert_allclose(tau_null, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
 
 
-def test_panda_keeps_its_orientation_while_pushing_and_drifts_without(press):
-    """examples/panda-press.toml (20 N, 25 cm slide): the tool's angle from its start rotation."""
+#: panda-press holding its start orientation (the gains of docs/robots.md's table)
+HELD = {
+    "controller.orientation": "fixed",
+    "controller.orientation_stiffness": 50.0,
+    "controller.orientation_damping": 3.0,
+}
+
+
+@pytest.fixture(scope="module")
+def held_and_free(press):
+    """panda-press simulated with the orientation held and with it off (position only)."""
     import imptune
     from imptune.scenario import with_values
 
-    held = imptune.simulate(
-        with_values(
-            press,
-            {
-                "controller.orientation": "fixed",
-                "controller.orientation_stiffness": 50.0,
-                "controller.orientation_damping": 3.0,
-            },
-        )
-    )
-    free = imptune.simulate(press)
+    return imptune.simulate(with_values(press, HELD)), imptune.simulate(press)
+
+
+def test_panda_keeps_its_orientation_while_pushing_and_drifts_without(held_and_free):
+    """examples/panda-press.toml (20 N, 25 cm slide): the tool's angle from its start rotation."""
+    held, free = held_and_free
     assert not held.diverged and not free.diverged
-    # measured: 0.021 rad held (0.012 when the posture spring, projected with the 3-row
+    # measured: 0.023 rad held (0.012 when the posture spring, projected with the 3-row
     # J_v only, helped hold the tool), 0.50 rad without orientation control
     assert held.metrics["max_orientation_error_rad"] < 0.03
     assert free.metrics["max_orientation_error_rad"] > 0.3
     pressing = held.force_desired > 0
     assert np.median(held.normal_force[pressing]) == pytest.approx(20.0, rel=0.05)
+
+
+def test_leg_rates_difference_within_each_leg_only():
+    """Two cubic legs meeting with a step in velocity and acceleration, then a hold, and
+    legs of three, two and one sample. The acceleration stencils are exact for cubics (at
+    the legs' ends too), so each leg's own acceleration comes back to rounding; one
+    difference across a boundary would be off by about the velocity step over dt."""
+    from imptune.sim.pose_path import leg_rates
+
+    dt = 1e-3
+    t = np.arange(200) * dt
+    segment = np.repeat([0, 1, 2], [80, 60, 60])
+    s = (t - np.array([0.0, 0.08, 0.14])[segment])[:, None]
+    # per leg and joint: the coefficients of 1, s, s^2, s^3; the hold stands still
+    c = np.array([[[0.1, 0.5, -2.0, 30.0], [0.0, -1.0, 3.0, 10.0]],
+                  [[0.0, -0.7, 4.0, -20.0], [0.0, 2.0, -1.0, 5.0]],
+                  [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]])  # fmt: skip
+    c[1, :, 0] = c[0, :, 0] + c[0, :, 1] * 0.08 + c[0, :, 2] * 0.08**2 + c[0, :, 3] * 0.08**3
+    c[2, :, 0] = c[1, :, 0] + c[1, :, 1] * 0.06 + c[1, :, 2] * 0.06**2 + c[1, :, 3] * 0.06**3
+    k = c[segment]  # (S, joints, 4)
+    q = k[..., 0] + k[..., 1] * s + k[..., 2] * s**2 + k[..., 3] * s**3
+    exact_qd = k[..., 1] + 2 * k[..., 2] * s + 3 * k[..., 3] * s**2
+    # the position is continuous at the cuts: no step larger than the speed allows
+    assert np.abs(np.diff(q, axis=0)).max() < 1.01 * dt * np.abs(exact_qd).max()
+    exact_qdd = 2 * k[..., 2] + 6 * k[..., 3] * s
+    qd, qdd = leg_rates(q, segment, dt)
+    np.testing.assert_allclose(qdd, exact_qdd, rtol=0, atol=1e-6)
+    # central differences of a cubic err by dt^2 d3q / 6 inside, dt^2 d3q / 3 at the ends
+    np.testing.assert_allclose(qd, exact_qd, rtol=0, atol=dt**2 * 6 * 30.0 / 3 * 1.01)
+    np.testing.assert_allclose(qd[140:], 0.0, atol=1e-12)
+    short = np.array([0.0, 1.0, 4.0, 10.0, 20.0, 30.0]) * dt  # legs of 3, 2 and 1 samples
+    qd, qdd = leg_rates(short[:, None], np.array([0, 0, 0, 1, 1, 2]), dt)
+    np.testing.assert_allclose(qd[:, 0], [0.0, 2.0, 4.0, 10.0, 10.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(qdd[:, 0], [2000.0, 2000.0, 2000.0, 0.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_the_pose_path_turns_no_waypoint_into_an_acceleration_impulse(press):
+    """Assumption A7b on the joint path that holds the orientation: panda-press's ramp turns
+    from sliding along y to lifting along z at t = 2 s, a velocity step. A difference across
+    that waypoint would spread the step over the neighbouring samples as an acceleration of
+    about step / dt (117 rad/s^2, a planned torque of 240 N m); within the legs the planned
+    acceleration and torque near the corner stay those of the rest of the path (0.10 rad/s^2,
+    35 N m)."""
+    from imptune.scenario import with_values
+    from imptune.sim.plan import prepare
+
+    prepared = prepare(with_values(press, HELD))
+    t, task = prepared.path.t, prepared.plan.task
+    assert prepared.path.segment[np.searchsorted(t, 2.0 - 1e-9)] == 1  # the corner is there
+    near = np.abs(t - 2.0) < 0.01
+    qdd, tau = np.abs(task.qdd_d), np.abs(task.tau_d)
+    assert qdd[~near].max() < 0.2
+    assert qdd[near].max() < 1.5 * qdd[~near].max()
+    assert tau[near].max() < 1.05 * tau[~near].max()
+
+
+def test_the_held_pose_keeps_the_contact_force_at_the_corner(held_and_free):
+    """The corner's impulse drove joints 1-4 into their 87 N m limits and the contact force
+    fell from 19.9 to 3.0 N in one step; without it the force at t = 2.000 s is the step
+    before's, as on the position-only path, and no joint reaches its torque limit."""
+    held, free = held_and_free
+    k = int(np.searchsorted(held.t, 2.0 - 1e-9))
+    f, f_free = held.normal_force, free.normal_force
+    assert f[k - 1] == pytest.approx(20.0, rel=0.05)
+    assert f[k] == pytest.approx(f[k - 1], rel=0.02)
+    assert f[k] == pytest.approx(f_free[k], abs=0.5)
+    assert held.metrics["time_at_torque_limit_s"] == 0.0
 
 
 def test_targets_and_damping_conventions(press):

@@ -309,7 +309,9 @@ def _prepare(scenario: Scenario) -> Prepared:
     R_target = orientation_target(scenario, robot, q_d[0], n_d)
     if c.orientation != "off":  # the joint path takes the desired rotation too
         try:
-            q_d, qd_d, qdd_d = pose_joint_path(robot, path.x, R_target, q_d[0], sim.dt)
+            q_d, qd_d, qdd_d = pose_joint_path(
+                robot, path.x, R_target, q_d[0], sim.dt, path.segment
+            )
         except ValueError as err:
             raise ScenarioError(str(err)) from None
     tau_d = path_torques(robot, q_d, qd_d, qdd_d)

@@ -8,8 +8,12 @@ holding its start orientation against a position-only joint path stayed
 0.18 rad off with 50 N m/rad). The first sample is solved by damped
 least squares on the 6-D pose error, each later one by Newton steps from the
 one before (minimum-norm steps for redundant arms); velocities and accelerations are
-central differences of the solved path (second order; the samples agree
-with the pose to 1e-10).
+central differences of the solved path within each leg of the task (second
+order, one-sided at a leg's ends; the samples agree with the pose to 1e-10).
+A difference never spans a waypoint: with the ramp profile the path's
+velocity steps there, and a difference across the corner would turn the step
+into an acceleration impulse of about ``step / dt`` (assumption A7b; the
+position-only path's ``qdd = J^+ (xdd - Jdot qd)`` has none either).
 """
 
 from __future__ import annotations
@@ -112,14 +116,57 @@ def _pose_clik(joints, base_R, base_p, tool, q0, x, R_d, iterations, q_out, resi
         )
 
 
+def leg_rates(
+    q: FloatArray, segment: NDArray[np.int64], dt: float
+) -> tuple[FloatArray, FloatArray]:
+    """Velocities and accelerations of the samples ``q`` (S, n), differenced leg by leg.
+
+    A leg is a run of samples with the same ``segment`` (the final hold is one
+    too); no difference reaches across a waypoint. Velocities: central
+    differences, one-sided at a leg's first and last sample (second order
+    throughout, ``numpy.gradient``). Accelerations: the central difference of
+    those velocities inside the leg, and at its first two and last two samples
+    the second-order stencils on ``q`` itself, ``(2 q0 - 5 q1 + 4 q2 - q3) / dt^2``
+    and ``(q0 - 2 q1 + q2) / dt^2``: differencing the one-sided velocity once
+    more would be first order there (on panda-wipe's legs, against a local
+    polynomial fit of the path: 0.015 rad/s^2 off at a leg's end, against
+    1e-4 rad/s^2). A leg of three samples gets one
+    three-point acceleration, of two samples a velocity and no acceleration, of
+    one sample neither: too few samples to difference within the leg, and
+    borrowing a neighbour's would bring back the impulse.
+    """
+    qd = np.zeros_like(q)
+    qdd = np.zeros_like(q)
+    cuts = np.flatnonzero(np.diff(segment)) + 1
+    h2 = dt * dt
+    for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(q)], strict=True):
+        m = b - a
+        if m >= 3:
+            qd[a:b] = np.gradient(q[a:b], dt, axis=0, edge_order=2)
+        elif m == 2:
+            qd[a:b] = (q[a + 1] - q[a]) / dt
+        if m >= 4:
+            qdd[a:b] = np.gradient(qd[a:b], dt, axis=0, edge_order=2)
+            qdd[a] = (2.0 * q[a] - 5.0 * q[a + 1] + 4.0 * q[a + 2] - q[a + 3]) / h2
+            qdd[a + 1] = (q[a] - 2.0 * q[a + 1] + q[a + 2]) / h2
+            qdd[b - 2] = (q[b - 3] - 2.0 * q[b - 2] + q[b - 1]) / h2
+            qdd[b - 1] = (2.0 * q[b - 1] - 5.0 * q[b - 2] + 4.0 * q[b - 3] - q[b - 4]) / h2
+        elif m == 3:
+            qdd[a:b] = (q[a] - 2.0 * q[a + 1] + q[a + 2]) / h2
+    return qd, qdd
+
+
 def pose_joint_path(
-    robot: RobotModel, x: FloatArray, R_d: FloatArray, q_start: FloatArray, dt: float
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+    robot: RobotModel, x: FloatArray, R_d: FloatArray, q_start: FloatArray, dt: float,
+    segment: NDArray[np.int64],
+) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
     """Joint path ``q, qd, qdd`` (S, n) through the points ``x`` (S, 3) at rotations ``R_d``.
 
     ``R_d`` is (1, 3, 3) for one rotation along the whole path or (S, 3, 3);
     ``q_start`` seeds the first sample's IK (damped least squares), every
-    later sample starts from the one before (three Newton steps).
+    later sample starts from the one before (three Newton steps). ``segment``
+    (S,) is each sample's leg (:class:`imptune.sim.trajectory.SampledPath`):
+    rates are differenced within a leg only (:func:`leg_rates`).
 
     Raises
     ------
@@ -147,8 +194,5 @@ def pose_joint_path(
             f"t = {bad[0] * dt:.3f} s on the path (pose residual {residual[bad[0]]:.2e}); "
             "choose another orientation target or path"
         )
-    if S < 3:
-        return q, np.zeros_like(q), np.zeros_like(q)
-    qd = np.gradient(q, dt, axis=0, edge_order=2)
-    qdd = np.gradient(qd, dt, axis=0, edge_order=2)
+    qd, qdd = leg_rates(q, np.asarray(segment), dt)
     return q, qd, qdd
