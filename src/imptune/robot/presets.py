@@ -8,7 +8,7 @@
   published by Armstrong, Khatib and Burdick (1986) in the form used by
   Corke's Robotics Toolbox (``mdl_puma560``).
 - ``panda``: the 7-DOF Franka Emika Panda, ``panda_link0`` to
-  ``panda_hand_tcp`` (fingers locked, merged into the hand), and ``ur5``: the
+  ``panda_hand_tcp`` (fingers locked closed, merged into the hand), and ``ur5``: the
   6-DOF Universal Robots UR5, ``base_link`` to ``tool0``; both read from the
   URDFs of example-robot-data (the ``robots`` extra,
   :mod:`imptune.robot.description`).
