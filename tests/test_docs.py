@@ -65,6 +65,7 @@ def test_documented_defaults_are_the_schemas():
         "objective": S.ObjectiveSpec, "tuning": S.TuningSpec,
         "uncertainty": S.UncertaintySpec, "uncertainty.plate": S.PlateUncertainty,
         "sensor": S.SensorSpec, "uncertainty.sensor": S.SensorUncertainty,
+        "safety": S.SafetySpec,
     }  # fmt: skip
     documented = documented_defaults()
     assert len(documented) > 40

@@ -124,6 +124,10 @@ def run_optimize(args: argparse.Namespace) -> int:
             _options(args.options),
         )
     out = args.resume if args.resume is not None else (args.out or "out/optimize")
+    from imptune.tuning.run import budget_warning
+
+    if (text := budget_warning(settings)) is not None:
+        print(f"warning: {text}", file=sys.stderr)
     r = tune(
         scenario,
         settings,

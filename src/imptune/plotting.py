@@ -154,16 +154,24 @@ def plot_convergence(
     path: str | Path | None = None,
     reference: dict[str, float] | None = None,
     title: str = "Convergence of the objective",
+    per: str = "iteration",
 ):
-    """Best objective against iteration (paper Fig. 4)."""
+    """Best objective against iteration (paper Fig. 4), or against evaluation.
+
+    ``per = "evaluation"`` takes the best after each evaluation and marks every
+    point, so a run shorter than one iteration still shows its values.
+    """
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(6.0, 3.2))
         y = np.asarray(best_per_iteration, dtype=float)
-        ax.plot(np.arange(len(y)), y, lw=1.2, label="best so far")
+        y = np.where(np.isfinite(y), y, np.nan)  # inf until the first finite value
+        x = np.arange(1, len(y) + 1) if per == "evaluation" else np.arange(len(y))
+        marker = "." if per == "evaluation" and len(y) <= 200 else None
+        ax.plot(x, y, lw=1.2, marker=marker, label="best so far")
         for label, val in (reference or {}).items():
             ax.axhline(val, ls="--", lw=0.8, color="0.4")
             ax.annotate(label, (0, val), textcoords="offset points", xytext=(2, 3), fontsize=8)
-        ax.set_xlabel("iteration")
+        ax.set_xlabel(per)
         ax.set_ylabel("objective $f_{obj}$")
         ax.set_title(title)
         fig.tight_layout()

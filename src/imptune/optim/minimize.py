@@ -130,8 +130,7 @@ def restore_optimizer(checkpoint: Checkpoint, *, mode: str = "auto") -> Optimize
         assert checkpoint.optimizer_state is not None
         optimizer.load_state_dict(checkpoint.optimizer_state)
     else:
-        replay(optimizer, checkpoint.X, checkpoint.f, checkpoint.batch_sizes,
-               checkpoint.violation)
+        replay(optimizer, checkpoint.X, checkpoint.f, checkpoint.batch_sizes, checkpoint.violation)
     return optimizer
 
 
@@ -202,7 +201,7 @@ class _Recorder:
 
     def pending_values(self) -> tuple[FloatArray, FloatArray | None]:
         v = self.violations()
-        return self.arrays()[1][self.told:], None if v is None else v[self.told:]
+        return self.arrays()[1][self.told :], None if v is None else v[self.told :]
 
     def violations(self) -> FloatArray | None:
         if not self.constrained:
@@ -247,6 +246,7 @@ def _batch_evaluator(
     elif vectorized:
         batch = fun
     else:
+
         def batch(X: FloatArray) -> list[Any]:
             return [fun(x) for x in X]
 
@@ -398,7 +398,8 @@ def minimize(
                 f"not {options!r}"
             )
         if seed is not None and not (
-            isinstance(seed, Integral) and not isinstance(seed, bool)
+            isinstance(seed, Integral)
+            and not isinstance(seed, bool)
             and checkpoint.seed_spec == int(seed)
         ):
             raise ValueError(
@@ -433,8 +434,9 @@ def minimize(
         )
 
     try:
-        message = _run(optimizer, recorder, evaluate, max_iter, max_evals, callback,
-                       make_checkpoint)
+        message = _run(
+            optimizer, recorder, evaluate, max_iter, max_evals, callback, make_checkpoint
+        )
         checkpoint = make_checkpoint()
     finally:
         optimizer.close()
@@ -446,8 +448,7 @@ def minimize(
     feasible = success and recorder.best_violation == 0.0
     if success and not feasible:
         message += (
-            f"; no feasible point was found (least total violation "
-            f"{recorder.best_violation:.4g})"
+            f"; no feasible point was found (least total violation {recorder.best_violation:.4g})"
         )
     return OptimizeResult(
         x=None if x is None else x.copy(),
@@ -487,11 +488,12 @@ def _run(
         size = X.shape[0]
         if max_evals is not None and recorder.nfev + size - done_before > max_evals:
             take = max_evals - recorder.nfev
-            part = X[done_before:done_before + take]
+            part = X[done_before : done_before + take]
             recorder.add(part, *evaluate(part))
             return (
                 f"maximum number of evaluations reached ({max_evals}); the last batch was "
-                f"cut short ({done_before + take} of {size} points evaluated, not told)"
+                f"cut short ({done_before + take} of {size} points evaluated and recorded; the "
+                "optimizer was not given them, so they did not steer the search)"
             )
         rest = X[done_before:]
         f_rest, v_rest = evaluate(rest)

@@ -71,8 +71,15 @@ class SimulationResult:
     def summary(self) -> str:
         law = self.scenario.controller.law
         if law == "impedance":
-            k, b, i = self.gains[[2, 5, 8]]
-            shown = f"k={k:g} b={b:g} i={i:g} (z-axis shown)"
+            g = np.asarray(self.gains, dtype=float).reshape(3, 3)
+            k, b, i = g[:, 2]
+            if np.all(g == g[:, :1]):  # the paper's scalar gains: the same on x, y, z
+                shown = f"k={k:g} b={b:g} i={i:g} (the same on x, y and z)"
+            else:
+                shown = (
+                    f"k={k:g} b={b:g} i={i:g} (the z axis, normal to a flat plate; per-axis "
+                    "kx ky kz bx by bz ix iy iz in summary.json)"
+                )
         else:
             from imptune.controllers import law as control_law
 
@@ -85,9 +92,15 @@ class SimulationResult:
             f"objective {self.objective:.6g}",
         ]
         # per-segment transients (``<name>_seg<k>``) stay in summary.json and .metrics
-        lines += [
-            f"  {key:28s} {val:.6g}" for key, val in self.metrics.items() if "_seg" not in key
-        ]
+        free = self.scenario.controller.orientation == "off"
+        for key, val in self.metrics.items():
+            if "_seg" in key:
+                continue
+            line = f"  {key:28s} {val:.6g}"
+            if free and "orientation_error" in key:
+                # nothing holds the tool's rotation: the figure is its drift, not an error
+                line += "  (not controlled: drift from the start orientation)"
+            lines.append(line)
         n_seg = sum("_seg" in key for key in self.metrics)
         if n_seg:
             lines.append(f"  (and {n_seg} per-segment contact transients: summary.json)")

@@ -283,6 +283,38 @@ class TuningResult:
         }
 
 
+def evals_of_first_iterations(settings: TuningSettings) -> int | None:
+    """Evaluations of the optimizer's first batch and first full iteration (None: unknown).
+
+    Asked of the optimizer itself (a Bees Algorithm with Table 3's options: 10 + 32).
+    """
+    try:
+        opt = make_optimizer(settings.optimizer, settings.bounds, seed=0, options=settings.options)
+        try:
+            first = opt.ask()
+            opt.tell(first, np.zeros(len(first)))
+            second = opt.ask()
+            return int(len(first) + len(second))
+        finally:
+            opt.close()
+    except Exception:  # an optimizer that cannot be driven with dummy values: no warning
+        return None
+
+
+def budget_warning(settings: TuningSettings) -> str | None:
+    """A warning when an evaluation budget ends before the search's first full iteration."""
+    if settings.evals is None:
+        return None
+    need = evals_of_first_iterations(settings)
+    if need is None or settings.evals >= need:
+        return None
+    return (
+        f"--evals {settings.evals} is less than the first full iteration of "
+        f"{settings.optimizer} ({need} evaluations with these options): the search stops "
+        "before it has looked around its first points"
+    )
+
+
 def _start_run(scenario: Scenario, n_gains: int) -> SimulationResult | None:
     """The run at the scenario's gains, when they have the tuned layout (3 or 9)."""
     gains = scenario.controller.gains
@@ -609,7 +641,10 @@ def _write_outputs(result: TuningResult, out: Path, bound: dict, figures: bool) 
         if figures:
             from imptune.plotting import plot_convergence
 
-            plot_convergence(res.history.best_per_iteration, stage / "convergence.png")
+            # per evaluation: a run shorter than one iteration still shows its points
+            plot_convergence(
+                res.history.best_per_eval, stage / "convergence.png", per="evaluation"
+            )
             names += ["convergence.png"] + [p.name for p in best.plot(out_dir=stage)]
     write_text(out / RESULTS, jsonio.dumps(result.to_dict()))
     result.files = [out / RESULTS, out / HISTORY, *(out / n for n in names)]
