@@ -309,13 +309,16 @@ class Reproduction:
                 f"![convergence]({sub}convergence.png)",
                 "",
                 "## Fig. 5: reaction force of the plate",
-                f"Our optimum on {opt.best_run.scenario.name}:",
+                f"Our optimum on {opt.best_run.scenario.name} (safety screen: "
+                f"{_verdict(opt.screen)}):",
                 f"![force]({sub}force.png)",
                 "",
-                f"Under the paper's reported optimum on {self.scenario.name}:",
+                f"Under the paper's reported optimum on {self.scenario.name} (safety screen: "
+                f"{_verdict(self.paper_screen)}):",
                 "![force at the paper's optimum](paper_optimum/force.png)",
                 "",
-                f"The best screened point on {self.scenario.name}:",
+                f"The best screened point on {self.scenario.name} (safety screen: "
+                f"{_verdict(t.screen)}):",
                 "![force](force.png)",
                 "",
                 "## Fig. 6: movement of the end point",
