@@ -125,23 +125,34 @@ FIGURES = {
 }
 
 
-def plot_result(r: SimulationResult, kind: str = "all", out_dir=None, dpi: int = 150):
+def plot_result(
+    r: SimulationResult, kind: str = "all", out_dir=None, dpi: int = 150, caption: str = ""
+):
     """Make one figure (``kind`` in FIGURES) or all; save PNGs to ``out_dir`` if given.
 
+    ``caption``: a line written at the foot of every figure (the safety screen's
+    verdict of the gains, so a figure copied out of its folder still says it).
     Returns the figure (one kind, no ``out_dir``), or the list of written paths.
     """
     kinds = list(FIGURES) if kind == "all" else [kind]
     for k in kinds:
         if k not in FIGURES:
             raise ValueError(f"kind: must be 'all' or one of {sorted(FIGURES)}, got {k!r}")
+
+    def make(k: str):
+        fig = FIGURES[k](r)
+        if caption:
+            fig.text(0.005, 0.005, caption, fontsize=6, color="0.35", ha="left", va="bottom")
+        return fig
+
     if out_dir is None:
-        figs = [FIGURES[k](r) for k in kinds]
+        figs = [make(k) for k in kinds]
         return figs[0] if len(figs) == 1 else figs
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for k in kinds:
-        fig = FIGURES[k](r)
+        fig = make(k)
         path = out / f"{k}.png"
         fig.savefig(path, dpi=dpi)
         plt.close(fig)

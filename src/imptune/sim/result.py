@@ -63,6 +63,13 @@ class SimulationResult:
 
         return singularity_warnings(self.metrics, build_robot(self.scenario.robot))
 
+    def screen(self, safety=None):
+        """The safety screen of this run (:func:`imptune.safety.screen`; default limits:
+        the scenario's ``[safety]`` table)."""
+        from imptune.safety import screen
+
+        return screen(self, safety)
+
     @property
     def position_error(self) -> FloatArray:
         """``x_desired - x``, (S, 3) [m]."""
@@ -150,11 +157,13 @@ class SimulationResult:
             "screen": None if screen is None else screen.to_dict(),
         }
 
-    def plot(self, kind: str = "all", out_dir: str | Path | None = None, dpi: int = 150):
+    def plot(
+        self, kind: str = "all", out_dir: str | Path | None = None, dpi: int = 150, caption=""
+    ):
         """Figures of the run (see :mod:`imptune.plotting`); saved as PNG if ``out_dir``."""
         from imptune import plotting
 
-        return plotting.plot_result(self, kind=kind, out_dir=out_dir, dpi=dpi)
+        return plotting.plot_result(self, kind=kind, out_dir=out_dir, dpi=dpi, caption=caption)
 
     def save(self, out_dir: str | Path, figures: bool = True, screen=None) -> list[Path]:
         """CSV time series, JSON summary (with ``screen``, the run's safety screen, when
@@ -166,5 +175,6 @@ class SimulationResult:
         summary.write_text(jsonio.dumps(self.to_dict(screen), indent=2))
         written.append(summary)
         if figures:
-            written += self.plot(out_dir=out)
+            caption = "" if screen is None else f"safety screen: {screen.verdict}"
+            written += self.plot(out_dir=out, caption=caption)
         return written

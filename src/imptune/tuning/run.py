@@ -645,6 +645,9 @@ def _write_outputs(result: TuningResult, out: Path, bound: dict, figures: bool) 
             plot_convergence(
                 res.history.best_per_eval, stage / "convergence.png", per="evaluation"
             )
-            names += ["convergence.png"] + [p.name for p in best.plot(out_dir=stage)]
+            screen = result.screen
+            caption = "" if screen is None else f"safety screen of these gains: {screen.verdict}"
+            names += ["convergence.png"]
+            names += [p.name for p in best.plot(out_dir=stage, caption=caption)]
     write_text(out / RESULTS, jsonio.dumps(result.to_dict()))
     result.files = [out / RESULTS, out / HISTORY, *(out / n for n in names)]
