@@ -108,9 +108,15 @@ def _distinct_order(
 
 
 def screen_limits(scenario: Scenario, context: _Context) -> list[ConstraintSpec]:
-    """The screen's metric checks as ``[[objective.constraints]]`` limits (for a search).
+    """The screen's checks as ``[[objective.constraints]]`` limits (for a search).
 
-    Stability is not among them (it is checked on the refinement's best points).
+    Stability enters, where the certificate applies, as a bound on
+    ``stability_margin`` (``1 - spectral radius``) that implies the screen's
+    growth bound: a radius at most ``1 + ln(stability_growth) dt / T`` at every
+    operating point, ``T`` the longest contact segment, cannot compound to more
+    than ``stability_growth`` along it. It is stricter than the screen (which
+    weighs each point by the time it stands for), so the refinement stays inside
+    what the screen accepts.
     """
     s = scenario.safety
     out = [
@@ -129,6 +135,11 @@ def screen_limits(scenario: Scenario, context: _Context) -> list[ConstraintSpec]
     if s.manipulability_fraction > 0 and context.w_max > 0:
         w = s.manipulability_fraction * context.w_max
         out.append(ConstraintSpec(metric="min_manipulability", min=w))
+    certified = scenario.controller.law == "impedance" and scenario.plate.shape == "plane"
+    longest = max((seg.duration for seg in scenario.task.segments if seg.contact), default=0.0)
+    if s.stability == "required" and certified and longest > 0:
+        slack = math.log(s.stability_growth) * scenario.simulation.dt / longest
+        out.append(ConstraintSpec(metric="stability_margin", min=-slack, scale=1e-4))
     return out
 
 
