@@ -105,7 +105,9 @@ def test_cli_errors(argv, message, capsys):
 
 def test_resume_errors(tmp_path, capsys):
     run = tmp_path / "run"
-    assert main(["optimize", "--iterations", "1", "--out", str(run), "--no-progress"]) == 0
+    # one iteration on the paper scenario finds nothing that passes the screen (status 3):
+    # the folder still holds a finished run to resume
+    assert main(["optimize", "--iterations", "1", "--out", str(run), "--no-progress"]) == 3
     capsys.readouterr()
     assert main(["optimize", "--resume", str(run), "--seed", "3"]) == 2
     assert "drop --optimizer, --seed and --options" in capsys.readouterr().err

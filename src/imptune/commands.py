@@ -124,10 +124,6 @@ def run_optimize(args: argparse.Namespace) -> int:
             _options(args.options),
         )
     out = args.resume if args.resume is not None else (args.out or "out/optimize")
-    from imptune.tuning.run import budget_warning
-
-    if (text := budget_warning(settings)) is not None:
-        print(f"warning: {text}", file=sys.stderr)
     r = tune(
         scenario,
         settings,
@@ -140,6 +136,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         checkpoint_every=args.checkpoint_every,
         certificate=args.certificate,
+        warn_budget=True,
     )
     if r.already_complete:
         print(

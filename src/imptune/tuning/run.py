@@ -309,7 +309,7 @@ def budget_warning(settings: TuningSettings) -> str | None:
     if need is None or settings.evals >= need:
         return None
     return (
-        f"--evals {settings.evals} is less than the first full iteration of "
+        f"a budget of {settings.evals} evaluations is less than the first full iteration of "
         f"{settings.optimizer} ({need} evaluations with these options): the search stops "
         "before it has looked around its first points"
     )
@@ -381,6 +381,7 @@ def tune(
     stop_after: int | None = None,
     evaluator: Any = None,
     certificate: bool = False,
+    warn_budget: bool = False,
 ) -> TuningResult:
     """Minimise eq. 17 over the gains with the chosen optimizer.
 
@@ -408,6 +409,8 @@ def tune(
     stop_after : stop after that many iterations (for tests of resuming).
     evaluator : a batch evaluator ``f = evaluator(X)`` with ``close()`` and
         ``description``, instead of the local or Dask one.
+    warn_budget : print a warning to stderr, after the checks, when the budget ends
+        before the optimizer's first full iteration (:func:`budget_warning`)
     certificate : also linearise the loop at the best gains
         (:func:`imptune.sim.stability.stability` on the compiled step, five
         operating points per contact segment) into ``results.json``.
@@ -436,6 +439,8 @@ def tune(
     point = check_run_folder(out, scenario, settings, resume=resume, overwrite=overwrite)
     checkpoint = point.checkpoint if point is not None else None
     complete = point is not None and point.complete
+    if warn_budget and not resume and (text := budget_warning(settings)) is not None:
+        print(f"warning: {text}", file=sys.stderr)
 
     # 2. the evaluator: a bad Dask address fails here, before the folder is touched
     made = None  # the evaluator this call makes (and closes); a given one is the caller's
