@@ -183,8 +183,10 @@ def test_joint_limits_are_reported(example):
     excess = np.maximum(lo - free.q, free.q - hi).max()
     assert m["max_position_limit_excess_rad"] == pytest.approx(excess, rel=1e-12) and excess > 0
     assert m["time_past_position_limit_s"] > 0.1 and m["max_velocity_limit_ratio"] > 1.0
-    tight = imptune.simulate(with_values(example, {"controller.torque_limits": [8.0] * 7}))
-    at_limit = np.any(np.abs(tight.tau) >= 8.0 * (1 - 1e-12), axis=1).sum() * 1e-3
+    # 30 N m: above the 26 N m pressing 20 N takes at joint 2 (a tighter limit is refused,
+    # imptune.scenario.plausibility), below the 39 N m lifting off takes
+    tight = imptune.simulate(with_values(example, {"controller.torque_limits": [30.0] * 7}))
+    at_limit = np.any(np.abs(tight.tau) >= 30.0 * (1 - 1e-12), axis=1).sum() * 1e-3
     assert tight.metrics["time_at_torque_limit_s"] == pytest.approx(at_limit) and at_limit > 0
     paper = imptune.simulate(imptune.paper_scenario()).metrics  # D-H: no limits
     assert paper["time_past_position_limit_s"] == paper["max_velocity_limit_ratio"] == 0.0

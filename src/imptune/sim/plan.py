@@ -17,6 +17,7 @@ from imptune.robot.model import RobotModel
 from imptune.scenario import surfaces
 from imptune.scenario.build import _rpy, build_robot, reachable_waypoints
 from imptune.scenario.loader import ScenarioError
+from imptune.scenario.plausibility import check_task, torque_limits
 from imptune.scenario.schema import PlateSpec, Scenario, delay_steps
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
@@ -291,6 +292,8 @@ def _prepare(scenario: Scenario) -> Prepared:
     c = scenario.controller
     if c.torque_limits is not None and len(c.torque_limits) != n:
         raise ScenarioError(f"controller.torque_limits: needs one value per joint ({n})")
+    # before anything is planned or compiled: a task the arm cannot do is refused here
+    check_task(scenario, robot)
     waypoints, notes = reachable_waypoints(scenario, robot)
     sim = scenario.simulation
     segs = scenario.task.segments
@@ -333,7 +336,7 @@ def _prepare(scenario: Scenario) -> Prepared:
     w_force = (window & counts) * (o.force_weight * scale)
 
     # the description file's effort limits unless the scenario gives its own (D-H: none)
-    limits = robot.effort_limit.copy() if c.torque_limits is None else np.array(c.torque_limits)
+    limits = torque_limits(scenario, robot)
     null_k = _per_joint(c.null_space_stiffness, n, "controller.null_space_stiffness")
     null_d = _per_joint(c.null_space_damping, n, "controller.null_space_damping")
     f64 = np.ascontiguousarray
