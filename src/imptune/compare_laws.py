@@ -74,9 +74,16 @@ class LawTable:
     scenario: Scenario | None = None
 
     def order(self) -> list[str]:
-        """Laws best first: most runs that pass the screen and limits, then median best."""
+        """Laws best first: most runs that pass the screen and limits, then fewest checks
+        failed by the law's best run, then median best."""
+
+        def failed(n: str) -> int:
+            rep = self.screens.get(n)
+            return 0 if rep is None else len(rep.failed)
+
         return sorted(
-            self.best, key=lambda n: (-sum(self.feasible[n]), float(np.median(self.best[n])))
+            self.best,
+            key=lambda n: (-sum(self.feasible[n]), failed(n), float(np.median(self.best[n]))),
         )
 
     def warnings(self) -> list[str]:
