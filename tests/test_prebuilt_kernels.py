@@ -125,6 +125,22 @@ def test_the_notice_is_printed_before_an_uncached_compile_only(capsys):
     assert capsys.readouterr().err == ""  # once
 
 
+def test_a_compile_says_when_it_starts_and_how_long_it_took(capsys):
+    imptune.simulate("paper")
+    cached = next(s for s in kernel._block.overloads if numba_setup._cached(kernel._block, s))
+    with numba_setup.compiling(kernel._block, "a cached kernel", 1.0, cached):
+        pass
+    assert capsys.readouterr().err == ""  # nothing compiles: nothing said
+    other = (types.literal(97), *cached[1:])
+    with numba_setup.compiling(kernel._block, "another kernel", 1.0, other):
+        pass
+    err = capsys.readouterr().err
+    # each on a line of its own, so a progress bar cannot swallow them
+    lines = [line for line in err.splitlines() if line]
+    assert lines[0].startswith("imptune: compiling another kernel for the first run")
+    assert lines[-1].startswith("imptune: compiled another kernel in ")
+
+
 def test_the_users_locator_list_keeps_imptunes_first(tmp_path):
     code = "from imptune.sim import kernel; print(kernel._block.stats.cache_path)"
     env = _env(IMPTUNE_CACHE_DIR=str(tmp_path), NUMBA_CACHE_LOCATOR_CLASSES="UserWideCacheLocator")

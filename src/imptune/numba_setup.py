@@ -31,6 +31,8 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
+import time
 import uuid
 from pathlib import Path
 
@@ -337,7 +339,7 @@ _announced: set[tuple[str, object]] = set()
 
 def announce_compile(
     dispatcher: object, what: str, seconds: float, signature: tuple | None = None
-) -> None:
+) -> bool:
     """Say so, once, before ``dispatcher`` compiles because no cached machine code exists.
 
     A first run otherwise waits in silence while Numba compiles; later
@@ -345,20 +347,67 @@ def announce_compile(
     about to be compiled), the cache's index is asked for that signature on
     this CPU; without it, for any entry of this CPU. An index copied from an
     install built on another CPU, or for another vector width, holds none.
+    Returns whether it announced a compile.
     """
     name = getattr(dispatcher, "__qualname__", str(dispatcher))
     if (name, signature) in _announced:
-        return
+        return False
     _announced.add((name, signature))
     if signature is None and getattr(dispatcher, "signatures", None):
-        return  # compiled in this process already
+        return False  # compiled in this process already
     if CACHE_DIR is not None and _cached(dispatcher, signature):
-        return
+        return False
     where = f"cached in {CACHE_DIR}" if CACHE_DIR is not None else "not cached"
-    print(
-        f"imptune: compiling {what} for the first run, about {seconds:.0f} s; {where}",
-        file=sys.stderr,
+    # a line of its own: a progress bar drawn on stderr must not swallow it
+    sys.stderr.write(
+        f"\nimptune: compiling {what} for the first run, about {seconds:.0f} s; {where}\n"
     )
+    sys.stderr.flush()
+    return True
+
+
+class compiling:  # lower case: a context manager, named like contextlib's
+    """``with compiling(dispatcher, what, seconds, signature): <the compile>``.
+
+    Announces the compile (:func:`announce_compile`); while it runs, an elapsed
+    counter ticks on its own line when stderr is a terminal (so a long compile
+    never looks hung), and its time is said when it ends. Nothing is printed
+    when the machine code is cached.
+    """
+
+    def __init__(
+        self, dispatcher: object, what: str, seconds: float, signature: tuple | None = None
+    ) -> None:
+        self.args = (dispatcher, what, seconds, signature)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._t0 = 0.0
+
+    def _tick(self) -> None:
+        _, what, seconds, _ = self.args
+        while not self._stop.wait(1.0):
+            elapsed = time.perf_counter() - self._t0
+            sys.stderr.write(f"\r  compiling {what}: {elapsed:4.0f} s (about {seconds:.0f} s)")
+            sys.stderr.flush()
+
+    def __enter__(self) -> compiling:
+        self._t0 = time.perf_counter()
+        if announce_compile(*self.args):
+            self._thread = threading.Thread(target=self._tick, daemon=True)
+            if sys.stderr.isatty():
+                self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._thread is None:
+            return
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+            sys.stderr.write("\r")
+        elapsed = time.perf_counter() - self._t0
+        sys.stderr.write(f"imptune: compiled {self.args[1]} in {elapsed:.0f} s\n")
+        sys.stderr.flush()
 
 
 def _cached(dispatcher: object, signature: tuple | None) -> bool:

@@ -16,7 +16,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from imptune.numba_setup import JIT as _BASE
-from imptune.numba_setup import announce_compile
+from imptune.numba_setup import compiling
 from imptune.robot import kernels as K
 from imptune.robot.inverse_kinematics import (
     arm_geometry,
@@ -165,8 +165,10 @@ def joint_path(
         )
     qd = np.zeros((S, n))
     qdd = np.zeros((S, n))
-    announce_compile(_rates, "the path planner", 5.0)
-    ok = _rates(robot.packed_joints, robot.base_R, robot.base_p, robot.tool, q, xd, xdd, qd, qdd)
+    with compiling(_rates, "the path planner", 5.0):
+        ok = _rates(
+            robot.packed_joints, robot.base_R, robot.base_p, robot.tool, q, xd, xdd, qd, qdd
+        )
     if not ok:
         raise ValueError("task: the desired path passes through a kinematic singularity")
     return q, qd, qdd

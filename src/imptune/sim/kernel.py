@@ -53,7 +53,7 @@ from numba.np.unsafe.ndarray import to_fixed_tuple
 from imptune import controllers as C
 from imptune.controllers import admittance, force_tracking, hybrid, impedance
 from imptune.controllers import variable_impedance as variable
-from imptune.numba_setup import INLINE, JIT, announce_compile, as_constant
+from imptune.numba_setup import INLINE, JIT, as_constant, compiling
 from imptune.robot import closed_form_pattern as CFP
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot import lane_dynamics as LD
@@ -1273,14 +1273,19 @@ def _call_block(key: tuple[int, int, int, int, bool, int, str, int], args: tuple
         direct(*key, *args)
         return
     # measured (docs/performance.md): the paper's kernel 15-17 s of CPU (the path planner's
-    # 5 s more, announced on its own), a general chain's 60-95 s (its dynamics and
-    # projector are unrolled for its joints)
-    estimate = 20.0 if key[0] == CLOSED_FORM else 90.0
+    # 5 s more, announced on its own), another law or surface on it 35-45 s, a general
+    # chain's 60-95 s (its dynamics and projector are unrolled for its joints)
+    if key[0] != CLOSED_FORM:
+        estimate = 90.0
+    elif key[5] != IMPEDANCE_FAMILY or key[2] != laws.PLANE:  # another law, or surface shape
+        estimate = 40.0
+    else:
+        estimate = 20.0
     # compiled (or loaded from the cache) for the literal signature itself: a call
     # through the dispatcher would first try, and fail, to compile it non-literal
     signature = tuple(types.literal(v) for v in key) + tuple(typeof(a) for a in args)
-    announce_compile(_block, "the simulation kernel", estimate, signature)
-    _block.compile(signature)
+    with compiling(_block, "the simulation kernel", estimate, signature):
+        _block.compile(signature)
     direct = _SPECIALISED.setdefault(layout_key, _block.get_overload(signature))
     direct(*key, *args)
 

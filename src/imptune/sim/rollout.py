@@ -278,3 +278,25 @@ def evaluate(
     """
     obj, status = evaluate_prepared([prepare(as_scenario(scenario))], gains, workers)
     return (obj[0], status[0]) if return_status else obj[0]
+
+
+def warm_up(scenario: Scenario | str, screen: bool = False) -> float:
+    """Compile, or load from the cache, every kernel a run of ``scenario`` uses.
+
+    One run at the scenario's gains (the path planner and the recording kernel)
+    and one evaluation (the lockstep kernel); with ``screen``, the safety screen
+    of that run too (the certificate's step). Returns the seconds it took: a
+    second or less once everything is cached.
+    """
+    import time
+
+    t0 = time.perf_counter()
+    sc = as_scenario(scenario)
+    gains = np.asarray(sc.controller.gains, dtype=float)
+    r = simulate(sc, gains)
+    evaluate(sc, gains[None, :], workers=1)
+    if screen and sc.safety.enabled:
+        from imptune.safety import screen as run_screen
+
+        run_screen(r)
+    return time.perf_counter() - t0

@@ -513,6 +513,12 @@ def _run(
     if progress and not complete:
         from tqdm.auto import tqdm
 
+        from imptune.sim.rollout import warm_up
+
+        # compile first, each compile on its own line: the bar and its ETA then start
+        # with the evaluations
+        warm_up(scenario)
+
         unit = "it" if settings.iterations is not None else "eval"
         bar = tqdm(
             total=total, unit=unit, desc=settings.optimizer, file=sys.stderr, dynamic_ncols=True
