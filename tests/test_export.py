@@ -16,6 +16,14 @@ from imptune.export import FORMATS, Gains, apparent_mass, export_gains, read_gai
 from imptune.scenario.build import build_robot, reachable_waypoints
 
 MASS = np.array([3.1, 2.4, 5.0])
+
+
+def convert(gains, fmt, **kw):
+    """The conversion alone: gains without a scenario are not screened, so this needs
+    ``accept_unsafe`` (tests/test_export_screen.py checks the screen's refusals)."""
+    return export_gains(gains, fmt, accept_unsafe=True, **kw)
+
+
 # fields of Isaac Lab's OperationalSpaceControllerCfg (isaaclab/controllers/
 # operational_space_cfg.py)
 ISAACLAB_FIELDS = {
@@ -36,7 +44,7 @@ def per_axis(seed=0):
 @pytest.mark.parametrize("fmt", ["ros2-admittance", "robosuite", "isaaclab", "yaml", "json"])
 def test_round_trip_returns_our_stiffness_and_damping(fmt):
     g = per_axis()
-    exported = export_gains(g, fmt, mass=MASS)
+    exported = convert(g, fmt, mass=MASS)
     back = read_gains(exported.text, fmt, mass=MASS)
     np.testing.assert_allclose(back.K, g[0:3], rtol=1e-12)
     np.testing.assert_allclose(back.B, g[3:6], rtol=1e-12)
@@ -46,9 +54,9 @@ def test_plain_formats_keep_the_integral_gain():
     g = per_axis(1)
     g[6:9] = [1.5, 2.5, 3.5]
     for fmt in ("yaml", "json"):
-        back = read_gains(export_gains(g, fmt).text, fmt)
+        back = read_gains(convert(g, fmt).text, fmt)
         np.testing.assert_array_equal(back.I, g[6:9])
-        assert export_gains(g, fmt).warnings == []
+        assert convert(g, fmt).warnings == []
 
 
 def test_conventions_reproduce_our_force_law():
@@ -56,16 +64,16 @@ def test_conventions_reproduce_our_force_law():
     g = Gains.from_vector(per_axis(2))
     e, v = np.array([0.01, -0.02, 0.005]), np.array([0.3, 0.1, -0.2])
     ours = g.K * e + g.B * v
-    ros = export_gains(g, "ros2-admittance", mass=MASS).parameters
+    ros = convert(g, "ros2-admittance", mass=MASS).parameters
     a = ros["admittance_controller"]["ros__parameters"]["admittance"]
     M, S, zeta = (np.array(a[k][:3]) for k in ("mass", "stiffness", "damping_ratio"))
     D = zeta * 2 * np.sqrt(M * S)  # zeta = D / (2 sqrt(M S))
     np.testing.assert_allclose(S * e + D * v, ours)
-    rs = export_gains(g, "robosuite", mass=MASS).parameters
+    rs = convert(g, "robosuite", mass=MASS).parameters
     kp, dr = np.array(rs["kp"]), np.array(rs["damping_ratio"])
     kd = 2 * np.sqrt(kp) * dr  # robosuite osc.py
     np.testing.assert_allclose(MASS * (kp * e + kd * v), ours)  # force = Lambda (kp e + kd v)
-    il = export_gains(g, "isaaclab").parameters
+    il = convert(g, "isaaclab").parameters
     assert il["inertial_dynamics_decoupling"] is False
     p = np.array(il["motion_stiffness_task"][:3])
     d = 2 * np.sqrt(p) * np.array(il["motion_damping_ratio_task"][:3])  # Isaac Lab's d_gains
@@ -73,26 +81,29 @@ def test_conventions_reproduce_our_force_law():
 
 
 def test_franka_keeps_k_and_reports_its_fixed_damping():
-    critical = export_gains([100.0, 20.0, 0.0], "franka")  # b = 2 sqrt(k) exactly
+    critical = convert([100.0, 20.0, 0.0], "franka")  # b = 2 sqrt(k) exactly
     assert critical.parameters["translational_stiffness"] == 100.0
-    assert critical.warnings == []
+    assert not any("damping" in w for w in critical.warnings)
     back = read_gains(critical.text, "franka")
     np.testing.assert_allclose(back.K, 100.0)
     np.testing.assert_allclose(back.B, 20.0)
-    other = export_gains([100.0, 40.0, 5.0], "franka")
+    other = convert([100.0, 40.0, 5.0], "franka")
     text = " ".join(other.warnings)
     assert "2 sqrt(K) = 20 N s/m" in text and "b = 40" in text and "integral" in text
     assert "# WARNING: franka_ros fixes the damping" in other.text
     np.testing.assert_allclose(read_gains(other.text, "franka").B, 20.0)  # franka's own
-    assert "outside franka_ros" in " ".join(export_gains([900.0, 60.0, 0], "franka").warnings)
+    with pytest.raises(InputError, match=r"translational_stiffness = 900 N/m .* 0\.\.400 N/m"):
+        export_gains([900.0, 60.0, 0], "franka")
+    over = convert([900.0, 60.0, 0], "franka")  # accepted: said in the file
+    assert "# UNSAFE: translational_stiffness = 900 N/m is outside" in over.text
     with pytest.raises(ValueError, match="one scalar for x, y and z"):
-        export_gains(per_axis(), "franka")
+        convert(per_axis(), "franka")
 
 
 def test_integral_gain_is_dropped_with_a_warning_in_the_file():
     g = [150.0, 30.0, 6.0]
     for fmt in ("franka", "ros2-admittance", "robosuite", "isaaclab"):
-        exported = export_gains(g, fmt, mass=MASS)
+        exported = convert(g, fmt, mass=MASS)
         assert any("no integral term" in w for w in exported.warnings), fmt
         assert "no integral term" in exported.text, fmt
         assert np.all(read_gains(exported.text, fmt, mass=MASS).I == 0.0)
@@ -100,18 +111,18 @@ def test_integral_gain_is_dropped_with_a_warning_in_the_file():
 
 def test_files_are_valid_for_their_targets():
     g = per_axis(3)
-    ros = yaml.safe_load(export_gains(g, "ros2-admittance", mass=MASS).text)
+    ros = yaml.safe_load(convert(g, "ros2-admittance", mass=MASS).text)
     a = ros["admittance_controller"]["ros__parameters"]["admittance"]
     assert a["selected_axes"] == [True, True, True, False, False, False]
     for key in ("mass", "stiffness", "damping_ratio"):
         assert len(a[key]) == 6
     assert min(a["mass"]) >= 0.0001 and max(a["stiffness"]) <= 1e8  # its validation bounds
-    tree = ast.parse(export_gains(g, "isaaclab").text)
+    tree = ast.parse(convert(g, "isaaclab").text)
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
     assert {kw.arg for kw in calls[0].keywords} <= ISAACLAB_FIELDS
-    rs = json.loads(export_gains(g, "robosuite", mass=MASS).text)
+    rs = json.loads(convert(g, "robosuite", mass=MASS).text)
     assert rs["type"] == "OSC_POSITION" and len(rs["kp"]) == 3
-    franka = yaml.safe_load(export_gains([100.0, 20.0, 0.0], "franka").text)
+    franka = yaml.safe_load(convert([100.0, 20.0, 0.0], "franka").text)
     assert set(franka) == {"translational_stiffness", "rotational_stiffness",
                            "nullspace_stiffness"}  # fmt: skip
 
@@ -167,7 +178,7 @@ def test_export_cli_from_results(tmp_path, capsys):
     np.testing.assert_allclose(back.K, 170.0)
     np.testing.assert_allclose(back.B, 29.0)
     assert "feasible: True" in out.read_text()
-    assert main(["export", "--gains", "100,20,1", "--format", "franka"]) == 0
+    assert main(["export", "--gains", "100,20,1", "--format", "franka", "--accept-unsafe"]) == 0
     captured = capsys.readouterr()
     assert "translational_stiffness: 100.0" in captured.out
     assert (

@@ -46,6 +46,7 @@ FLAG_NAMES = {
     "results": "--results",
     "format": "--format",
     "mass": "--mass",
+    "accept_unsafe": "--accept-unsafe",
     "pop_size": "--pop",
     "generations": "--generations",
     "rule": "--pick",

@@ -19,71 +19,124 @@ def _export_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scenario",
         "-s",
-        help="scenario for the apparent mass (default: the one in --results, else paper)",
+        help="scenario the gains are for: screened by a run on it, and the apparent mass "
+        "(default: the one in --results)",
     )
     p.add_argument("--format", "-f", required=True, choices=list(FORMATS), help="target")
     p.add_argument("--mass", help="apparent end-point mass [kg], 1 or 3 values (x,y,z)")
     p.add_argument("--out", "-o", help="file to write (default: print)")
+    p.add_argument(
+        "--accept-unsafe",
+        action="store_true",
+        help="export gains that fail the safety screen, are not screened, or set a target "
+        "parameter outside its range or never simulated (the file says so at its top)",
+    )
+
+
+def _results_file(text: str) -> tuple[Path, dict]:
+    path = Path(text)
+    if path.is_dir():
+        path = path / "results.json"
+    if not path.is_file():
+        raise ValueError(f"--results: no such file {path}")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--results: {path} is not valid JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"--results: {path} is not an imptune optimize results.json")
+    return path, data
+
+
+def _parse_mass(text: str | None):
+    import numpy as np
+
+    if text is None:
+        return None
+    if "_" in text:  # float() reads 1_0 as 10
+        raise ValueError(f"--mass: expected numbers like 4.2 or 4,5,6, got {text!r}")
+    try:
+        return np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise ValueError(f"--mass: expected numbers like 4.2 or 4,5,6, got {text!r}") from None
+
+
+def _report_of(stored: object, gains) -> bool:
+    """Whether ``stored`` is a screen report of ``gains`` (else the export screens them)."""
+    import numpy as np
+
+    if not isinstance(stored, dict):
+        return False
+
+    def per_axis(values: object):
+        g = np.ravel(np.asarray(values, dtype=float))
+        return np.repeat(g, 3) if g.size == 3 else g  # k, b, i -> kx ky kz bx ...
+
+    try:
+        screened, ours = per_axis(stored.get("gains", [])), per_axis(gains)
+    except (TypeError, ValueError):
+        return False
+    return screened.size == ours.size and bool(np.allclose(screened, ours, rtol=1e-12, atol=0))
 
 
 def run_export(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from imptune.export import export_gains, gains_from_results
     from imptune.scenario.loader import scenario_from_dict
 
     if (args.results is None) == (args.gains is None):
         raise ValueError("give exactly one of --results FILE or --gains K,B,I")
+    if args.out and Path(args.out).is_dir():
+        raise ValueError(f"--out: {args.out} is a folder; give the file to write")
     source: dict[str, object] = {}
     scenario = None
+    screen = constraints_met = recommended = None
+    run_warnings: list[str] = []
     if args.results is not None:
-        path = Path(args.results)
-        if path.is_dir():
-            path = path / "results.json"
-        if not path.is_file():
-            raise ValueError(f"--results: no such file {path}")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as err:
-            raise ValueError(f"--results: {path} is not valid JSON ({err})") from None
+        args.flag_names = {"gains": "--results"}  # the screen's refusals name the file
+        path, data = _results_file(args.results)
         gains, scenario_dict = gains_from_results(data)
         scenario = scenario_from_dict(scenario_dict, f"{path}: scenario")
-        source = {
-            "results": str(path),
-            "objective": data.get("objective"),
-            "feasible": data.get("feasible"),
-        }
+        source = {"results": str(path), "objective": data.get("objective")}
+        recommended = data.get("recommended")
+        run_warnings = [str(w) for w in data.get("warnings") or []]
+        # the run's own report, when it is of these gains on this scenario
+        if args.scenario is None and _report_of(data.get("screen"), gains):
+            screen = data["screen"]
+            # "feasible" is the [[objective.constraints]] verdict; True without limits
+            constraints_met = data.get("feasible") if data.get("constraints") else None
     else:
         gains = parse_gains(args.gains)
     if args.scenario is not None:
         scenario = read_scenario(args.scenario)
-    elif scenario is None and args.mass is None:
-        scenario = read_scenario("paper")
     if scenario is not None:
         source["scenario"] = scenario.name
-    mass = None
-    if args.mass is not None:
-        if "_" in args.mass:  # float() reads 1_0 as 10
-            raise ValueError(f"--mass: expected numbers like 4.2 or 4,5,6, got {args.mass!r}")
-        try:
-            mass = np.array([float(v) for v in args.mass.split(",")])
-        except ValueError:
-            raise ValueError(
-                f"--mass: expected numbers like 4.2 or 4,5,6, got {args.mass!r}"
-            ) from None
-    exported = export_gains(gains, args.format, scenario=scenario, mass=mass, source=source)
+    exported = export_gains(
+        gains,
+        args.format,
+        scenario=scenario,
+        mass=_parse_mass(args.mass),
+        source=source,
+        screen=screen,
+        constraints_met=constraints_met,
+        run_warnings=run_warnings,
+        recommended=recommended,
+        accept_unsafe=args.accept_unsafe,
+    )
     if args.out:
         from imptune.runfolder import write_text
 
-        out = Path(args.out)
-        if out.is_dir():
-            raise ValueError(f"--out: {out} is a folder; give the file to write")
-        write_text(out, exported.text)  # whole: an old file is replaced only by a complete one
+        # whole: an old file is replaced only by a complete one
+        write_text(Path(args.out), exported.text)
         print(f"wrote {args.out} ({args.format})")
     else:
         print(exported.text, end="")
+    print(exported.verdict, file=sys.stderr)
+    for u in exported.unsafe:
+        print(f"warning: UNSAFE (--accept-unsafe): {u}", file=sys.stderr)
     for w in exported.warnings:
         print(f"warning: {w}", file=sys.stderr)
+    for w in exported.run_warnings:
+        print(f"warning: run: {w}", file=sys.stderr)
     return 0
 
 
