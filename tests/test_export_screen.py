@@ -93,6 +93,11 @@ def test_a_failed_run_results_json_is_refused_and_accept_unsafe_says_so(tmp_path
     for c in failed:
         assert f"  {c['name']}: {c['detail']}" in err
     assert err.rstrip().endswith("export anyway with --accept-unsafe")
+    # every refusal in one error, the screen's first: to franka_ros this position-only run
+    # would also get a rotational spring it never simulated
+    status, _, err = run(["--results", str(tmp_path / "run"), "--format", "franka"], capsys)
+    assert status == 2 and err.startswith("error: --results: the run recommends no gains")
+    assert "\nalso refused:\n  controller.orientation: franka_ros' controller" in err
 
     out_file = tmp_path / "unsafe.json"
     argv = ["--results", str(tmp_path / "run"), "--format", "json", "--out", str(out_file)]

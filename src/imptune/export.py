@@ -341,18 +341,32 @@ def _values(v: FloatArray) -> str:
 
 @dataclass
 class _Context:
-    """What a format builder reads besides the gains: the run, and how refusals end."""
+    """What a format builder reads besides the gains: the run, and the refusals so far."""
 
     sim: _Simulated | None
     accept_unsafe: bool
-    unsafe: list[str] = field(default_factory=list)
+    refusals: list[tuple[str, str]] = field(default_factory=list)  # (argument, message)
 
-    def refuse(self, argument: str, message: str) -> None:
-        """An error, or with ``accept_unsafe`` a line in :attr:`Export.unsafe`."""
-        if not self.accept_unsafe:
-            end = "\n" if "\n" in message else "; "  # a list of checks ends on its own line
-            raise InputError(argument, f"{message}{end}export anyway with `accept_unsafe`")
-        self.unsafe.append(message)
+    @property
+    def unsafe(self) -> list[str]:
+        return [message for _, message in self.refusals]
+
+    def refuse(self, argument: str, message: str, *, first: bool = False) -> None:
+        """Refuse the export (raised by :meth:`check`, all at once), or with
+        ``accept_unsafe`` a line in :attr:`Export.unsafe`."""
+        self.refusals.insert(0 if first else len(self.refusals), (argument, message))
+
+    def check(self) -> None:
+        """One error naming every refusal, the first one's argument leading."""
+        if not self.refusals or self.accept_unsafe:
+            return
+        (argument, text), others = self.refusals[0], self.refusals[1:]
+        if others:
+            text += "\nalso refused:" + "".join(
+                f"\n  {f'`{a}`' if a.isidentifier() else a}: {m}" for a, m in others
+            )
+        end = "\n" if "\n" in text else "; "  # a list ends on its own line
+        raise InputError(argument, f"{text}{end}export anyway with `accept_unsafe`")
 
     def franka_range(self, argument: str, name: str, value: float) -> None:
         lo, hi, unit = FRANKA_RANGES[name]
@@ -955,8 +969,7 @@ def export_gains(
             "format", f"{format} needs the arm's apparent mass; give `scenario` or `mass`"
         )
     ctx = _Context(None if scenario is None else _Simulated.of(scenario), accept_unsafe)
-    # the target's own limits first: they need no run
-    params, warnings, notes = fmt.build(g, m, ctx)
+    params, warnings, notes = fmt.build(g, m, ctx)  # what the target cannot take: errors here
 
     run_warnings = list(run_warnings or [])
     report = _screen_dict(screen)
@@ -969,11 +982,13 @@ def export_gains(
         run_warnings += [w for w in own if w not in run_warnings]
     passed = report is not None and _screen_passed(report)
     withdrawn = "the run recommends no gains (recommended = false)" if recommended is False else ""
+    # the screen's verdict leads: it is about the gains themselves, the rest about the target
     if report is None:
         ctx.refuse(
             "gains",
             "the gains are not screened: give `scenario` (the one they are for) to screen them "
             "by a run",
+            first=True,
         )
     elif not passed:
         failed = _failed_checks(report) or [{"name": "screen", "detail": "no check was made"}]
@@ -982,9 +997,11 @@ def export_gains(
             (withdrawn + ": " if withdrawn else "")
             + f"the gains fail the safety screen ({where}):\n"
             + "\n".join(f"  {c['name']}: {c['detail']}" for c in failed),
+            first=True,
         )
     elif withdrawn:
-        ctx.refuse("gains", withdrawn + ", though the screen of its best gains passes")
+        ctx.refuse("gains", withdrawn + ", though the screen of its best gains passes", first=True)
+    ctx.check()
     feasible = None if report is None else passed and constraints_met is not False
 
     header = []
