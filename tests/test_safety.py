@@ -245,3 +245,29 @@ def test_metric_checks_need_no_linearisation(calibrated):
     rep = screen(imptune.simulate(calibrated, INITIAL), checks=METRIC_CHECKS)
     assert "stability" not in verdicts(rep)
     assert all(math.isfinite(c.value) or c.verdict != "pass" for c in rep.checks)
+
+
+def test_a_robust_tuning_whose_worlds_diverge_is_not_recommended(tmp_path, capsys):
+    """One world of [uncertainty] on a 1e10 N/m plate diverges at every gain vector."""
+    sc = as_scenario("paper-calibrated")
+    sc = with_values(
+        sc,
+        {
+            **{f"task.segments[{k}].duration": 0.5 for k in range(7)},
+            "uncertainty": {
+                "plate": {"stiffness": {"log_uniform": [1e9, 1e10]}},
+                "samples": 2,
+                "reduce": "worst",
+            },
+        },
+    )
+    path = tmp_path / "worlds.toml"
+    save_scenario(sc, path)
+    out = tmp_path / "run"
+    argv = ["optimize", "-s", str(path), "--iterations", "1", "--out", str(out), "--no-progress"]
+    assert main(argv) == 3
+    text = capsys.readouterr().out
+    assert "worlds_divergence" in text and "better than" not in text
+    res = json.loads((out / "results.json").read_text())
+    checks = {c["name"]: c["verdict"] for c in res["screen"]["checks"]}
+    assert checks["worlds_divergence"] == "fail" and res["recommended"] is False
