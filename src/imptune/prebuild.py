@@ -6,7 +6,9 @@ set to that folder, so a fresh install's first ``imptune simulate`` or
 compiling it for about 20 s (docs/performance.md, "A fast first start").
 It compiles what the paper scenarios use: the closed-form kernel, its
 recording and lockstep paths, and the path planner. Other robots and
-controllers compile at their first use, as before, with a notice.
+controllers compile at their first use, with a notice: shipping every
+specialisation would multiply the install's compile (a general chain's kernel
+alone takes 60-95 s).
 
 The code is for the CPU, Python and Numba of the build; elsewhere Numba
 finds no matching entry and compiles. ``manifest.json`` beside the kernels

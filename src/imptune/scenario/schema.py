@@ -108,7 +108,8 @@ def _unit(v: list[float]) -> list[float]:
 class PlateSpec(_Spec):
     """The surface the end point presses on (a plane by default), with compliant contact.
 
-    In a file the table is ``[surface]`` or, as before, ``[plate]``.
+    In a file the table is ``[surface]`` or ``[plate]`` (the paper scenarios'
+    name, a plane being the paper's plate); one of the two, not both.
     """
 
     #: plane (``point``, ``normal``), sphere (``center``, ``radius``), cylinder
