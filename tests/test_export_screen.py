@@ -87,7 +87,7 @@ def test_a_failed_run_results_json_is_refused_and_accept_unsafe_says_so(tmp_path
 
     status, out, err = run(["--results", str(tmp_path / "run"), "--format", "json"], capsys)
     assert status == 2 and out == ""
-    assert err.startswith("error: --results: the run recommends no gains")
+    assert _error_line(err).startswith("error: --results: the run recommends no gains")
     failed = [c for c in data["screen"]["checks"] if c["verdict"] == "fail"]
     assert {c["name"] for c in failed} >= {"rms_position_error"}
     for c in failed:
@@ -96,7 +96,9 @@ def test_a_failed_run_results_json_is_refused_and_accept_unsafe_says_so(tmp_path
     # every refusal in one error, the screen's first: to franka_ros this position-only run
     # would also get a rotational spring it never simulated
     status, _, err = run(["--results", str(tmp_path / "run"), "--format", "franka"], capsys)
-    assert status == 2 and err.startswith("error: --results: the run recommends no gains")
+    assert status == 2 and _error_line(err).startswith(
+        "error: --results: the run recommends no gains"
+    )
     assert "\nalso refused:\n  controller.orientation: franka_ros' controller" in err
 
     out_file = tmp_path / "unsafe.json"
@@ -123,7 +125,9 @@ def test_a_failed_run_results_json_is_refused_and_accept_unsafe_says_so(tmp_path
 def test_gains_without_a_scenario_are_not_called_screened(capsys):
     status, out, err = run(["--gains", "100,20,0", "--format", "yaml"], capsys)
     assert status == 2 and out == ""
-    assert err.startswith("error: --gains: the gains are not screened: give --scenario")
+    assert _error_line(err).startswith(
+        "error: --gains: the gains are not screened: give --scenario"
+    )
     status, out, err = run(["--gains", "100,20,0", "--format", "yaml", "--accept-unsafe"], capsys)
     assert status == 0
     assert "# safety screen: NOT SCREENED" in out and "# feasible: unknown" in out
@@ -133,7 +137,9 @@ def test_gains_without_a_scenario_are_not_called_screened(capsys):
 def test_old_results_json_without_a_screen_is_screened_by_a_run(tmp_path, capsys):
     old = results_file(tmp_path / "old.json", BAD, PAPER)  # before the screen: no such keys
     status, _, err = run(["--results", str(old), "--format", "yaml"], capsys)
-    assert status == 2 and err.startswith("error: --results: the gains fail the safety screen")
+    assert status == 2 and _error_line(err).startswith(
+        "error: --results: the gains fail the safety screen"
+    )
     assert "a run of these gains on scenario 'paper-calibrated'" in err
     good = results_file(tmp_path / "good.json", GOOD, PAPER)
     status, out, err = run(["--results", str(good), "--format", "yaml"], capsys)
@@ -199,7 +205,9 @@ def test_a_position_only_run_gets_no_invented_rotational_spring(capsys):
     argv = ["--scenario", "examples/panda-press.toml", "--gains", "400,40,0", "--format", "franka"]
     status, out, err = run(argv, capsys)
     assert status == 2 and out == ""
-    assert err.startswith("error: controller.orientation: ") and "rotational_stiffness" in err
+    # a first compile's notice may come first, on lines of its own
+    error = _error_line(err)
+    assert error.startswith("error: controller.orientation: ") and "rotational_stiffness" in err
     status, out, err = run([*argv, "--accept-unsafe"], capsys)
     assert status == 0
     params = yaml.safe_load(out)
@@ -284,7 +292,9 @@ def test_franka_refuses_values_outside_its_ranges(capsys):
         capsys,
     )
     assert status == 2 and out == ""
-    assert err.startswith("error: controller.orientation_stiffness: rotational_stiffness = 50 ")
+    assert _error_line(err).startswith(
+        "error: controller.orientation_stiffness: rotational_stiffness = 50 "
+    )
     assert "range 0..30 N m/rad" in err
     with pytest.raises(InputError, match=r"translational_stiffness = 900 N/m .*0\.\.400 N/m"):
         export_gains([900.0, 60.0, 0.0], "franka", scenario=sc)
@@ -299,3 +309,8 @@ def test_franka_refuses_values_outside_its_ranges(capsys):
     assert yaml.safe_load(accepted.text)["rotational_stiffness"] == 50.0
     assert "# UNSAFE: rotational_stiffness = 50 N m/rad is outside" in accepted.text
     assert "# UNSAFE: translational_stiffness = 900 N/m is outside" in accepted.text
+
+
+def _error_line(err: str) -> str:
+    """The first line of the error (a compile notice may precede it on stderr)."""
+    return next(line for line in err.splitlines() if line.startswith("error: "))
