@@ -102,8 +102,7 @@ class LawTable:
                 )
             sc = self.scenario if self.scenario is not None else run.scenario
             out += [f"{law}: {w}" for w in position_warnings(run.metrics, self.start_metrics, sc)]
-            model = _robot(run)
-            out += [f"{law}: {w}" for w in singularity_warnings(run.metrics, model)]
+            out += [f"{law}: {w}" for w in singularity_warnings(run.metrics, run.robot_model)]
         return out
 
     def markdown(self) -> str:
@@ -260,12 +259,6 @@ def _threads(workers: int | None) -> int:
     from imptune.sim.rollout import default_workers
 
     return default_workers() if workers is None else workers
-
-
-def _robot(run: SimulationResult):
-    from imptune.scenario.build import build_robot
-
-    return build_robot(run.scenario.robot)
 
 
 def plot_forces(runs: dict[str, SimulationResult], path: str | Path) -> Path:

@@ -360,7 +360,6 @@ class _Context:
     """What the checks need besides the run: the robot's limits and the segments' times."""
 
     def __init__(self, result: SimulationResult) -> None:
-        from imptune.scenario.build import build_robot
         from imptune.sim.plan import prepare
 
         prepared = prepare(result.scenario)
@@ -370,7 +369,7 @@ class _Context:
         torque = np.asarray(prepared.plan.controller.torque_limit, dtype=float)
         self.finite_torque = bool(np.isfinite(torque).any())
         self.finite_speed = bool(np.isfinite(robot.velocity_limit).any())
-        self._robot = robot if robot is not None else build_robot(result.scenario.robot)
+        self._robot = robot
         self._w_max: float | None = None
 
     @property

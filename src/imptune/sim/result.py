@@ -44,6 +44,8 @@ class SimulationResult:
     x_measured: FloatArray | None = None
     metrics: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: the robot model the run was made with (None: rebuilt from the scenario when asked)
+    robot: object = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         # effort and speed follow from the stored series, whichever code built the result
@@ -58,10 +60,18 @@ class SimulationResult:
 
         See :func:`imptune.sim.metrics.singularity_warnings` for the threshold.
         """
-        from imptune.scenario.build import build_robot
         from imptune.sim.metrics import singularity_warnings
 
-        return singularity_warnings(self.metrics, build_robot(self.scenario.robot))
+        return singularity_warnings(self.metrics, self.robot_model)
+
+    @property
+    def robot_model(self):
+        """The :class:`~imptune.robot.model.RobotModel` of the run (kept, not re-parsed)."""
+        if self.robot is not None:
+            return self.robot
+        from imptune.scenario.build import build_robot
+
+        return build_robot(self.scenario.robot)
 
     def screen(self, safety=None):
         """The safety screen of this run (:func:`imptune.safety.screen`; default limits:

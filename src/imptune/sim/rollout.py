@@ -126,6 +126,7 @@ def _result(
         x_measured=rec.x_measured[:k],
         metrics=metrics,
         notes=list(prepared.notes),
+        robot=prepared.robot,
     )
 
 
