@@ -243,7 +243,12 @@ def _load_commands() -> None:
     """Import the modules that register further sub-commands."""
     import importlib
 
-    for mod in ("imptune.commands", "imptune.commands_gains", "imptune.commands_mujoco"):
+    for mod in (
+        "imptune.commands",
+        "imptune.commands_gains",
+        "imptune.commands_mujoco",
+        "imptune.commands_identify",
+    ):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as err:

@@ -1,0 +1,591 @@
+"""From a recorded log to the surface the arm pressed on (docs/identification.md).
+
+The end point ``p`` and its velocity ``v = J(q) qd`` come from the log's joint
+states through the scenario's robot model; the surface's force on the robot is
+the simulator's own law (:mod:`imptune.sim.laws`, :func:`imptune.sim.kernel._contact`):
+
+- depth ``d = delta + n . (p0 - p)`` below a plane through ``p0`` (``plate.point``)
+  moved ``delta`` along its normal ``n = Ry(tilt_y) Rx(tilt_x) n0`` (the tilts of
+  ``[uncertainty]``: about world x, then y);
+- Kelvin-Voigt ``f_n = k d + b dd`` or Hunt-Crossley ``f_n = k d^p (1 + c dd)`` with
+  ``dd = -n . v``, zero unless ``d > 1e-12 m`` and ``f_n > 0``;
+- Coulomb friction ``-mu f_n v_t / sqrt(|v_t|^2 + v_eps^2)``;
+- and, on the sensor's side, a constant force bias and a delay.
+
+:func:`identify` fits these parameters to the logged force (all three axes) by
+``scipy.optimize.least_squares`` and reports each with its standard deviation from
+``s^2 (J^T J)^-1``, and names the parameters the log cannot tell apart.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imptune.errors import InputError
+from imptune.logs import LogTable
+from imptune.scenario import Scenario, save_scenario, with_values
+from imptune.scenario.build import build_robot
+from imptune.sim.laws import CONTACT_DEPTH_TOL
+
+FloatArray = NDArray[np.float64]
+
+#: a direction of the (column-scaled) Jacobian with a singular value below this
+#: fraction of the largest is one the log does not see: its parameters are named
+RANK_TOL = 1e-7
+#: a null direction names the parameters whose share in it is at least this
+NULL_SHARE = 0.1
+#: the force above which a sample is taken for contact in the starting guess,
+#: as a fraction of the log's largest force
+CONTACT_FRACTION = 0.05
+#: z of the two-sided 95 % normal interval
+Z95 = 1.959963984540054
+
+UNITS = {
+    "plate.offset": "m",
+    "plate.tilt_x_deg": "deg",
+    "plate.tilt_y_deg": "deg",
+    "plate.stiffness": "N/m",
+    "plate.damping": "N s/m",
+    "plate.exponent": "-",
+    "plate.friction": "-",
+    "sensor.bias_fx": "N",
+    "sensor.bias_fy": "N",
+    "sensor.bias_fz": "N",
+    "sensor.force_delay": "s",
+}
+
+#: Hunt-Crossley's F = k d^p (1 + c dd): other units for k and c
+HUNT_CROSSLEY_UNITS = {"plate.stiffness": "N/m^p", "plate.damping": "s/m"}
+
+
+@dataclass
+class Estimate:
+    """One fitted parameter: its value and standard deviation, or None if the log cannot tell."""
+
+    name: str
+    value: float | None
+    sd: float | None
+    unit: str
+    truth_hint: str = ""  # why it is not identifiable, when it is not
+
+    @property
+    def identifiable(self) -> bool:
+        return self.value is not None
+
+    def interval(self, z: float = Z95) -> tuple[float, float] | None:
+        if self.value is None or self.sd is None:
+            return None
+        return self.value - z * self.sd, self.value + z * self.sd
+
+
+@dataclass
+class Identification:
+    """What :func:`identify` found: the estimates, the fitted scenario and how well it fits."""
+
+    estimates: list[Estimate]
+    scenario: Scenario  # the input scenario with the identified values put in
+    covariance: FloatArray  # (P, P) over all fitted parameters, NaN where not identifiable
+    residual_rms: FloatArray  # (3,) per force axis [N]
+    residuals: FloatArray  # (S, 3) measured minus fitted force [N]
+    fitted_force: FloatArray  # (S, 3) [N]
+    measured_force: FloatArray  # (S, 3) world frame [N]
+    condition: float  # of the column-scaled Jacobian (inf if rank deficient)
+    rank: int
+    not_identifiable: list[list[str]]  # groups the log cannot tell apart (each a null direction)
+    no_effect: list[str]  # parameters that do not change the fitted force at all
+    contacts: list[dict[str, float]]  # episodes: onset and end [s], onset sd [s]
+    t: FloatArray
+    normal_force_measured: FloatArray  # (S,) along the fitted normal [N]
+    normal_force_fitted: FloatArray
+    model: str
+    elapsed_s: float
+    samples: int
+    notes: list[str] = field(default_factory=list)
+
+    def estimate(self, name: str) -> Estimate:
+        for e in self.estimates:
+            if e.name == name:
+                return e
+        raise KeyError(name)
+
+    def lines(self) -> list[str]:
+        out = [f"{'parameter':22s} {'estimate':>14s} {'sd':>11s}  unit"]
+        for e in self.estimates:
+            if e.value is None:
+                out.append(f"{e.name:22s} {'not identifiable':>14s} {'':>11s}  {e.unit}")
+            else:
+                out.append(f"{e.name:22s} {e.value:14.7g} {e.sd:11.3g}  {e.unit}")
+        rms = ", ".join(f"{a} {v:.4g}" for a, v in zip("xyz", self.residual_rms))
+        out.append(f"residual RMS [N]: {rms}")
+        out.append(f"Jacobian: rank {self.rank} of {len(self.estimates)}, "
+                   f"condition {self.condition:.3g} (columns scaled to unit length)")  # fmt: skip
+        for group in self.not_identifiable:
+            out.append("not identifiable (the log cannot tell apart): " + ", ".join(group))
+        if self.no_effect:
+            out.append("no effect on the logged force: " + ", ".join(self.no_effect))
+        for c in self.contacts[:5]:
+            out.append(f"contact from {c['onset_s']:.4f} s (sd {c['onset_sd_s']:.2g} s) "
+                       f"to {c['end_s']:.4f} s")  # fmt: skip
+        if len(self.contacts) > 5:
+            out.append(f"(and {len(self.contacts) - 5} more contacts: identify.json)")
+        return out
+
+    def to_dict(self) -> dict:
+        names = [e.name for e in self.estimates]
+        cov = self.covariance
+        return {
+            "model": self.model,
+            "samples": self.samples,
+            "elapsed_s": self.elapsed_s,
+            "estimates": [
+                {
+                    "name": e.name,
+                    "value": e.value,
+                    "sd": e.sd,
+                    "unit": e.unit,
+                    "interval_95": e.interval(),
+                    "reason": e.truth_hint or None,
+                }
+                for e in self.estimates
+            ],
+            "parameters": names,
+            "covariance": [[None if math.isnan(v) else v for v in row] for row in cov.tolist()],
+            "residual_rms_n": self.residual_rms.tolist(),
+            "rank": self.rank,
+            "condition": None if math.isinf(self.condition) else self.condition,
+            "not_identifiable": self.not_identifiable,
+            "no_effect": self.no_effect,
+            "contacts": self.contacts,
+            "notes": self.notes,
+        }
+
+    def save(self, out_dir: str | Path, figures: bool = True) -> list[Path]:
+        """identified.toml, identify.json, identify.md and (``figures``) identify_force.png."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        written = [out / "identified.toml", out / "identify.json", out / "identify.md"]
+        save_scenario(self.scenario, written[0])
+        written[1].write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        written[2].write_text(self.markdown())
+        if figures:
+            written.append(self.plot(out / "identify_force.png"))
+        return written
+
+    def markdown(self) -> str:
+        rows = ["| parameter | estimate | sd | 95 % interval | unit |", "|---|---|---|---|---|"]
+        for e in self.estimates:
+            if e.value is None:
+                rows.append(f"| {e.name} | not identifiable | | {e.truth_hint} | {e.unit} |")
+            else:
+                lo, hi = e.interval()
+                rows.append(f"| {e.name} | {e.value:.7g} | {e.sd:.3g} | [{lo:.6g}, {hi:.6g}] "
+                            f"| {e.unit} |")  # fmt: skip
+        text = [f"# Identification ({self.model}, {self.samples} samples, "
+                f"{self.elapsed_s:.2f} s)", "", *rows, ""]  # fmt: skip
+        text += [f"- {line}" for line in self.lines()[len(self.estimates) + 1 :]]
+        text += ["", "Notes:", *[f"- {n}" for n in self.notes], ""]
+        return "\n".join(text)
+
+    def plot(self, path: str | Path) -> Path:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, (a, b) = plt.subplots(2, 1, figsize=(7.5, 4.8), sharex=True)
+        a.plot(self.t, self.normal_force_measured, lw=0.8, color="0.5", label="logged")
+        a.plot(self.t, self.normal_force_fitted, lw=1.0, color="C0", label="fitted model")
+        a.set_ylabel("normal force [N]")
+        a.legend(loc="upper right")
+        b.plot(self.t, self.normal_force_measured - self.normal_force_fitted, lw=0.6, color="C3")
+        b.set_ylabel("residual [N]")
+        b.set_xlabel("t [s]")
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return Path(path)
+
+
+def _unit(name: str, model: str) -> str:
+    if model == "hunt-crossley" and name in HUNT_CROSSLEY_UNITS:
+        return HUNT_CROSSLEY_UNITS[name]
+    return UNITS[name]
+
+
+def kinematics(robot, q: FloatArray, qd: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """End point (S, 3) [m] and its velocity (S, 3) [m/s] along the logged joint path."""
+    S = q.shape[0]
+    p = np.empty((S, 3))
+    v = np.empty((S, 3))
+    for s in range(S):
+        p[s] = robot.fk(q[s])
+        v[s] = robot.jacobian(q[s]) @ qd[s]
+    return p, v
+
+
+def _rotation_xy(tx_deg: float, ty_deg: float) -> FloatArray:
+    from imptune.scenario.uncertainty import _rotation_xy as rot
+
+    return rot(tx_deg, ty_deg)
+
+
+class _Model:
+    """The contact force of the simulator as a function of the fitted parameters."""
+
+    def __init__(self, scenario, p, v, t, model, friction, bias, delay):
+        plate = scenario.plate
+        self.n0 = np.asarray(plate.normal, dtype=float)
+        self.p0 = np.asarray(plate.point, dtype=float)
+        self.offset0 = float(plate.true_offset)
+        self.v_eps = float(plate.friction_velocity)
+        self.p, self.v, self.t = p, v, t
+        self.hc = model == "hunt-crossley"
+        names = ["plate.offset", "plate.tilt_x_deg", "plate.tilt_y_deg", "plate.stiffness",
+                 "plate.damping"]  # fmt: skip
+        if self.hc:
+            names.append("plate.exponent")
+        if friction:
+            names.append("plate.friction")
+        if bias:
+            names += ["sensor.bias_fx", "sensor.bias_fy", "sensor.bias_fz"]
+        if delay:
+            names.append("sensor.force_delay")
+        self.names = names
+        self.index = {n: k for k, n in enumerate(names)}
+
+    def split(self, theta):
+        get = {n: theta[k] for n, k in self.index.items()}
+        return get
+
+    def normal(self, theta):
+        g = self.split(theta)
+        n = _rotation_xy(g["plate.tilt_x_deg"], g["plate.tilt_y_deg"]) @ self.n0
+        return n / np.linalg.norm(n)
+
+    def force(self, theta):
+        """(S, 3) force on the robot [N], its normal part (S,) and the depth (S,) [m]."""
+        g = self.split(theta)
+        n = self.normal(theta)
+        p, v = self.p, self.v
+        tau = g.get("sensor.force_delay", 0.0)
+        if tau != 0.0:
+            # the sensor reports at t what happened at t - tau
+            ts = self.t - tau
+            p = np.column_stack([np.interp(ts, self.t, p[:, a]) for a in range(3)])
+            v = np.column_stack([np.interp(ts, self.t, v[:, a]) for a in range(3)])
+        depth = self.offset0 + g["plate.offset"] + (self.p0 - p) @ n
+        vn = v @ n
+        k, c = g["plate.stiffness"], g["plate.damping"]
+        if self.hc:
+            fn = k * np.maximum(depth, 0.0) ** g["plate.exponent"] * (1.0 + c * -vn)
+        else:
+            fn = k * depth - c * vn
+        fn = np.where((depth > CONTACT_DEPTH_TOL) & (fn > 0.0), fn, 0.0)
+        f = fn[:, None] * n
+        mu = g.get("plate.friction", 0.0)
+        if mu != 0.0:
+            vt = v - vn[:, None] * n
+            s = -mu * fn / np.sqrt(np.einsum("ij,ij->i", vt, vt) + self.v_eps**2)
+            f = f + s[:, None] * vt
+        if "sensor.bias_fx" in g:
+            f = f + np.array([g["sensor.bias_fx"], g["sensor.bias_fy"], g["sensor.bias_fz"]])
+        return f, fn, depth
+
+
+def identify(
+    log: LogTable,
+    scenario: Scenario,
+    model: str | None = None,
+    friction: bool = True,
+    bias: bool = True,
+    delay: bool = False,
+) -> Identification:
+    """Fit the scenario's plane, contact law, friction, sensor bias (and delay) to ``log``.
+
+    ``model``: "kelvin-voigt" or "hunt-crossley" (default: the scenario's
+    ``plate.model``). The robot model is the scenario's; the log's joints must match it.
+    """
+    from scipy.optimize import least_squares
+
+    start = time.perf_counter()
+    notes = list(log.notes)
+    plate = scenario.plate
+    if plate.shape != "plane":
+        raise InputError(
+            "scenario", f"identify fits a plane; the scenario's surface is a {plate.shape}"
+        )
+    model = model or plate.model
+    if model not in ("kelvin-voigt", "hunt-crossley"):
+        raise InputError("model", f"{model!r}; expected 'kelvin-voigt' or 'hunt-crossley'")
+    robot = build_robot(scenario.robot)
+    if log.n_joints != robot.n_joints:
+        raise InputError(
+            "log", f"has {log.n_joints} joints, the scenario's robot {robot.n_joints}"
+        )
+    p, v = kinematics(robot, log.q, log.qd)
+    f_meas = log.force_world(robot)
+    if log.wrench_frame == "tool":
+        notes.append("wrench: turned from the tool frame into the world frame by the model's FK")
+    m = _Model(scenario, p, v, log.t, model, friction, bias, delay)
+    theta0 = _start(m, f_meas, scenario, notes)
+
+    def residual(theta):
+        return (m.force(theta)[0] - f_meas).ravel()
+
+    x_scale = _scales(m, theta0)
+    fit = least_squares(
+        residual, theta0, x_scale=x_scale, method="trf", ftol=1e-15, xtol=1e-15, gtol=1e-15,
+        max_nfev=200 * len(theta0),
+    )  # fmt: skip
+    theta = fit.x
+    J = _jacobian(residual, theta, x_scale)
+    r = residual(theta)
+    dof = max(r.size - theta.size, 1)
+    s2 = float(r @ r) / dof
+    cov, rank, cond, groups, no_effect = _covariance(J, s2, m.names)
+    unknown = {n for g in groups for n in g} | set(no_effect)
+    estimates = []
+    for k, name in enumerate(m.names):
+        if name in unknown:
+            why = (
+                "no effect on the force"
+                if name in no_effect
+                else "not separable from "
+                + (", ".join(x for g in groups if name in g for x in g if x != name))
+            )
+            estimates.append(Estimate(name, None, None, _unit(name, model), why))
+        else:
+            sd = float(np.sqrt(cov[k, k]))
+            estimates.append(Estimate(name, float(theta[k]), sd, _unit(name, model)))
+    f_fit, fn_fit, depth = m.force(theta)
+    n = m.normal(theta)
+    resid = f_meas - f_fit
+    contacts = _contacts(log.t, depth, fn_fit, v @ n, estimates)
+    fitted = _fitted_scenario(scenario, m, estimates, model, notes)
+    return Identification(
+        estimates=estimates,
+        scenario=fitted,
+        covariance=cov,
+        residual_rms=np.sqrt(np.mean(resid**2, axis=0)),
+        residuals=resid,
+        fitted_force=f_fit,
+        measured_force=f_meas,
+        condition=cond,
+        rank=rank,
+        not_identifiable=groups,
+        no_effect=no_effect,
+        contacts=contacts,
+        t=log.t,
+        normal_force_measured=f_meas @ n,
+        normal_force_fitted=f_fit @ n,
+        model=model,
+        elapsed_s=time.perf_counter() - start,
+        samples=log.samples,
+        notes=notes,
+    )
+
+
+def _start(m: _Model, f: FloatArray, scenario: Scenario, notes: list[str]) -> FloatArray:
+    """A starting point: the scenario's plane, and k, b (or c, p) from a linear fit in contact."""
+    plate = scenario.plate
+    theta = np.zeros(len(m.names))
+    ix = m.index
+    k0, b0 = plate.stiffness, plate.damping_value
+    fn = f @ m.n0
+    big = np.max(np.abs(fn)) if fn.size else 0.0
+    on = fn > CONTACT_FRACTION * big if big > 0 else np.zeros(fn.size, bool)
+    if "sensor.bias_fx" in ix and (~on).sum() > 0:
+        b = np.mean(f[~on], axis=0)
+        theta[ix["sensor.bias_fx"] : ix["sensor.bias_fz"] + 1] = b
+    if on.sum() >= 3:
+        # f_n = k (offset - n0 . p) - b n0 . v: linear in (k offset, k, b)
+        A = np.column_stack([np.ones(on.sum()), -m.p[on] @ m.n0, -m.v[on] @ m.n0])
+        sol, *_ = np.linalg.lstsq(A, fn[on], rcond=None)
+        if sol[1] > 0:
+            k0, b0 = float(sol[1]), float(sol[2])
+            theta[ix["plate.offset"]] = sol[0] / sol[1] - m.n0 @ m.p0 - m.offset0
+    else:
+        notes.append("no contact in the log (no force above 5 % of its largest): the surface "
+                     "cannot be identified")  # fmt: skip
+    if m.hc:
+        depth = np.maximum(theta[ix["plate.offset"]] + m.offset0 + (m.p0 - m.p[on]) @ m.n0, 0)
+        d_mean = float(np.mean(depth)) if on.any() and np.mean(depth) > 0 else 1e-3
+        expo = plate.exponent
+        theta[ix["plate.exponent"]] = expo
+        theta[ix["plate.stiffness"]] = k0 / d_mean ** (expo - 1.0)
+        theta[ix["plate.damping"]] = max(b0, 0.0) / (k0 * d_mean) if k0 > 0 else 0.0
+    else:
+        theta[ix["plate.stiffness"]] = k0
+        theta[ix["plate.damping"]] = b0
+    return theta
+
+
+def _scales(m: _Model, theta0: FloatArray) -> FloatArray:
+    """Typical sizes of the parameters: least_squares steps and the finite differences use them."""
+    typical = {"plate.offset": 1e-3, "plate.tilt_x_deg": 0.1, "plate.tilt_y_deg": 0.1,
+               "plate.exponent": 0.1, "plate.friction": 0.1, "sensor.bias_fx": 1.0,
+               "sensor.bias_fy": 1.0, "sensor.bias_fz": 1.0,
+               "sensor.force_delay": 1e-3}  # fmt: skip
+    out = np.empty(len(m.names))
+    for k, name in enumerate(m.names):
+        if name in ("plate.stiffness", "plate.damping"):
+            out[k] = max(abs(theta0[k]), 1e-6)
+        else:
+            out[k] = typical[name]
+    return out
+
+
+def _jacobian(residual, theta: FloatArray, scale: FloatArray) -> FloatArray:
+    """Central differences of the residuals, steps of 1e-6 of each parameter's scale."""
+    cols = []
+    for k in range(theta.size):
+        h = 1e-6 * scale[k]
+        up, down = theta.copy(), theta.copy()
+        up[k] += h
+        down[k] -= h
+        cols.append((residual(up) - residual(down)) / (2 * h))
+    return np.column_stack(cols)
+
+
+def _covariance(J: FloatArray, s2: float, names: list[str]):
+    """s^2 (J^T J)^-1 on the directions the log sees; the others named, not inverted."""
+    P = J.shape[1]
+    norms = np.linalg.norm(J, axis=0)
+    no_effect = [names[k] for k in range(P) if not norms[k] > 0]
+    live = np.flatnonzero(norms > 0)
+    cov = np.full((P, P), np.nan)
+    groups: list[list[str]] = []
+    if live.size == 0:
+        return cov, 0, math.inf, groups, no_effect
+    Js = J[:, live] / norms[live]
+    _, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    small = sv < RANK_TOL * sv[0]
+    rank = int((~small).sum())
+    cond = math.inf if small.any() else float(sv[0] / sv[-1])
+    for row in Vt[small]:
+        share = row**2
+        groups.append([names[live[j]] for j in np.flatnonzero(share >= NULL_SHARE)])
+    bad = {j for j in range(live.size) for row in Vt[small] if row[j] ** 2 >= NULL_SHARE}
+    keep = [j for j in range(live.size) if j not in bad]
+    if keep:
+        sub = Js[:, keep]
+        inner = np.linalg.pinv(sub.T @ sub)
+        idx = live[keep]
+        scale = 1.0 / norms[idx]
+        cov[np.ix_(idx, idx)] = s2 * inner * np.outer(scale, scale)
+    return cov, rank, cond, groups, no_effect
+
+
+def _contacts(t, depth, fn, vn, estimates) -> list[dict[str, float]]:
+    """Contact episodes of the fitted surface; an onset's sd from the offset's over the speed."""
+    on = fn > 0.0
+    if not on.any():
+        return []
+    sd_offset = next((e.sd for e in estimates if e.name == "plate.offset" and e.sd), None)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+    out = []
+    for a, b in zip(edges[::2], edges[1::2]):
+        speed = abs(vn[a])
+        sd = sd_offset / speed if sd_offset is not None and speed > 0 else math.nan
+        out.append({"onset_s": float(t[a]), "end_s": float(t[b - 1]),
+                    "onset_sd_s": float(sd) if a > 0 else 0.0})  # fmt: skip
+    return out
+
+
+def _fitted_scenario(scenario: Scenario, m: _Model, estimates, model, notes) -> Scenario:
+    """The scenario with the identified surface, and an [uncertainty] table of its spread."""
+    est = {e.name: e for e in estimates}
+    plate = scenario.plate
+    values: dict[str, object] = {"plate.model": model}
+    kept = []
+
+    def known(name):
+        e = est.get(name)
+        return e is not None and e.value is not None
+
+    if known("plate.offset"):
+        values["plate.true_offset"] = plate.true_offset + est["plate.offset"].value
+    for name in ("plate.stiffness", "plate.damping", "plate.exponent"):
+        if known(name):
+            values[name] = est[name].value
+        elif name in est:
+            kept.append(name)
+    if known("plate.friction"):
+        mu = est["plate.friction"].value
+        if mu < -1e-12:
+            notes.append(f"plate.friction: estimate {mu:.3g} < 0 written as 0")
+        values["plate.friction"] = max(mu, 0.0)
+    elif "plate.friction" in est:
+        kept.append("plate.friction")
+    tilts = [est[n].value if known(n) else 0.0 for n in ("plate.tilt_x_deg", "plate.tilt_y_deg")]
+    tilt_in_normal = False
+    if any(tilts):
+        n = _rotation_xy(*tilts) @ m.n0
+        try:
+            with_values(scenario, {**values, "plate.normal": (n / np.linalg.norm(n)).tolist()})
+            values["plate.normal"] = (n / np.linalg.norm(n)).tolist()
+            tilt_in_normal = True
+        except ValueError as err:
+            notes.append(
+                "plate.normal: the identified tilt would put task waypoints inside the plane "
+                f"({str(err).split(':')[0]}); the file keeps the planned normal and the "
+                "tilts go into [uncertainty] as normal laws centred on the estimates"
+            )
+    if kept:
+        notes.append(
+            "kept the scenario's value (the log does not identify it): " + ", ".join(kept)
+        )
+    unc = _uncertainty(scenario, est, tilts, tilt_in_normal)
+    if unc is not None:
+        values["uncertainty"] = unc
+    try:
+        return with_values(scenario, values)
+    except ValueError as err:
+        raise InputError(
+            "scenario", f"the identified values do not make a valid scenario: {err}"
+        ) from None
+
+
+def _uncertainty(scenario, est, tilts, tilt_in_normal) -> dict | None:
+    """Laws with the estimates' standard deviations: uniform +-sqrt(3) sd, normal for positions."""
+    plate: dict[str, dict] = {}
+    r3 = math.sqrt(3.0)
+
+    def spread(name):
+        e = est.get(name)
+        if e is None or e.value is None or not e.sd > 1e-12 * max(abs(e.value), 1e-300):
+            return None
+        return e.value, e.sd
+
+    if (s := spread("plate.stiffness")) is not None:
+        k, sd = s
+        plate["stiffness"] = (
+            {"uniform": [k - r3 * sd, k + r3 * sd]}
+            if k - r3 * sd > 0
+            else {"log_uniform": [k / (1 + r3 * sd / k), k * (1 + r3 * sd / k)]}
+        )
+    for name in ("damping", "friction"):
+        if (s := spread(f"plate.{name}")) is not None:
+            value, sd = max(s[0], 0.0), s[1]
+            plate[name] = {"uniform": [max(value - r3 * sd, 0.0), value + r3 * sd]}
+    if (s := spread("plate.offset")) is not None:
+        plate["offset"] = {"normal": [0.0, s[1]]}
+    for k, axis in enumerate(("x", "y")):
+        if (s := spread(f"plate.tilt_{axis}_deg")) is not None:
+            plate[f"tilt_{axis}_deg"] = {"normal": [0.0 if tilt_in_normal else tilts[k], s[1]]}
+    if not plate:
+        return None
+    old = scenario.uncertainty
+    table: dict[str, object] = {"plate": plate}
+    if old is not None:
+        kept = old.model_dump(mode="json", exclude_none=True)
+        kept.pop("plate", None)
+        table = {**kept, **table}
+    return table
