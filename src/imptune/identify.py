@@ -220,13 +220,53 @@ def _unit(name: str, model: str) -> str:
 
 
 def kinematics(robot, q: FloatArray, qd: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """End point (S, 3) [m] and its velocity (S, 3) [m/s] along the logged joint path."""
+    """End point (S, 3) [m] and its velocity (S, 3) [m/s] along the logged joint path.
+
+    A D-H arm's chain is multiplied out for all samples at once (NumPy); the
+    first and last samples are checked against the model's own FK and Jacobian,
+    and any other chain takes the model's per-sample calls.
+    """
+    if robot.dh is not None:
+        p, v = _dh_kinematics(robot, q, qd)
+        ok = all(
+            np.allclose(p[s], robot.fk(q[s]), rtol=0, atol=1e-12)
+            and np.allclose(v[s], robot.jacobian(q[s]) @ qd[s], rtol=0, atol=1e-10)
+            for s in (0, q.shape[0] - 1)
+        )
+        if ok:
+            return p, v
     S = q.shape[0]
     p = np.empty((S, 3))
     v = np.empty((S, 3))
     for s in range(S):
         p[s] = robot.fk(q[s])
         v[s] = robot.jacobian(q[s]) @ qd[s]
+    return p, v
+
+
+def _dh_kinematics(robot, q: FloatArray, qd: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Standard D-H, A_i = Rz(theta_i + offset) Tz(d) Tx(a) Rx(alpha), for all samples."""
+    S, n = q.shape
+    R = np.broadcast_to(robot.base[:3, :3], (S, 3, 3)).copy()
+    o = np.broadcast_to(robot.base[:3, 3], (S, 3)).copy()
+    axes, origins = [], []
+    for i, (a, alpha, d, offset) in enumerate(robot.dh):
+        axes.append(R[:, :, 2].copy())
+        origins.append(o.copy())
+        th = q[:, i] + offset
+        c, s = np.cos(th), np.sin(th)
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        A = np.zeros((S, 3, 3))
+        A[:, 0, 0], A[:, 0, 1], A[:, 0, 2] = c, -s * ca, s * sa
+        A[:, 1, 0], A[:, 1, 1], A[:, 1, 2] = s, c * ca, -c * sa
+        A[:, 2, 1], A[:, 2, 2] = sa, ca
+        local = np.column_stack([a * c, a * s, np.full(S, d)])
+        o = o + np.einsum("sij,sj->si", R, local)
+        R = np.einsum("sij,sjk->sik", R, A)
+    p = o + np.einsum("sij,j->si", R, robot.tool)
+    v = np.zeros((S, 3))
+    for i in range(n):
+        v += np.cross(axes[i], p - origins[i]) * qd[:, i : i + 1]
     return p, v
 
 
@@ -341,7 +381,7 @@ def identify(
 
     x_scale = _scales(m, theta0)
     fit = least_squares(
-        residual, theta0, x_scale=x_scale, method="trf", ftol=1e-15, xtol=1e-15, gtol=1e-15,
+        residual, theta0, x_scale=x_scale, method="lm", ftol=1e-15, xtol=1e-15, gtol=1e-15,
         max_nfev=200 * len(theta0),
     )  # fmt: skip
     theta = fit.x
@@ -365,6 +405,9 @@ def identify(
             sd = float(np.sqrt(cov[k, k]))
             estimates.append(Estimate(name, float(theta[k]), sd, _unit(name, model)))
     f_fit, fn_fit, depth = m.force(theta)
+    if not (fn_fit > 0).any():
+        notes.append("no contact: the fitted surface is never touched in this log, which "
+                     "cannot identify it")  # fmt: skip
     n = m.normal(theta)
     resid = f_meas - f_fit
     contacts = _contacts(log.t, depth, fn_fit, v @ n, estimates)
@@ -405,15 +448,26 @@ def _start(m: _Model, f: FloatArray, scenario: Scenario, notes: list[str]) -> Fl
         b = np.mean(f[~on], axis=0)
         theta[ix["sensor.bias_fx"] : ix["sensor.bias_fz"] + 1] = b
     if on.sum() >= 3:
-        # f_n = k (offset - n0 . p) - b n0 . v: linear in (k offset, k, b)
-        A = np.column_stack([np.ones(on.sum()), -m.p[on] @ m.n0, -m.v[on] @ m.n0])
+        # where the force starts or stops, the end point is on the plane: its height there
+        # (the median over the log's transitions) places the plane; k and b then follow
+        # linearly from f_n = k d + b dd. The height is what a fit of k and the height
+        # together cannot get from a push at nearly constant depth.
+        noise = float(np.std(fn[~on])) if (~on).sum() > 10 else 0.0
+        touch = fn > max(4.0 * noise, 1e-9 * big)
+        edges = np.flatnonzero(np.diff(touch.astype(np.int8)))
+        height = m.p @ m.n0
+        if edges.size:
+            inside = np.where(touch[edges], edges, edges + 1)
+            level = float(np.median(height[inside]))
+            theta[ix["plate.offset"]] = level - m.n0 @ m.p0 - m.offset0
+        else:
+            level = float(m.n0 @ m.p0 + m.offset0)
+            notes.append("the log never leaves or makes contact: the fit starts from the "
+                         "scenario's plane")  # fmt: skip
+        A = np.column_stack([level - height[on], -m.v[on] @ m.n0])
         sol, *_ = np.linalg.lstsq(A, fn[on], rcond=None)
-        if sol[1] > 0:
-            k0, b0 = float(sol[1]), float(sol[2])
-            theta[ix["plate.offset"]] = sol[0] / sol[1] - m.n0 @ m.p0 - m.offset0
-    else:
-        notes.append("no contact in the log (no force above 5 % of its largest): the surface "
-                     "cannot be identified")  # fmt: skip
+        if sol[0] > 0:
+            k0, b0 = float(sol[0]), float(sol[1])
     if m.hc:
         depth = np.maximum(theta[ix["plate.offset"]] + m.offset0 + (m.p0 - m.p[on]) @ m.n0, 0)
         d_mean = float(np.mean(depth)) if on.any() and np.mean(depth) > 0 else 1e-3
@@ -469,11 +523,22 @@ def _covariance(J: FloatArray, s2: float, names: list[str]):
     small = sv < RANK_TOL * sv[0]
     rank = int((~small).sum())
     cond = math.inf if small.any() else float(sv[0] / sv[-1])
-    for row in Vt[small]:
-        share = row**2
-        groups.append([names[live[j]] for j in np.flatnonzero(share >= NULL_SHARE)])
-    bad = {j for j in range(live.size) for row in Vt[small] if row[j] ** 2 >= NULL_SHARE}
-    keep = [j for j in range(live.size) if j not in bad]
+    # the projector onto the unseen directions: a parameter with a large share in it is
+    # not identifiable, and two that share a direction form one group (any basis of
+    # the null space mixes its directions; the projector does not depend on the basis)
+    null = Vt[small].T @ Vt[small]
+    bad = [j for j in range(live.size) if null[j, j] >= NULL_SHARE]
+    todo = set(bad)
+    while todo:
+        group, stack = set(), [todo.pop()]
+        while stack:
+            j = stack.pop()
+            group.add(j)
+            linked = {l for l in todo if abs(null[j, l]) > 1e-3}
+            todo -= linked
+            stack += linked
+        groups.append([names[live[j]] for j in sorted(group)])
+    keep = [j for j in range(live.size) if j not in set(bad)]
     if keep:
         sub = Js[:, keep]
         inner = np.linalg.pinv(sub.T @ sub)

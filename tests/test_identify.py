@@ -1,0 +1,219 @@
+"""imptune.identify on logs made by our own kernel: exact without noise, honest with it."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import imptune
+from imptune.cli import main
+from imptune.identify import identify, kinematics
+from imptune.logs import LogTable, read_log
+from imptune.scenario import load_scenario
+from imptune.scenario.build import build_robot
+
+#: the plate the logs are made on: not the paper's, so the fit has to move
+TRUE = {
+    "plate.stiffness": 3.0e4,
+    "plate.damping": 200.0,
+    "plate.friction": 0.3,
+    "plate.true_offset": 1.0e-3,
+}
+
+
+@pytest.fixture(scope="module")
+def run():
+    return imptune.simulate(imptune.with_values(imptune.paper_scenario(), TRUE))
+
+
+def _write_log(path, r, force=None):
+    """The documented CSV columns of a kernel run (full precision)."""
+    force = r.contact_force if force is None else force
+    cols = {"t_s": r.t}
+    n = r.q.shape[1]
+    cols |= {f"q{j + 1}_rad": r.q[:, j] for j in range(n)}
+    cols |= {f"qd{j + 1}_rad_s": r.qd[:, j] for j in range(n)}
+    cols |= {f"f{a}_n": force[:, k] for k, a in enumerate("xyz")}
+    cols |= {f"{a}_m": r.x[:, k] for k, a in enumerate("xyz")}
+    data = np.column_stack(list(cols.values()))
+    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+    return path
+
+
+def _table(r, force):
+    wrench = np.zeros((r.t.size, 6))
+    wrench[:, :3] = force
+    return LogTable(t=r.t, q=r.q, qd=r.qd, wrench=wrench)
+
+
+def test_vectorised_kinematics_is_the_models(run):
+    robot = build_robot(run.scenario.robot)
+    p, v = kinematics(robot, run.q, run.qd)
+    np.testing.assert_allclose(p, run.x, rtol=0, atol=1e-12)
+    for s in (0, 2500, 9000):
+        np.testing.assert_allclose(v[s], robot.jacobian(run.q[s]) @ run.qd[s], atol=1e-12)
+
+
+def test_kernel_log_identified_to_1e6_without_noise(run, tmp_path):
+    log = read_log(_write_log(tmp_path / "log.csv", run))
+    res = identify(log, imptune.paper_scenario())  # starts from the paper's plate
+    for name in ("plate.stiffness", "plate.damping", "plate.friction"):
+        assert res.estimate(name).value == pytest.approx(TRUE[name], rel=1e-6), name
+    assert res.estimate("plate.offset").value == pytest.approx(1e-3, rel=1e-6)
+    for name in ("plate.tilt_x_deg", "plate.tilt_y_deg"):
+        assert abs(res.estimate(name).value) < 1e-6
+    for axis in "xyz":
+        assert abs(res.estimate(f"sensor.bias_f{axis}").value) < 1e-6
+    assert res.rank == len(res.estimates) and not res.not_identifiable and not res.no_effect
+    plate = res.scenario.plate
+    assert plate.stiffness == pytest.approx(3e4, rel=1e-6)
+    assert plate.true_offset == pytest.approx(1e-3, rel=1e-6)
+    # the first contact is at the start (point 1 is on the plate); the log's own force says so
+    assert res.contacts[0]["onset_s"] == 0.0
+
+
+def test_noisy_log_within_the_reported_uncertainty(run):
+    rng = np.random.default_rng(7)
+    noisy = run.contact_force + rng.normal(0.0, 0.5, run.contact_force.shape)
+    res = identify(_table(run, noisy), imptune.paper_scenario())
+    assert res.residual_rms == pytest.approx([0.5, 0.5, 0.5], rel=0.05)
+    truth = {**TRUE, "plate.offset": 1e-3, "plate.tilt_x_deg": 0.0, "plate.tilt_y_deg": 0.0}
+    for name, value in truth.items():
+        if name == "plate.true_offset":
+            continue
+        e = res.estimate(name)
+        assert e.sd > 0
+        # 3.5 sd: a wrong covariance (or a biased fit) fails; an honest one passes
+        assert abs(e.value - value) < 3.5 * e.sd, (name, e.value, e.sd)
+    k = res.estimate("plate.stiffness")
+    assert k.sd / k.value < 0.05  # and informative: a few per cent at most
+
+
+def test_calibration_of_the_intervals(run):
+    """About 95 % of the true values inside the 95 % intervals over many noisy logs."""
+    rng = np.random.default_rng(11)
+    names = ("plate.stiffness", "plate.damping", "plate.friction", "plate.offset")
+    truth = [TRUE["plate.stiffness"], TRUE["plate.damping"], TRUE["plate.friction"], 1e-3]
+    inside = np.zeros(len(names))
+    trials = 40
+    for _ in range(trials):
+        noisy = run.contact_force + rng.normal(0.0, 1.0, run.contact_force.shape)
+        res = identify(_table(run, noisy), imptune.paper_scenario())
+        for j, name in enumerate(names):
+            lo, hi = res.estimate(name).interval()
+            inside[j] += lo <= truth[j] <= hi
+    share = inside.sum() / (trials * len(names))
+    # 160 intervals (correlated within a trial): the binomial sd alone is 1.7 %; intervals
+    # half as wide as they should be would hold about 68 %, twice as wide nearly 100 %
+    assert 0.88 <= share <= 0.995, share
+
+
+def test_hunt_crossley_log_identified(tmp_path):
+    truth = {"plate.model": "hunt-crossley", "plate.stiffness": 2e6, "plate.damping": 0.5,
+             "plate.exponent": 1.4, "plate.friction": 0.2}  # fmt: skip
+    r = imptune.simulate(imptune.with_values(imptune.paper_scenario(), truth))
+    res = identify(_table(r, r.contact_force), imptune.paper_scenario(), model="hunt-crossley")
+    for name in ("plate.stiffness", "plate.damping", "plate.exponent", "plate.friction"):
+        assert res.estimate(name).value == pytest.approx(truth[name], rel=1e-6), name
+    assert res.estimate("plate.damping").unit == "s/m"
+    assert res.scenario.plate.model == "hunt-crossley"
+
+
+def test_wrench_in_the_tool_frame_gives_the_same_fit(run):
+    robot = build_robot(run.scenario.robot)
+    world = identify(_table(run, run.contact_force), imptune.paper_scenario())
+    tool = np.array([robot.tip_pose(q)[:3, :3].T @ f for q, f in zip(run.q, run.contact_force)])
+    log = _table(run, tool)
+    log.wrench_frame = "tool"
+    res = identify(log, imptune.paper_scenario())
+    for e, w in zip(res.estimates, world.estimates):
+        assert e.value == pytest.approx(w.value, rel=1e-6, abs=1e-9), e.name
+
+
+def test_sensor_delay_is_found(run):
+    # the sensor reports 3 ms late: the force at t is what the plate did at t - 3 ms
+    late = np.vstack([np.repeat(run.contact_force[:1], 3, axis=0), run.contact_force[:-3]])
+    res = identify(_table(run, late), imptune.paper_scenario(), delay=True)
+    assert res.estimate("sensor.force_delay").value == pytest.approx(3e-3, rel=1e-3)
+    assert res.estimate("plate.stiffness").value == pytest.approx(3e4, rel=1e-3)
+
+
+def test_constant_depth_names_what_it_cannot_tell_apart():
+    """Pressed still at one depth: k and the plane's height are seen only as k * depth."""
+    scenario = imptune.paper_scenario()
+    robot = build_robot(scenario.robot)
+    q0 = np.array(imptune.inverse_kinematics(robot, [0.8, 0.8, 0.2495]))
+    S = 2000
+    q = np.tile(q0, (S, 1))
+    wrench = np.zeros((S, 6))
+    wrench[:, 2] = 1e5 * 0.5e-3  # 50 N at 0.5 mm
+    log = LogTable(t=np.arange(S) * 1e-3, q=q, qd=np.zeros_like(q), wrench=wrench)
+    res = identify(log, scenario)
+    together = [set(g) for g in res.not_identifiable]
+    assert any({"plate.stiffness", "plate.offset"} <= g for g in together), together
+    assert {"plate.damping", "plate.friction"} <= set(res.no_effect)
+    for name in ("plate.stiffness", "plate.offset", "plate.damping", "plate.friction"):
+        assert res.estimate(name).value is None and res.estimate(name).sd is None
+    # not a number in the output either: the scenario keeps its own stiffness
+    assert res.scenario.plate.stiffness == scenario.plate.stiffness
+    assert any("kept the scenario's value" in n for n in res.notes)
+
+
+def test_no_contact_identifies_no_surface(run):
+    free = run.t > 6.1  # legs 4-8: in the air
+    t = run.t[free] - run.t[free][0]
+    wrench = np.zeros((t.size, 6))
+    wrench[:, 2] = 0.2  # a sensor bias, nothing else
+    log = LogTable(t=t, q=run.q[free], qd=run.qd[free], wrench=wrench)
+    res = identify(log, imptune.paper_scenario())
+    plate = [e for e in res.estimates if e.name.startswith("plate.")]
+    assert plate and all(e.value is None for e in plate)
+    assert set(res.no_effect) >= {e.name for e in plate} - {n for g in res.not_identifiable
+                                                            for n in g}  # fmt: skip
+    assert res.estimate("sensor.bias_fz").value == pytest.approx(0.2, rel=1e-9)
+    assert any("no contact" in n for n in res.notes)
+
+
+def test_identified_scenario_carries_the_uncertainty(run, tmp_path):
+    rng = np.random.default_rng(3)
+    noisy = run.contact_force + rng.normal(0.0, 0.5, run.contact_force.shape)
+    res = identify(_table(run, noisy), imptune.paper_scenario())
+    res.save(tmp_path, figures=False)
+    back = load_scenario(tmp_path / "identified.toml")
+    assert back.plate.stiffness == pytest.approx(res.estimate("plate.stiffness").value)
+    laws = dict(back.uncertainty.parameters)
+    k = res.estimate("plate.stiffness")
+    lo, hi = laws["plate.stiffness"].uniform
+    assert (hi - lo) / np.sqrt(12.0) == pytest.approx(k.sd, rel=1e-9)  # the sd of the law
+    assert laws["plate.offset"].normal == pytest.approx([0.0, res.estimate("plate.offset").sd])
+    saved = json.loads((tmp_path / "identify.json").read_text())
+    assert saved["estimates"][3]["name"] == "plate.stiffness"
+    assert "not identifiable" not in (tmp_path / "identify.md").read_text()
+
+
+def test_cli_identify_then_replay(run, tmp_path, capsys):
+    log = _write_log(tmp_path / "log.csv", run)
+    assert main(["identify", "--log", str(log), "--out", str(tmp_path / "id")]) == 0
+    out = capsys.readouterr().out
+    assert "plate.stiffness" in out and "identified in" in out
+    fitted = tmp_path / "id" / "identified.toml"
+    assert fitted.is_file() and (tmp_path / "id" / "identify_force.png").is_file()
+    code = main(["replay", "--log", str(log), "--scenario", str(fitted), "--out",
+                 str(tmp_path / "rp")])  # fmt: skip
+    assert code == 0
+    summary = json.loads((tmp_path / "rp" / "replay.json").read_text())
+    # the identified scenario reproduces the log it came from
+    assert summary["rms_normal_force_error_n"] < 1e-3
+    assert summary["rms_path_error_m"] < 1e-6
+    assert (tmp_path / "rp" / "replay_path.png").is_file()
+    # the paper's plate does not: replay shows the difference
+    assert main(["replay", "--log", str(log), "--out", str(tmp_path / "rp2")]) == 0
+    paper = json.loads((tmp_path / "rp2" / "replay.json").read_text())
+    assert paper["rms_normal_force_error_n"] > 1.0
+
+
+def test_cli_names_the_bad_flag(tmp_path, capsys):
+    assert main(["identify", "--log", str(tmp_path / "none.csv"), "--out", str(tmp_path)]) == 2
+    assert "error: --log:" in capsys.readouterr().err
