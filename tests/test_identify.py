@@ -217,3 +217,18 @@ def test_cli_identify_then_replay(run, tmp_path, capsys):
 def test_cli_names_the_bad_flag(tmp_path, capsys):
     assert main(["identify", "--log", str(tmp_path / "none.csv"), "--out", str(tmp_path)]) == 2
     assert "error: --log:" in capsys.readouterr().err
+
+
+def test_shipped_mujoco_example_within_a_few_per_cent_of_its_truth():
+    """A log MuJoCo made (its own contact and integration), identified on our model."""
+    import tomllib
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parents[1] / "examples" / "identify"
+    truth = tomllib.loads((here / "paper-mujoco-truth.toml").read_text())["plate"]
+    res = identify(read_log(here / "paper-mujoco.csv"), imptune.paper_scenario())
+    assert res.estimate("plate.stiffness").value == pytest.approx(truth["stiffness"], rel=0.02)
+    assert res.estimate("plate.damping").value == pytest.approx(truth["damping"], rel=0.02)
+    assert res.estimate("plate.offset").value == pytest.approx(truth["true_offset"], rel=0.02)
+    assert abs(res.estimate("plate.friction").value) < 0.01
+    assert res.residual_rms == pytest.approx([0.5, 0.5, 0.5], rel=0.05)  # the noise it was given
