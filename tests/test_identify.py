@@ -232,3 +232,49 @@ def test_shipped_mujoco_example_within_a_few_per_cent_of_its_truth():
     assert res.estimate("plate.offset").value == pytest.approx(truth["true_offset"], rel=0.02)
     assert abs(res.estimate("plate.friction").value) < 0.01
     assert res.residual_rms == pytest.approx([0.5, 0.5, 0.5], rel=0.05)  # the noise it was given
+
+
+def test_cli_identify_from_a_ros2_bag(run, tmp_path):
+    """joint states at 1 kHz and the wrench at 500 Hz in a bag, read through the mapping."""
+    pytest.importorskip("rosbags")
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    V = T["geometry_msgs/msg/Vector3"]
+
+    def header(t):
+        ns = round((50.0 + t) * 1e9)
+        return Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="world")
+
+    msgs = []
+    for k, t in enumerate(run.t):
+        js = T["sensor_msgs/msg/JointState"](header=header(t), name=["a", "b", "c"],
+                                             position=run.q[k], velocity=run.qd[k],
+                                             effort=np.zeros(0))  # fmt: skip
+        msgs.append((t, "/joint_states", "sensor_msgs/msg/JointState", js))
+        if k % 2 == 0:
+            f = run.contact_force[k]
+            w = T["geometry_msgs/msg/Wrench"](force=V(x=f[0], y=f[1], z=f[2]),
+                                              torque=V(x=0.0, y=0.0, z=0.0))  # fmt: skip
+            ws = T["geometry_msgs/msg/WrenchStamped"](header=header(t), wrench=w)
+            msgs.append((t, "/wrench", "geometry_msgs/msg/WrenchStamped", ws))
+    with Writer(tmp_path / "bag", version=9) as writer:
+        conns = {}
+        for t, topic, msgtype, msg in msgs:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
+            writer.write(conns[topic], round((50.0 + t) * 1e9), ts.serialize_cdr(msg, msgtype))
+    mapping = tmp_path / "map.toml"
+    mapping.write_text('[topics]\njoint_states = "/joint_states"\nwrench = "/wrench"\n'
+                       '[frames]\nwrench = "world"\n')  # fmt: skip
+    out = tmp_path / "id"
+    args = ["identify", "--log", str(tmp_path / "bag"), "--mapping", str(mapping), "--out"]
+    assert main([*args, str(out)]) == 0
+    got = {e["name"]: e["value"] for e in json.loads((out / "identify.json").read_text())[
+        "estimates"]}  # fmt: skip
+    # the 500 Hz wrench is interpolated between its samples: close, not exact
+    assert got["plate.stiffness"] == pytest.approx(3e4, rel=1e-2)
+    assert got["plate.offset"] == pytest.approx(1e-3, rel=1e-2)

@@ -73,7 +73,7 @@ class Estimate:
     value: float | None
     sd: float | None
     unit: str
-    truth_hint: str = ""  # why it is not identifiable, when it is not
+    reason: str = ""  # why it is not identifiable, when it is not
 
     @property
     def identifiable(self) -> bool:
@@ -151,7 +151,7 @@ class Identification:
                     "sd": e.sd,
                     "unit": e.unit,
                     "interval_95": e.interval(),
-                    "reason": e.truth_hint or None,
+                    "reason": e.reason or None,
                 }
                 for e in self.estimates
             ],
@@ -182,7 +182,7 @@ class Identification:
         rows = ["| parameter | estimate | sd | 95 % interval | unit |", "|---|---|---|---|---|"]
         for e in self.estimates:
             if e.value is None:
-                rows.append(f"| {e.name} | not identifiable | | {e.truth_hint} | {e.unit} |")
+                rows.append(f"| {e.name} | not identifiable | | {e.reason} | {e.unit} |")
             else:
                 lo, hi = e.interval()
                 rows.append(f"| {e.name} | {e.value:.7g} | {e.sd:.3g} | [{lo:.6g}, {hi:.6g}] "
