@@ -278,3 +278,15 @@ def test_cli_identify_from_a_ros2_bag(run, tmp_path):
     # the 500 Hz wrench is interpolated between its samples: close, not exact
     assert got["plate.stiffness"] == pytest.approx(3e4, rel=1e-2)
     assert got["plate.offset"] == pytest.approx(1e-3, rel=1e-2)
+
+
+def test_the_wrong_contact_law_is_said():
+    """A Hunt-Crossley plate fitted as Kelvin-Voigt: the residuals in contact give it away."""
+    truth = {"plate.model": "hunt-crossley", "plate.stiffness": 2e6, "plate.damping": 0.5,
+             "plate.exponent": 1.4}  # fmt: skip
+    r = imptune.simulate(imptune.with_values(imptune.paper_scenario(), truth))
+    noisy = r.contact_force + np.random.default_rng(0).normal(0.0, 0.2, r.contact_force.shape)
+    wrong = identify(_table(r, noisy), imptune.paper_scenario(), model="kelvin-voigt")
+    assert any("the contact law does not fit this log" in n for n in wrong.notes)
+    right = identify(_table(r, noisy), imptune.paper_scenario(), model="hunt-crossley")
+    assert not any("does not fit" in n for n in right.notes)

@@ -44,6 +44,8 @@ NULL_SHARE = 0.1
 #: the force above which a sample is taken for contact in the starting guess,
 #: as a fraction of the log's largest force
 CONTACT_FRACTION = 0.05
+#: a run of force above the noise this short (in samples) is a noise spike, not a contact
+MIN_CONTACT_SAMPLES = 5
 #: z of the two-sided 95 % normal interval
 Z95 = 1.959963984540054
 
@@ -405,7 +407,17 @@ def identify(
             sd = float(np.sqrt(cov[k, k]))
             estimates.append(Estimate(name, float(theta[k]), sd, _unit(name, model)))
     f_fit, fn_fit, depth = m.force(theta)
-    if not (fn_fit > 0).any():
+    touching = fn_fit > 0
+    if touching.sum() > 10 and (~touching).sum() > 10:
+        inside = float(np.sqrt(np.mean(resid_of(f_meas, f_fit)[touching] ** 2)))
+        outside = float(np.sqrt(np.mean(resid_of(f_meas, f_fit)[~touching] ** 2)))
+        if inside > 2.0 * outside:
+            notes.append(
+                f"the residuals in contact (RMS {inside:.3g} N) are {inside / outside:.1f} times "
+                "those out of contact: the contact law does not fit this log (another law, "
+                "friction, or a fit stopped short); read the uncertainties with care"
+            )
+    if not touching.any():
         notes.append("no contact: the fitted surface is never touched in this log, which "
                      "cannot identify it")  # fmt: skip
     n = m.normal(theta)
@@ -435,6 +447,11 @@ def identify(
     )
 
 
+def resid_of(measured: FloatArray, fitted: FloatArray) -> FloatArray:
+    """Per-sample size of the force residual [N], (S,)."""
+    return np.linalg.norm(measured - fitted, axis=1) / np.sqrt(3.0)
+
+
 def _start(m: _Model, f: FloatArray, scenario: Scenario, notes: list[str]) -> FloatArray:
     """A starting point: the scenario's plane, and k, b (or c, p) from a linear fit in contact."""
     plate = scenario.plate
@@ -453,7 +470,7 @@ def _start(m: _Model, f: FloatArray, scenario: Scenario, notes: list[str]) -> Fl
         # linearly from f_n = k d + b dd. The height is what a fit of k and the height
         # together cannot get from a push at nearly constant depth.
         noise = float(np.std(fn[~on])) if (~on).sum() > 10 else 0.0
-        touch = fn > max(4.0 * noise, 1e-9 * big)
+        touch = _lasting(fn > max(4.0 * noise, 1e-9 * big), MIN_CONTACT_SAMPLES)
         edges = np.flatnonzero(np.diff(touch.astype(np.int8)))
         height = m.p @ m.n0
         if edges.size:
@@ -479,6 +496,16 @@ def _start(m: _Model, f: FloatArray, scenario: Scenario, notes: list[str]) -> Fl
         theta[ix["plate.stiffness"]] = k0
         theta[ix["plate.damping"]] = b0
     return theta
+
+
+def _lasting(mask: NDArray[np.bool_], samples: int) -> NDArray[np.bool_]:
+    """``mask`` without its True runs shorter than ``samples`` (single noise spikes)."""
+    out = mask.copy()
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    for a, b in zip(edges[::2], edges[1::2]):
+        if b - a < samples:
+            out[a:b] = False
+    return out
 
 
 def _scales(m: _Model, theta0: FloatArray) -> FloatArray:
