@@ -290,3 +290,29 @@ def test_the_wrong_contact_law_is_said():
     assert any("the contact law does not fit this log" in n for n in wrong.notes)
     right = identify(_table(r, noisy), imptune.paper_scenario(), model="hunt-crossley")
     assert not any("does not fit" in n for n in right.notes)
+
+
+def test_payload_from_the_logged_torques(tmp_path):
+    """The arm's side: a 2 kg payload the scenario does not know, from tau1_nm ... columns."""
+    r = imptune.simulate(
+        imptune.with_values(imptune.paper_scenario(), {**TRUE, "robot.payload_mass": 2.0})
+    )
+    path = _write_log(tmp_path / "log.csv", r)
+    cols = np.loadtxt(path, delimiter=",", skiprows=1)
+    header = path.read_text().splitlines()[0]
+    tau = ",".join(f"tau{j + 1}_nm" for j in range(3))
+    np.savetxt(path, np.column_stack([cols, r.tau]), delimiter=",", header=f"{header},{tau}",
+               comments="", fmt="%.17g")  # fmt: skip
+    res = identify(read_log(path), imptune.paper_scenario())
+    assert res.estimate("robot.payload_mass").value == pytest.approx(2.0, rel=1e-6)
+    for j in (1, 2, 3):  # the simulated arm has no joint friction
+        assert abs(res.estimate(f"joint{j}.damping").value) < 1e-6
+        assert abs(res.estimate(f"joint{j}.coulomb").value) < 1e-6
+    assert res.scenario.robot.payload_mass == pytest.approx(2.0, rel=1e-6)
+    # and with torque noise, within the reported uncertainty
+    noisy = r.tau + np.random.default_rng(5).normal(0.0, 0.2, r.tau.shape)
+    wrench = np.zeros((r.t.size, 6))
+    wrench[:, :3] = r.contact_force
+    log = LogTable(t=r.t, q=r.q, qd=r.qd, wrench=wrench, tau=noisy)
+    m = identify(log, imptune.paper_scenario()).estimate("robot.payload_mass")
+    assert abs(m.value - 2.0) < 3.5 * m.sd and m.sd < 0.01

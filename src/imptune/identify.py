@@ -61,6 +61,7 @@ UNITS = {
     "sensor.bias_fy": "N",
     "sensor.bias_fz": "N",
     "sensor.force_delay": "s",
+    "robot.payload_mass": "kg",
 }
 
 #: Hunt-Crossley's F = k d^p (1 + c dd): other units for k and c
@@ -216,6 +217,8 @@ class Identification:
 
 
 def _unit(name: str, model: str) -> str:
+    if name.startswith("joint"):
+        return "N m s/rad" if ".damping" in name else "N m"
     if model == "hunt-crossley" and name in HUNT_CROSSLEY_UNITS:
         return HUNT_CROSSLEY_UNITS[name]
     return UNITS[name]
@@ -348,11 +351,14 @@ def identify(
     friction: bool = True,
     bias: bool = True,
     delay: bool = False,
+    arm: bool = True,
 ) -> Identification:
     """Fit the scenario's plane, contact law, friction, sensor bias (and delay) to ``log``.
 
     ``model``: "kelvin-voigt" or "hunt-crossley" (default: the scenario's
     ``plate.model``). The robot model is the scenario's; the log's joints must match it.
+    With joint torques in the log (and ``arm``), the arm's side too: a payload at the
+    tool point and each joint's viscous and Coulomb friction (:func:`_arm_fit`).
     """
     from scipy.optimize import least_squares
 
@@ -406,12 +412,24 @@ def identify(
         else:
             sd = float(np.sqrt(cov[k, k]))
             estimates.append(Estimate(name, float(theta[k]), sd, _unit(name, model)))
+    if arm and log.tau is not None:
+        arm_estimates, arm_cov, arm_groups, arm_none = _arm_fit(robot, log, f_meas, notes)
+        P = cov.shape[0]
+        full = np.full((P + arm_cov.shape[0],) * 2, np.nan)
+        full[:P, :P] = cov
+        full[P:, P:] = arm_cov
+        cov = full
+        estimates += arm_estimates
+        groups += arm_groups
+        no_effect += arm_none
+        rank += sum(e.value is not None for e in arm_estimates)
     f_fit, fn_fit, depth = m.force(theta)
     touching = fn_fit > 0
     if touching.sum() > 10 and (~touching).sum() > 10:
         inside = float(np.sqrt(np.mean(resid_of(f_meas, f_fit)[touching] ** 2)))
         outside = float(np.sqrt(np.mean(resid_of(f_meas, f_fit)[~touching] ** 2)))
-        if inside > 2.0 * outside:
+        # a floor of 1e-6 of the largest force: rounding alone differs in and out of contact
+        if inside > 2.0 * max(outside, 1e-6 * float(np.max(np.abs(f_meas)))):
             notes.append(
                 f"the residuals in contact (RMS {inside:.3g} N) are {inside / outside:.1f} times "
                 "those out of contact: the contact law does not fit this log (another law, "
@@ -450,6 +468,58 @@ def identify(
 def resid_of(measured: FloatArray, fitted: FloatArray) -> FloatArray:
     """Per-sample size of the force residual [N], (S,)."""
     return np.linalg.norm(measured - fitted, axis=1) / np.sqrt(3.0)
+
+
+def _arm_fit(robot, log: LogTable, f_meas: FloatArray, notes: list[str]):
+    """Payload and joint friction from the logged torques: a linear least-squares fit.
+
+    The simulator's arm is ``M qdd + h + D qd = tau + J^T f`` (f the surface's force
+    on the robot). A point payload ``m`` at the tool point adds ``m J^T (a - g)``
+    (``a = J qdd + Jdot qd`` its acceleration, ``g`` gravity), joint friction
+    ``d_i qd_i + c_i sign(qd_i)``; both are linear in the parameters:
+
+        tau - ID_model(q, qd, qdd) + J^T f = m J^T (a - g) + d_i qd_i + c_i sign(qd_i)
+
+    ``qdd`` is the forward difference of ``qd``, as the simulator's semi-implicit
+    Euler step makes it (the last sample has none and is left out).
+    """
+    S, n = log.q.shape
+    qdd = np.diff(log.qd, axis=0) / np.diff(log.t)[:, None]
+    rows = S - 1
+    y = np.empty((rows, n))
+    A = np.zeros((rows, n, 1 + 2 * n))
+    g = robot.gravity_vector
+    for s in range(rows):
+        q, qd = log.q[s], log.qd[s]
+        J = robot.jacobian(q)
+        y[s] = log.tau[s] - robot.inverse_dynamics(q, qd, qdd[s]) + J.T @ f_meas[s]
+        a = J @ qdd[s] + robot.jacobian_dot_qd(q, qd)
+        A[s, :, 0] = J.T @ (a - g)
+    for i in range(n):
+        A[:, i, 1 + i] = log.qd[:rows, i]
+        A[:, i, 1 + n + i] = np.sign(log.qd[:rows, i])
+    names = ["robot.payload_mass"]
+    names += [f"joint{i + 1}.damping" for i in range(n)]
+    names += [f"joint{i + 1}.coulomb" for i in range(n)]
+    A2 = A.reshape(rows * n, -1)
+    y2 = y.ravel()
+    sol, *_ = np.linalg.lstsq(A2, y2, rcond=None)
+    r = y2 - A2 @ sol
+    s2 = float(r @ r) / max(r.size - sol.size, 1)
+    cov, _rank, _cond, groups, no_effect = _covariance(A2, s2, names)
+    unknown = {x for grp in groups for x in grp} | set(no_effect)
+    out = []
+    for k, name in enumerate(names):
+        if name in unknown:
+            out.append(Estimate(name, None, None, _unit(name, ""), "not separable in this log"))
+        else:
+            out.append(Estimate(name, float(sol[k]), float(np.sqrt(cov[k, k])), _unit(name, "")))
+    notes.append(
+        f"arm: payload and joint friction fitted to the logged torques (RMS residual "
+        f"{np.sqrt(np.mean(r**2)):.3g} N m); joint friction is reported only, the scenario "
+        "has no field for it"
+    )
+    return out, cov, groups, no_effect
 
 
 def _start(m: _Model, f: FloatArray, scenario: Scenario, notes: list[str]) -> FloatArray:
@@ -630,6 +700,11 @@ def _fitted_scenario(scenario: Scenario, m: _Model, estimates, model, notes) -> 
                 f"({str(err).split(':')[0]}); the file keeps the planned normal and the "
                 "tilts go into [uncertainty] as normal laws centred on the estimates"
             )
+    if known("robot.payload_mass"):
+        total = scenario.robot.payload_mass + est["robot.payload_mass"].value
+        if total < 0:
+            notes.append(f"robot.payload_mass: {total:.4g} kg identified; written as 0")
+        values["robot.payload_mass"] = max(total, 0.0)
     if kept:
         notes.append(
             "kept the scenario's value (the log does not identify it): " + ", ".join(kept)

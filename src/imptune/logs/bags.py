@@ -144,7 +144,9 @@ def read_bag_log(path: str | Path, mapping: str | Path | dict | None) -> LogTabl
                 pos = np.asarray(msg.position, dtype=float)[order]
                 vel = np.asarray(msg.velocity, dtype=float)
                 vel = vel[order] if vel.size else np.full(len(order), np.nan)
-                value = np.concatenate([pos, vel])
+                eff = np.asarray(msg.effort, dtype=float)
+                eff = eff[order] if eff.size else np.full(len(order), np.nan)
+                value = np.concatenate([pos, vel, eff])
             elif key == "wrench":
                 f, tq = msg.wrench.force, msg.wrench.torque
                 value = np.array([f.x, f.y, f.z, tq.x, tq.y, tq.z])
@@ -181,9 +183,10 @@ def read_bag_log(path: str | Path, mapping: str | Path | dict | None) -> LogTabl
     )
     n = len(names_seen) if m["joints"].get("names") is None else len(m["joints"]["names"])
     js = resample(t, t_js, arrays["joint_states"][2])
-    q, qd = js[:, :n], js[:, n:]
-    if np.isnan(arrays["joint_states"][2][:, n:]).any():
+    q, qd, effort = js[:, :n], js[:, n : 2 * n], js[:, 2 * n :]
+    if np.isnan(arrays["joint_states"][2][:, n : 2 * n]).any():
         qd = joint_velocity(t, q, notes)
+    tau = None if np.isnan(arrays["joint_states"][2][:, 2 * n :]).any() else effort
     wrench = resample(t, arrays["wrench"][0], arrays["wrench"][2])
     frame = m["frames"].get("wrench", "tool")
     rpy = m["frames"].get("sensor_rpy_deg")
@@ -212,6 +215,7 @@ def read_bag_log(path: str | Path, mapping: str | Path | dict | None) -> LogTabl
         wrench_frame=frame,
         x=x,
         x_desired=xd,
+        tau=tau,
         wrench_source=m["wrench"].get("source", "sensor"),
         source=str(path),
         notes=notes,

@@ -6,6 +6,7 @@ Columns, the unit in the name:
 - ``q1_rad`` ... ``qn_rad`` joint positions (``q1_deg`` converted);
 - ``qd1_rad_s`` ... joint velocities (``qd1_deg_s`` converted); none: differentiated;
 - ``fx_n fy_n fz_n`` force, ``tx_nm ty_nm tz_nm`` moment (absent: zero) on the robot;
+- ``tau1_nm`` ... joint torques the motors applied (optional: the arm's side);
 - ``x_m y_m z_m`` logged tool position, ``x_desired_m ...`` the desired one (``_mm``
   converted).
 
@@ -135,6 +136,14 @@ def read_csv_log(
     else:
         notes.append("wrench: no moment columns (tx_nm ty_nm tz_nm); moments taken as 0")
 
+    tau = None
+    tau_cols = [columns.get(f"tau{j}_nm", f"tau{j}_nm") for j in range(1, len(q_cols) + 1)]
+    present = [c in index for c in tau_cols]
+    if all(present):
+        tau = _group(t, [(data[:, index[c]], 1.0, c, "nm") for c in tau_cols], "tau", notes)
+    elif any(present):
+        missing = tau_cols[present.index(False)]
+        raise InputError(missing, f"missing in {path.name} (the other joint torques are there)")
     x = _position(t, find, "", "x", notes)
     x_desired = _position(t, find, "_desired", "x_desired", notes)
     return LogTable(
@@ -145,6 +154,7 @@ def read_csv_log(
         wrench_frame=wrench_frame,
         x=x,
         x_desired=x_desired,
+        tau=tau,
         wrench_source=wrench_source,
         source=str(path),
         notes=notes,

@@ -35,6 +35,7 @@ class LogTable:
     wrench_frame: str = "world"
     x: FloatArray | None = None  # (S, 3) logged tool position [m]
     x_desired: FloatArray | None = None  # (S, 3) desired tool position [m]
+    tau: FloatArray | None = None  # (S, n) joint torques the motors applied [N m]
     #: what measured the wrench: a force/torque "sensor", or the robot's "estimate"
     #: of the external wrench (franka's O_F_ext_hat_K), which is less accurate
     wrench_source: str = "sensor"
@@ -44,7 +45,8 @@ class LogTable:
     def __post_init__(self) -> None:
         S = self.t.shape[0]
         check_time(self.t, "t")
-        for name, shape in (("q", None), ("qd", None), ("wrench", 6), ("x", 3), ("x_desired", 3)):
+        for name, shape in (("q", None), ("qd", None), ("wrench", 6), ("x", 3), ("x_desired", 3),
+                            ("tau", None)):  # fmt: skip
             value = getattr(self, name)
             if value is None:
                 continue
@@ -55,8 +57,12 @@ class LogTable:
             if not np.all(np.isfinite(value)):
                 raise InputError(name, "has NaN or infinite values")
             setattr(self, name, value)
-        if self.qd.shape != self.q.shape:
-            raise InputError("qd", f"expected the shape of q {self.q.shape}, got {self.qd.shape}")
+        for name in ("qd", "tau"):
+            value = getattr(self, name)
+            if value is not None and value.shape != self.q.shape:
+                raise InputError(
+                    name, f"expected the shape of q {self.q.shape}, got {value.shape}"
+                )
         if self.wrench_frame not in WRENCH_FRAMES:
             raise InputError(
                 "wrench_frame", f"{self.wrench_frame!r}; expected one of {WRENCH_FRAMES}"
