@@ -316,3 +316,19 @@ def test_payload_from_the_logged_torques(tmp_path):
     log = LogTable(t=r.t, q=r.q, qd=r.qd, wrench=wrench, tau=noisy)
     m = identify(log, imptune.paper_scenario()).estimate("robot.payload_mass")
     assert abs(m.value - 2.0) < 3.5 * m.sd and m.sd < 0.01
+
+
+def test_replay_overlays_the_logged_torques(run, tmp_path):
+    """imptune's own run CSV (with tau1_nm ...) replayed on its scenario: no error anywhere."""
+    from imptune.replay import replay
+
+    log = read_log(run.to_csv(tmp_path / "run.csv"))
+    assert log.tau is not None
+    result = replay(log, run.scenario)
+    assert max(result.rms_torque_nm) < 1e-5  # the CSV's 9 digits
+    assert result.rms_force_n < 1e-5
+    written = result.save(tmp_path / "replay")
+    assert (tmp_path / "replay" / "replay_torque.png") in written
+    # another plate: the torques show it too (the arm pushes against a different contact)
+    other = replay(log, imptune.paper_scenario())
+    assert max(other.rms_torque_nm) > 1.0

@@ -36,7 +36,16 @@ class Replay:
     rms_path_m: float
     max_path_m: float
     objective: float
+    tau_log: FloatArray | None = None  # (S, n) logged joint torques [N m], if logged
+    tau_sim: FloatArray | None = None
     notes: list[str] = field(default_factory=list)
+
+    @property
+    def rms_torque_nm(self) -> list[float] | None:
+        """RMS error of each joint's torque [N m] (logged minus simulated), if logged."""
+        if self.tau_log is None:
+            return None
+        return np.sqrt(np.mean((self.tau_log - self.tau_sim) ** 2, axis=0)).tolist()
 
     def lines(self) -> list[str]:
         return [
@@ -44,7 +53,15 @@ class Replay:
             f"normal force error: RMS {self.rms_force_n:.4g} N, largest {self.max_force_n:.4g} N",
             f"end-point path error: RMS {self.rms_path_m * 1e3:.4g} mm, "
             f"largest {self.max_path_m * 1e3:.4g} mm",
-        ]
+        ] + (
+            []
+            if self.tau_log is None
+            else [
+                "joint torque error: RMS "
+                + ", ".join(f"{v:.4g}" for v in self.rms_torque_nm)
+                + " N m (joints 1..n)"
+            ]
+        )
 
     def to_dict(self) -> dict:
         return {
@@ -55,6 +72,7 @@ class Replay:
             "rms_path_error_m": self.rms_path_m,
             "max_path_error_m": self.max_path_m,
             "simulated_objective": self.objective,
+            "rms_joint_torque_error_nm": self.rms_torque_nm,
             "notes": self.notes,
         }
 
@@ -99,7 +117,22 @@ class Replay:
         path = out / "replay_path.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
-        return [force, path]
+        if self.tau_log is None:
+            return [force, path]
+        n = self.tau_log.shape[1]
+        fig, axes = plt.subplots(n, 1, figsize=(7.5, 1.8 * n + 0.6), sharex=True, squeeze=False)
+        for j in range(n):
+            ax = axes[j, 0]
+            ax.plot(self.t, self.tau_log[:, j], lw=0.8, color="0.5", label="log")
+            ax.plot(self.t, self.tau_sim[:, j], lw=1.0, color="C0", label="simulated")
+            ax.set_ylabel(f"tau{j + 1} [N m]")
+        axes[0, 0].legend(loc="upper right")
+        axes[-1, 0].set_xlabel("t [s]")
+        fig.tight_layout()
+        torque = out / "replay_torque.png"
+        fig.savefig(torque, dpi=110)
+        plt.close(fig)
+        return [force, path, torque]
 
 
 def replay(log: LogTable, scenario: Scenario, gains=None) -> Replay:
@@ -136,6 +169,10 @@ def replay(log: LogTable, scenario: Scenario, gains=None) -> Replay:
         notes.append("normal force of the log: the force's magnitude (a curved surface)")
     fn_sim = np.interp(t, r.t, r.normal_force)
     x_sim = np.column_stack([np.interp(t, r.t, r.x[:, a]) for a in range(3)])
+    tau_log = tau_sim = None
+    if log.tau is not None:
+        tau_log = log.tau[keep]
+        tau_sim = np.column_stack([np.interp(t, r.t, r.tau[:, j]) for j in range(r.tau.shape[1])])
     df = fn_log - fn_sim
     dx = np.linalg.norm(x_log - x_sim, axis=1)
     return Replay(
@@ -149,5 +186,7 @@ def replay(log: LogTable, scenario: Scenario, gains=None) -> Replay:
         rms_path_m=float(np.sqrt(np.mean(dx**2))),
         max_path_m=float(np.max(dx)),
         objective=float(r.objective),
+        tau_log=tau_log,
+        tau_sim=tau_sim,
         notes=notes,
     )
