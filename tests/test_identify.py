@@ -332,3 +332,25 @@ def test_replay_overlays_the_logged_torques(run, tmp_path):
     # another plate: the torques show it too (the arm pushes against a different contact)
     other = replay(log, imptune.paper_scenario())
     assert max(other.rms_torque_nm) > 1.0
+
+
+def test_sphere_log_identified():
+    """The dome example's sphere: radius (offset), centre, law and friction from its log."""
+    from pathlib import Path
+
+    base = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "polishing-dome.toml")
+    truth = {"plate.stiffness": 2e4, "plate.damping": 300.0, "plate.friction": 0.25,
+             "plate.true_offset": 1e-3}  # fmt: skip
+    r = imptune.simulate(imptune.with_values(base, truth))
+    res = identify(_table(r, r.contact_force), base)
+    for name in ("plate.stiffness", "plate.damping", "plate.friction"):
+        assert res.estimate(name).value == pytest.approx(truth[name], rel=1e-6), name
+    assert res.estimate("plate.offset").value == pytest.approx(1e-3, rel=1e-6)
+    for axis in "xyz":
+        assert abs(res.estimate(f"plate.center_{axis}").value) < 1e-9
+    assert res.scenario.plate.true_offset == pytest.approx(1e-3, rel=1e-6)
+    noisy = r.contact_force + np.random.default_rng(2).normal(0.0, 0.5, r.contact_force.shape)
+    res = identify(_table(r, noisy), base)
+    for name in ("plate.stiffness", "plate.damping", "plate.friction"):
+        e = res.estimate(name)
+        assert abs(e.value - truth[name]) < 3.5 * e.sd, name

@@ -51,6 +51,9 @@ Z95 = 1.959963984540054
 
 UNITS = {
     "plate.offset": "m",
+    "plate.center_x": "m",
+    "plate.center_y": "m",
+    "plate.center_z": "m",
     "plate.tilt_x_deg": "deg",
     "plate.tilt_y_deg": "deg",
     "plate.stiffness": "N/m",
@@ -292,8 +295,14 @@ class _Model:
         self.v_eps = float(plate.friction_velocity)
         self.p, self.v, self.t = p, v, t
         self.hc = model == "hunt-crossley"
-        names = ["plate.offset", "plate.tilt_x_deg", "plate.tilt_y_deg", "plate.stiffness",
-                 "plate.damping"]  # fmt: skip
+        self.sphere = plate.shape == "sphere"
+        if self.sphere:
+            self.c0 = np.asarray(plate.center, dtype=float)
+            self.r0 = float(plate.radius)
+            where = ["plate.center_x", "plate.center_y", "plate.center_z"]
+        else:
+            where = ["plate.tilt_x_deg", "plate.tilt_y_deg"]
+        names = ["plate.offset", *where, "plate.stiffness", "plate.damping"]
         if self.hc:
             names.append("plate.exponent")
         if friction:
@@ -310,9 +319,30 @@ class _Model:
         return get
 
     def normal(self, theta):
+        """The plane's unit normal (3,), or a sphere's outward normal at each sample (S, 3)."""
         g = self.split(theta)
+        if self.sphere:
+            return self.surface(theta, self.p)[1]
         n = _rotation_xy(g["plate.tilt_x_deg"], g["plate.tilt_y_deg"]) @ self.n0
         return n / np.linalg.norm(n)
+
+    def surface(self, theta, p):
+        """Depth (S,) [m] and outward normal ((3,) or (S, 3)) at the end points ``p``."""
+        g = self.split(theta)
+        if self.sphere:
+            c = self.c0 + np.array([g["plate.center_x"], g["plate.center_y"], g["plate.center_z"]])
+            r = p - c
+            rho = np.sqrt(np.einsum("ij,ij->i", r, r))
+            n = r / np.where(rho > 0, rho, 1.0)[:, None]
+            return self.r0 + self.offset0 + g["plate.offset"] - rho, n
+        n = self.normal(theta)
+        return self.offset0 + g["plate.offset"] + (self.p0 - p) @ n, n
+
+    def geometry0(self):
+        """Each sample's height (S,) and the surface's level: depth = level - height."""
+        if self.sphere:
+            return np.linalg.norm(self.p - self.c0, axis=1), self.r0 + self.offset0
+        return self.p @ self.n0, float(self.n0 @ self.p0) + self.offset0
 
     def force(self, theta):
         """(S, 3) force on the robot [N], its normal part (S,) and the depth (S,) [m]."""
@@ -325,8 +355,8 @@ class _Model:
             ts = self.t - tau
             p = np.column_stack([np.interp(ts, self.t, p[:, a]) for a in range(3)])
             v = np.column_stack([np.interp(ts, self.t, v[:, a]) for a in range(3)])
-        depth = self.offset0 + g["plate.offset"] + (self.p0 - p) @ n
-        vn = v @ n
+        depth, n = self.surface(theta, p)
+        vn = np.sum(v * n, axis=-1)
         k, c = g["plate.stiffness"], g["plate.damping"]
         if self.hc:
             fn = k * np.maximum(depth, 0.0) ** g["plate.exponent"] * (1.0 + c * -vn)
@@ -365,9 +395,10 @@ def identify(
     start = time.perf_counter()
     notes = list(log.notes)
     plate = scenario.plate
-    if plate.shape != "plane":
+    if plate.shape not in ("plane", "sphere"):
         raise InputError(
-            "scenario", f"identify fits a plane; the scenario's surface is a {plate.shape}"
+            "scenario",
+            f"identify fits a plane or a sphere; the scenario's surface is a {plate.shape}",
         )
     model = model or plate.model
     if model not in ("kelvin-voigt", "hunt-crossley"):
@@ -440,7 +471,7 @@ def identify(
                      "cannot identify it")  # fmt: skip
     n = m.normal(theta)
     resid = f_meas - f_fit
-    contacts = _contacts(log.t, depth, fn_fit, v @ n, estimates)
+    contacts = _contacts(log.t, depth, fn_fit, np.sum(v * n, axis=-1), estimates)
     fitted = _fitted_scenario(scenario, m, estimates, model, notes)
     return Identification(
         estimates=estimates,
@@ -456,8 +487,8 @@ def identify(
         no_effect=no_effect,
         contacts=contacts,
         t=log.t,
-        normal_force_measured=f_meas @ n,
-        normal_force_fitted=f_fit @ n,
+        normal_force_measured=np.sum(f_meas * n, axis=-1),
+        normal_force_fitted=np.sum(f_fit * n, axis=-1),
         model=model,
         elapsed_s=time.perf_counter() - start,
         samples=log.samples,
@@ -528,7 +559,9 @@ def _start(m: _Model, f: FloatArray, scenario: Scenario, notes: list[str]) -> Fl
     theta = np.zeros(len(m.names))
     ix = m.index
     k0, b0 = plate.stiffness, plate.damping_value
-    fn = f @ m.n0
+    height, level = m.geometry0()
+    n0 = m.n0 if not m.sphere else (m.p - m.c0) / height[:, None]
+    fn = np.sum(f * n0, axis=-1)
     big = np.max(np.abs(fn)) if fn.size else 0.0
     on = fn > CONTACT_FRACTION * big if big > 0 else np.zeros(fn.size, bool)
     if "sensor.bias_fx" in ix and (~on).sum() > 0:
@@ -542,21 +575,21 @@ def _start(m: _Model, f: FloatArray, scenario: Scenario, notes: list[str]) -> Fl
         noise = float(np.std(fn[~on])) if (~on).sum() > 10 else 0.0
         touch = _lasting(fn > max(4.0 * noise, 1e-9 * big), MIN_CONTACT_SAMPLES)
         edges = np.flatnonzero(np.diff(touch.astype(np.int8)))
-        height = m.p @ m.n0
         if edges.size:
             inside = np.where(touch[edges], edges, edges + 1)
-            level = float(np.median(height[inside]))
-            theta[ix["plate.offset"]] = level - m.n0 @ m.p0 - m.offset0
+            start = float(np.median(height[inside]))
+            theta[ix["plate.offset"]] = start - level
+            level = start
         else:
-            level = float(m.n0 @ m.p0 + m.offset0)
             notes.append("the log never leaves or makes contact: the fit starts from the "
                          "scenario's plane")  # fmt: skip
-        A = np.column_stack([level - height[on], -m.v[on] @ m.n0])
+        A = np.column_stack([level - height[on], -np.sum(m.v[on] * n0[on] if m.sphere
+                             else m.v[on] * m.n0, axis=-1)])  # fmt: skip
         sol, *_ = np.linalg.lstsq(A, fn[on], rcond=None)
         if sol[0] > 0:
             k0, b0 = float(sol[0]), float(sol[1])
     if m.hc:
-        depth = np.maximum(theta[ix["plate.offset"]] + m.offset0 + (m.p0 - m.p[on]) @ m.n0, 0)
+        depth = np.maximum(level - height[on], 0.0)
         d_mean = float(np.mean(depth)) if on.any() and np.mean(depth) > 0 else 1e-3
         expo = plate.exponent
         theta[ix["plate.exponent"]] = expo
@@ -580,7 +613,8 @@ def _lasting(mask: NDArray[np.bool_], samples: int) -> NDArray[np.bool_]:
 
 def _scales(m: _Model, theta0: FloatArray) -> FloatArray:
     """Typical sizes of the parameters: least_squares steps and the finite differences use them."""
-    typical = {"plate.offset": 1e-3, "plate.tilt_x_deg": 0.1, "plate.tilt_y_deg": 0.1,
+    typical = {"plate.offset": 1e-3, "plate.center_x": 1e-3, "plate.center_y": 1e-3,
+               "plate.center_z": 1e-3, "plate.tilt_x_deg": 0.1, "plate.tilt_y_deg": 0.1,
                "plate.exponent": 0.1, "plate.friction": 0.1, "sensor.bias_fx": 1.0,
                "sensor.bias_fy": 1.0, "sensor.bias_fz": 1.0,
                "sensor.force_delay": 1e-3}  # fmt: skip
@@ -686,6 +720,18 @@ def _fitted_scenario(scenario: Scenario, m: _Model, estimates, model, notes) -> 
         values["plate.friction"] = max(mu, 0.0)
     elif "plate.friction" in est:
         kept.append("plate.friction")
+    shift = [est[n].value if known(n) else 0.0 for n in ("plate.center_x", "plate.center_y",
+                                                         "plate.center_z")]  # fmt: skip
+    if plate.shape == "sphere" and any(shift):
+        centre = (np.asarray(plate.center) + shift).tolist()
+        try:
+            with_values(scenario, {**values, "plate.center": centre})
+            values["plate.center"] = centre
+        except ValueError as err:
+            notes.append(
+                "plate.center: the identified centre would put task waypoints inside the "
+                f"sphere ({str(err).split(':')[0]}); the file keeps the planned centre"
+            )
     tilts = [est[n].value if known(n) else 0.0 for n in ("plate.tilt_x_deg", "plate.tilt_y_deg")]
     tilt_in_normal = False
     if any(tilts):
