@@ -117,7 +117,7 @@ def run_identify(args: argparse.Namespace) -> int:
 
 register(
     "identify",
-    "fit the surface (plane, stiffness, damping, friction) and sensor bias to a recorded log",
+    "fit the surface (plane or sphere, contact law, friction), sensor bias and payload to a log",
     _identify_args,
     run_identify,
 )
