@@ -45,6 +45,9 @@ def speed() -> None:
         res = identify(log, imptune.paper_scenario())
     print(f"speed: {log.samples} samples ({log.duration:.1f} s at {log.rate:.0f} Hz): read "
           f"{t1 - t0:.2f} s, identified in {res.elapsed_s:.2f} s")  # fmt: skip
+    log.tau = r.tau
+    arm = identify(log, imptune.paper_scenario())
+    print(f"speed with joint torques (the arm's side too): {arm.elapsed_s:.2f} s")
 
 
 def calibration(trials: int) -> None:
@@ -73,4 +76,5 @@ if __name__ == "__main__":
     parser.add_argument("--trials", type=int, default=200)
     args = parser.parse_args()
     speed()
-    calibration(args.trials)
+    if args.trials:
+        calibration(args.trials)

@@ -274,3 +274,13 @@ def test_bag_mapping_errors_name_the_key(tmp_path):
         read_log(tmp_path / "bag", wrong_tool)
     with pytest.raises(InputError, match=r"mapping: a bag needs a mapping"):
         read_log(tmp_path / "bag")
+
+
+def test_bag_without_rosbags_says_how_to_install(tmp_path, monkeypatch):
+    import sys
+
+    (tmp_path / "a.bag").write_bytes(b"")
+    monkeypatch.setitem(sys.modules, "rosbags", None)  # as if not installed
+    monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)
+    with pytest.raises(InputError, match=r"log: reading ROS bags needs .+imptune\[logs\]"):
+        read_log(tmp_path / "a.bag", MAPPING)
