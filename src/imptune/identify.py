@@ -102,8 +102,8 @@ class Identification:
     residuals: FloatArray  # (S, 3) measured minus fitted force [N]
     fitted_force: FloatArray  # (S, 3) [N]
     measured_force: FloatArray  # (S, 3) world frame [N]
-    condition: float  # of the column-scaled Jacobian (inf if rank deficient)
-    rank: int
+    condition: float  # of the force fit's column-scaled Jacobian (inf if rank deficient)
+    rank: int  # of the force fit's and (torques logged) the arm fit's, together
     not_identifiable: list[list[str]]  # groups the log cannot tell apart (each a null direction)
     no_effect: list[str]  # parameters that do not change the fitted force at all
     contacts: list[dict[str, float]]  # episodes: onset and end [s], onset sd [s]
@@ -130,7 +130,7 @@ class Identification:
                 out.append(f"{e.name:22s} {e.value:14.7g} {e.sd:11.3g}  {e.unit}")
         rms = ", ".join(f"{a} {v:.4g}" for a, v in zip("xyz", self.residual_rms))
         out.append(f"residual RMS [N]: {rms}")
-        out.append(f"Jacobian: rank {self.rank} of {len(self.estimates)}, "
+        out.append(f"Jacobian: rank {self.rank} of {len(self.estimates)}; the force fit's "
                    f"condition {self.condition:.3g} (columns scaled to unit length)")  # fmt: skip
         for group in self.not_identifiable:
             out.append("not identifiable (the log cannot tell apart): " + ", ".join(group))
