@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import re
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -18,16 +19,78 @@ class ScenarioError(ValueError):
     """A scenario that does not validate; the message names every bad field."""
 
 
-def _loc(loc: tuple[Any, ...]) -> str:
+#: what a union member's type tag (pydantic puts it into an error's location) accepts
+_TAG_NAMES = {"float": "a number", "int": "an integer", "bool": "true or false", "str": "a text"}
+#: errors that only say the input is of another member's type
+_TYPE_ERRORS = {
+    "float_type", "float_parsing", "int_type", "int_parsing", "int_from_float", "list_type",
+    "bool_type", "bool_parsing", "string_type", "dict_type", "model_type",
+    "model_attributes_type",
+}  # fmt: skip
+#: a message that starts with a field name (a nested model's check names its own field)
+_NAMED = re.compile(r"^([A-Za-z_]\w*(?:\[\d+\])*(?:\.[A-Za-z_]\w*(?:\[\d+\])*)*): ")
+
+
+def _is_tag(part: Any) -> bool:
+    """Whether a location part is pydantic's tag of a union member (never a field name)."""
+    text = str(part)
+    return part in _TAG_NAMES or "-" in text or "[" in text
+
+
+def _tag_name(tag: str) -> str:
+    if tag.startswith("list["):
+        inner = _tag_name(tag[5:-1])
+        return "a list of numbers" if inner == "a number" else "a list"
+    return _TAG_NAMES.get(tag.removeprefix("constrained-"), tag)
+
+
+def _loc(loc: tuple[Any, ...], key: bool = False) -> str:
+    """A location as a dotted path; ``key``: its last part is a key the user wrote."""
     out = ""
-    for part in loc:
+    for k, part in enumerate(loc):
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in ("function-after", "function-before") or "[" in str(part):
+        elif _is_tag(part) and not (key and k == len(loc) - 1):
             continue
         else:
             out += ("." if out else "") + str(part)
     return out
+
+
+def _merge_unions(errors: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One error per field of a union (``1.0 | list[float]``), not one per member.
+
+    A member whose type did not fit says nothing about the value: of the
+    members' errors, the ones about the value are kept; when every member's type
+    failed, one error says which types the field takes.
+    """
+    order: list[Any] = []
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for e in errors:
+        tags = [p for p in e["loc"] if isinstance(p, str) and _is_tag(p)]
+        if not tags or e["type"] == "extra_forbidden":
+            order.append(e)
+            continue
+        key = _loc(e["loc"])
+        if key not in groups:
+            groups[key] = []
+            order.append(key)
+        groups[key].append({**e, "tag": tags[-1]})
+    merged: list[dict[str, Any]] = []
+    for e in order:
+        if isinstance(e, dict):
+            merged.append(e)
+            continue
+        members = groups[e]
+        about_value = [m for m in members if m["type"] not in _TYPE_ERRORS]
+        if about_value:
+            merged.extend(about_value)
+            continue
+        kinds = " or ".join(dict.fromkeys(_tag_name(m["tag"]) for m in members))
+        first = members[0]
+        merged.append({**first, "type": "union_type",
+                       "msg": f"expected {kinds}, got {first['input']!r}"})  # fmt: skip
+    return merged
 
 
 _MESSAGES = {
@@ -43,16 +106,21 @@ _MESSAGES = {
 
 def format_validation_error(err: ValidationError, prefix: str = "") -> str:
     lines = []
-    for e in err.errors():
-        where = _loc(e["loc"])
+    for e in _merge_unions(err.errors()):
+        where = _loc(e["loc"], key=e["type"] == "extra_forbidden")
         where = f"{prefix}{'.' if prefix and where else ''}{where}" or "scenario"
         make = _MESSAGES.get(e["type"])
         msg = make(e.get("ctx", {})) if make else e["msg"]
         msg = msg.removeprefix("Value error, ")
         if e["type"] == "literal_error":
             msg = f"must be one of {e['ctx']['expected']}, got {e['input']!r}"
-        # a cross-field check already names its field
-        lines.append(msg if where == "scenario" and ": " in msg else f"{where}: {msg}")
+        named = _NAMED.match(msg)
+        if named and where != "scenario":
+            # a nested model's check names its field: field and table read as one path
+            lines.append(f"{where}.{msg}")
+        else:
+            # a cross-field check already names its field
+            lines.append(msg if where == "scenario" and ": " in msg else f"{where}: {msg}")
     return "\n".join(lines)
 
 

@@ -24,23 +24,113 @@ FloatArray = NDArray[np.float64]
 NEWTON_STEPS = HEIGHTMAP_NEWTON_STEPS
 
 
-def read_heights(path: str) -> list[list[float]]:
-    """A height map's nodes from a ``.npy`` or ``.csv`` (comma-separated) file [m]."""
+def read_heights(path: str, field: str = "heights_file") -> list[list[float]]:
+    """A height map's nodes from a ``.npy`` or ``.csv`` (comma-separated) file [m].
+
+    Every failure is a ValueError starting ``field: path:`` with the cause. A
+    ``.npy`` file is never unpickled: its header is checked before its data is
+    read, so a file of Python objects, a truncated file or one that is not a
+    ``.npy`` at all is refused by name, not loaded.
+    """
     file = Path(path)
+    where = f"{field}: {path}"
+    if file.is_dir():
+        raise ValueError(f"{where}: is a folder; expected a .npy or .csv file")
     if not file.is_file():
-        raise ValueError(f"no such file {path}")
+        raise ValueError(f"{where}: no such file")
+    if file.suffix not in (".npy", ".csv"):
+        raise ValueError(f"{where}: expected a .npy or .csv file")
     try:
-        if file.suffix == ".npy":
-            h = np.load(file, allow_pickle=False)
-        elif file.suffix == ".csv":
-            h = np.loadtxt(file, delimiter=",", ndmin=2)
-        else:
-            raise ValueError(f"{path}: expected a .npy or .csv file")
-    except (OSError, ValueError) as err:
-        raise ValueError(f"cannot read {path}: {err}") from None
-    if h.ndim != 2 or not np.issubdtype(h.dtype, np.number):
-        raise ValueError(f"{path}: expected a 2-D array of numbers, got shape {h.shape}")
-    return np.asarray(h, dtype=float).tolist()
+        h = _read_npy(file, where) if file.suffix == ".npy" else _read_csv(file, where)
+    except OSError as err:
+        raise ValueError(f"{where}: cannot read the file ({err.strerror or err})") from None
+    if h.ndim != 2:
+        raise ValueError(
+            f"{where}: expected a 2-D array of heights (one row per y node), got shape {h.shape}"
+        )
+    bad = np.argwhere(~np.isfinite(h))
+    if bad.size:
+        j, i = bad[0]
+        raise ValueError(
+            f"{where}: heights must be finite; row {j}, column {i} is {h[j, i]!r} "
+            f"({len(bad)} such values)"
+        )
+    return h.tolist()
+
+
+#: the .npy header readers of the format versions NumPy writes for plain arrays
+_NPY_HEADERS = {
+    (1, 0): np.lib.format.read_array_header_1_0,
+    (2, 0): np.lib.format.read_array_header_2_0,
+}
+
+
+def _read_npy(file: Path, where: str) -> FloatArray:
+    """A ``.npy`` array of real numbers, checked by its header before its data is read."""
+    size = file.stat().st_size
+    with open(file, "rb") as fp:
+        if fp.read(len(np.lib.format.MAGIC_PREFIX)) != np.lib.format.MAGIC_PREFIX:
+            what = "empty (0 bytes)" if size == 0 else "does not start with NumPy's .npy header"
+            raise ValueError(f"{where}: not a .npy file ({what})")
+        fp.seek(0)
+        try:
+            version = np.lib.format.read_magic(fp)
+            read_header = _NPY_HEADERS.get(version)
+            if read_header is None:
+                raise ValueError(f".npy format version {version[0]}.{version[1]} is not read")
+            shape, _fortran, dtype = read_header(fp)
+        except (ValueError, EOFError) as err:
+            raise ValueError(f"{where}: a damaged .npy header ({err})") from None
+        kind = {"c": "complex numbers", "O": "Python objects", "b": "booleans"}.get(dtype.kind)
+        if kind is None and dtype.kind not in "iuf":
+            kind = f"values of dtype {dtype}"
+        if kind is not None:
+            raise ValueError(f"{where}: holds {kind}; heights must be real numbers [m]")
+        need = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        have = size - fp.tell()
+        if have < need:
+            raise ValueError(
+                f"{where}: truncated: its header promises shape {shape} ({need} bytes of "
+                f"data), the file holds {have}"
+            )
+        fp.seek(0)
+        try:
+            h = np.load(fp, allow_pickle=False)
+        except (ValueError, EOFError) as err:
+            raise ValueError(f"{where}: cannot read the array ({err})") from None
+    return np.asarray(h, dtype=float)
+
+
+def _read_csv(file: Path, where: str) -> FloatArray:
+    """A comma-separated grid of real numbers; a complex or text entry is named."""
+    try:
+        text = file.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{where}: not UTF-8 text (byte offset {err.start})") from None
+    # as np.loadtxt reads it: "#" starts a comment, blank lines are skipped
+    rows = [line.split("#")[0] for line in text.splitlines()]
+    rows = [line for line in rows if line.strip()]
+    if not rows:
+        raise ValueError(f"{where}: holds no heights")
+    out = []
+    for j, line in enumerate(rows):
+        row = []
+        for i, cell in enumerate(line.split(",")):
+            try:
+                if "_" in cell:  # float() reads 1_0 as 10
+                    raise ValueError(cell)
+                row.append(float(cell))
+            except ValueError:
+                raise ValueError(
+                    f"{where}: row {j}, column {i}: expected a real number, got {cell.strip()!r}"
+                ) from None
+        out.append(row)
+    if any(len(r) != len(out[0]) for r in out):
+        raise ValueError(
+            f"{where}: rows of different lengths {sorted({len(r) for r in out})}; "
+            "expected a rectangular grid"
+        )
+    return np.array(out, dtype=float)
 
 
 def padded_heights(spec: PlateSpec) -> FloatArray:

@@ -1,0 +1,133 @@
+"""Bad input to the tables, files and commands that came after v0.1: refused by name.
+
+Each test hands in one bad value and asserts a clean error that names the
+field or flag (matched on the name, not on the sentence), raised before any
+kernel compile or any write.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import imptune
+from imptune.scenario import ScenarioError, scenario_from_dict, scenario_to_dict, with_values
+from imptune.scenario.schema import PlateSpec
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return imptune.paper_scenario()
+
+
+# -- height-map files ----------------------------------------------------------------
+def _heightmap(path) -> dict:
+    return {"shape": "heightmap", "heights_file": str(path), "spacing": [0.1, 0.1]}
+
+
+def _npy_files(tmp_path):
+    """Damaged and wrong .npy files, each with the cause its error must name."""
+    grid = np.arange(12.0).reshape(3, 4) / 100
+    np.save(tmp_path / "good.npy", grid)
+    good = (tmp_path / "good.npy").read_bytes()
+    files = {
+        "empty": (b"", "empty"),
+        "garbage": (bytes(range(256)) * 2, "not a .npy file"),
+        "truncated": (good[:-20], "truncated"),
+        "header-cut": (good[:30], "header"),
+        "pickled": (b"\x80\x04\x95\x05\x00\x00\x00\x00\x00\x00\x00K\x01.", "not a .npy file"),
+    }
+    out = {}
+    for name, (data, cause) in files.items():
+        (tmp_path / f"{name}.npy").write_bytes(data)
+        out[name] = (tmp_path / f"{name}.npy", cause)
+    arrays = {
+        "complex": (grid * (1 + 1j), "complex"),
+        "objects": (np.array([[1, 2], [3, None]], dtype=object), "Python objects"),
+        "text": (np.array([["a", "b"], ["c", "d"]]), "dtype"),
+        "booleans": (np.ones((2, 2), dtype=bool), "booleans"),
+        "1-d": (np.zeros(4), "2-D"),
+        "nan": (np.array([[0.0, np.nan], [0.0, 0.0]]), "finite"),
+    }
+    for name, (array, cause) in arrays.items():
+        np.save(tmp_path / f"{name}.npy", array, allow_pickle=True)
+        out[name] = (tmp_path / f"{name}.npy", cause)
+    return out
+
+
+def test_a_bad_npy_heights_file_is_refused_naming_file_and_field(tmp_path):
+    for name, (path, cause) in _npy_files(tmp_path).items():
+        with pytest.raises(ValueError) as err:
+            PlateSpec(**_heightmap(path))
+        text = str(err.value)
+        assert "heights_file" in text and str(path) in text and cause in text, (name, text)
+        # never advice to unpickle a file a user handed in
+        assert "allow_pickle" not in text and "pickle.load" not in text, (name, text)
+
+
+def test_no_heights_file_is_unpickled(tmp_path, monkeypatch):
+    import pickle
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a heights file was unpickled")
+
+    monkeypatch.setattr(pickle, "load", refuse)
+    monkeypatch.setattr(pickle, "loads", refuse)
+    path = tmp_path / "objects.npy"
+    np.save(path, np.array([[1, 2], [3, None]], dtype=object), allow_pickle=True)
+    with pytest.raises(ValueError, match="heights_file"):
+        PlateSpec(**_heightmap(path))
+
+
+@pytest.mark.parametrize(
+    ("text", "cause"),
+    [
+        ("1,2\n3,4j\n", r"row 1, column 1.*'4j'"),
+        ("1,2\n3\n", "rectangular"),
+        ("", "no heights"),
+        ("1,1_0\n3,4\n", "1_0"),
+        ("1,2\n3,inf\n", "finite"),
+    ],
+)
+def test_a_bad_csv_heights_file_is_refused_naming_the_cell(tmp_path, text, cause):
+    path = tmp_path / "map.csv"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=rf"heights_file: {path}: .*{cause}"):
+        PlateSpec(**_heightmap(path))
+
+
+def test_a_heights_file_error_reads_as_one_field_path(paper, tmp_path):
+    path = tmp_path / "empty.npy"
+    path.write_bytes(b"")
+    data = scenario_to_dict(paper)
+    data["plate"] = {**_heightmap(path), "point": [0.0, 0.0, 0.25]}
+    with pytest.raises(ScenarioError, match=r"\nplate\.heights_file: .*empty\.npy"):
+        scenario_from_dict(data)
+
+
+def test_heights_read_from_a_file_equal_numpys(tmp_path):
+    grid = np.random.default_rng(3).normal(size=(5, 7)) / 100
+    np.save(tmp_path / "map.npy", grid)
+    np.savetxt(tmp_path / "map.csv", grid, delimiter=",", fmt="%.17g")
+    for name in ("map.npy", "map.csv"):
+        spec = PlateSpec(**_heightmap(tmp_path / name))
+        assert np.array_equal(np.array(spec.heights), grid), name
+
+
+# -- field paths ------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("changes", "field", "cause"),
+    [
+        ({"controller.null_space_stiffness": -1.0}, "controller.null_space_stiffness", ">= 0"),
+        ({"controller.null_space_stiffness": "x"}, "controller.null_space_stiffness", "a list"),
+        ({"controller.orientation_damping": [1.0, 2.0]}, "controller.orientation_damping", "3"),
+        ({"plate.shape": "heightmap"}, "plate.heights", "needed"),
+    ],
+)
+def test_field_paths_show_no_pydantic_internals(paper, changes, field, cause):
+    with pytest.raises(ScenarioError) as err:
+        with_values(paper, changes)
+    lines = str(err.value).splitlines()[1:]
+    assert lines and all(line.startswith(f"{field}: ") for line in lines), lines
+    assert cause in lines[0]
+    assert "constrained" not in str(err.value)
