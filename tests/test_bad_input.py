@@ -7,10 +7,13 @@ kernel compile or any write.
 
 from __future__ import annotations
 
+from importlib import resources
+
 import numpy as np
 import pytest
 
 import imptune
+from imptune.cli import main
 from imptune.scenario import ScenarioError, scenario_from_dict, scenario_to_dict, with_values
 from imptune.scenario.schema import PlateSpec
 
@@ -18,6 +21,10 @@ from imptune.scenario.schema import PlateSpec
 @pytest.fixture(scope="module")
 def paper():
     return imptune.paper_scenario()
+
+
+def _paper_toml() -> str:
+    return (resources.files("imptune") / "data" / "scenarios" / "paper.toml").read_text()
 
 
 # -- height-map files ----------------------------------------------------------------
@@ -131,3 +138,124 @@ def test_field_paths_show_no_pydantic_internals(paper, changes, field, cause):
     assert lines and all(line.startswith(f"{field}: ") for line in lines), lines
     assert cause in lines[0]
     assert "constrained" not in str(err.value)
+
+
+# -- sensor delays ------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({"sensor.pose_delay": 1e6}, "sensor.pose_delay"),
+        ({"sensor.pose_delay": 1e300}, "sensor.pose_delay"),
+        ({"sensor.force_delay": 14.0}, "sensor.force_delay"),  # the run's whole length
+        (
+            {"uncertainty": {"sensor": {"pose_delay": {"uniform": [0.0, 1e300]}}}},
+            "uncertainty.sensor.pose_delay",
+        ),
+        (
+            {"uncertainty": {"sensor": {"force_delay": {"log_uniform": [1e-3, 20.0]}}}},
+            "uncertainty.sensor.force_delay",
+        ),
+    ],
+)
+def test_a_delay_not_shorter_than_the_run_is_refused(paper, changes, field):
+    with pytest.raises(ScenarioError, match=rf"\n{field}: .*run \(14 s") as err:
+        with_values(paper, changes)
+    assert len(str(err.value)) < 400  # no 300-digit step count
+
+
+def test_a_delay_within_the_run_is_accepted(paper):
+    sc = with_values(paper, {"sensor.pose_delay": 0.01, "sensor.force_delay": 13.999})
+    assert sc.sensor.pose_delay == 0.01
+
+
+def test_a_huge_delay_in_a_file_is_one_error_line(tmp_path, capsys):
+    path = tmp_path / "late.toml"
+    path.write_text(_paper_toml() + "\n[sensor]\npose_delay = 1e300\n")
+    assert main(["simulate", "-s", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "sensor.pose_delay" in err and "Traceback" not in err and len(err) < 600
+    assert not (tmp_path / "out").exists()
+
+
+# -- resuming a run folder ---------------------------------------------------------------
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    """A finished one-iteration run of the paper scenario (10 evaluations)."""
+    run = tmp_path_factory.mktemp("runs") / "run"
+    args = ["optimize", "--iterations", "1", "--out", str(run), "--no-progress"]
+    assert main([*args, "--no-figures", "--workers", "1"]) == 0
+    return run
+
+
+def _copy_run(finished_run, tmp_path, edit=None):
+    import json
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(finished_run, run)
+    if edit is not None:
+        saved = json.loads((run / "run.json").read_text())
+        edit(saved)
+        (run / "run.json").write_text(json.dumps(saved))
+    return run
+
+
+def _folder_state(run):
+    return {p.name: p.read_bytes() for p in sorted(run.iterdir())}
+
+
+def _set(table, key, value):
+    def edit(saved):
+        saved[table][key] = value
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    ("edit", "named"),
+    [
+        (_set("settings", "iterations", "2"), "settings.iterations"),
+        (_set("settings", "seed", "0"), "settings.seed"),
+        (_set("settings", "evals", 3.5), "settings.evals"),
+        (_set("settings", "p_min", ["0", 0, 0]), "settings.p_min"),
+        (_set("settings", "optimizer", 5), "settings.optimizer"),
+        (_set("settings", "extra", 1), "'extra'"),
+        (lambda saved: saved["settings"]["options"].update(n=[10]), "settings.options.n"),
+        (lambda saved: saved["settings"].pop("seed"), "seed missing"),
+        (lambda saved: saved["settings"].update(evals=40), "iterations and evals"),
+        (lambda saved: saved["scenario"]["plate"].update(stiffness=2e5), "its scenario"),
+    ],
+)
+def test_a_resume_of_an_edited_run_json_names_what_is_wrong(
+    finished_run, tmp_path, capsys, edit, named
+):
+    run = _copy_run(finished_run, tmp_path, edit)
+    before = _folder_state(run)
+    assert main(["optimize", "--resume", str(run), "--no-progress", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --resume: ") and named in err, err
+    assert "Traceback" not in err
+    assert _folder_state(run) == before
+
+
+def test_a_resume_with_another_scenario_names_the_fields(finished_run, tmp_path, capsys):
+    def edit(saved):
+        saved["scenario"]["plate"]["stiffness"] = 2e5
+        saved["scenario"]["task"]["segments"][2]["force"] = 3.0
+
+    run = _copy_run(finished_run, tmp_path, edit)
+    args = ["optimize", "--resume", str(run), "-s", "paper", "--no-progress", "--workers", "1"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "plate.stiffness (200000.0 there, 100000.0 in this run)" in err
+    assert "task.segments[2].force" in err
+
+
+def test_a_resume_without_its_checkpoint_is_refused(finished_run, tmp_path, capsys):
+    run = _copy_run(finished_run, tmp_path)
+    (run / "checkpoint.pkl").unlink()
+    before = _folder_state(run)
+    assert main(["optimize", "--resume", str(run), "--no-progress", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "--resume" in err and "checkpoint.pkl is missing" in err and "--overwrite" in err
+    assert _folder_state(run) == before

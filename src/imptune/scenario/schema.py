@@ -713,7 +713,14 @@ class Scenario(_Spec):
                     f"({len(self.robot.links)})"
                 )
         for name in ("pose_delay", "force_delay"):
-            delay_steps(getattr(self.sensor, name), dt, f"sensor.{name}")
+            delay = getattr(self.sensor, name)
+            # checked before the steps: a delay of 1e300 s is no whole number to print
+            if delay >= total:
+                raise ValueError(
+                    f"sensor.{name}: {delay:g} s is not shorter than the run ({total:g} s, "
+                    "task.segments and final_hold); a reading that late never arrives"
+                )
+            delay_steps(delay, dt, f"sensor.{name}")
         self._law_checks()
         self._uncertainty_checks()
         return self
@@ -769,6 +776,14 @@ class Scenario(_Spec):
                     f"uncertainty.{name}: {field.law} = {list(field.parameters)} can draw "
                     f"values {'<=' if strict else '<'} {low:g}; use log_uniform or a "
                     f"uniform range {'above' if strict else 'from'} {low:g}"
+                )
+        for name in ("pose_delay", "force_delay"):
+            law = getattr(u.sensor, name)
+            if law is not None and law.law != "normal" and law.parameters[1] >= self.duration:
+                raise ValueError(
+                    f"uncertainty.sensor.{name}: {law.law} = {list(law.parameters)} can draw "
+                    f"delays of {law.parameters[1]:g} s, not shorter than the run "
+                    f"({self.duration:g} s)"
                 )
         if u.corners:
             self._corner_checks(u)

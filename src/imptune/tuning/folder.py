@@ -99,7 +99,86 @@ def read_settings(out: Path, argument: str) -> dict[str, Any]:
         raise InputError(argument, f"{path} is not valid JSON ({err})") from None
     if not isinstance(saved, dict) or not {"scenario", "settings"} <= saved.keys():
         raise InputError(argument, f"{path} is not a saved run (needs 'scenario' and 'settings')")
+    if not isinstance(saved["scenario"], dict):
+        raise InputError(
+            argument, f"{path}: scenario: expected a table, got {saved['scenario']!r}"
+        )
+    problem = _settings_problem(saved["settings"])
+    if problem is not None:
+        raise InputError(
+            argument,
+            f"{path}: {problem}; the file was changed since the run started (restore it, or "
+            "start a fresh run in another folder)",
+        )
     return saved
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+#: the settings of a saved run: what each must be, and the test
+_SETTING_TYPES = {
+    "optimizer": ("an optimizer's name", lambda v: isinstance(v, str)),
+    "seed": ("an integer >= 0", lambda v: _is_int(v) and v >= 0),
+    "iterations": ("an integer >= 1 or null", lambda v: v is None or (_is_int(v) and v >= 1)),
+    "evals": ("an integer >= 1 or null", lambda v: v is None or (_is_int(v) and v >= 1)),
+    "options": ("a table", lambda v: isinstance(v, dict)),
+    "p_min": ("a list of numbers", lambda v: isinstance(v, list) and all(map(_is_real, v))),
+    "p_max": ("a list of numbers", lambda v: isinstance(v, list) and all(map(_is_real, v))),
+}
+
+
+def _settings_problem(settings: Any) -> str | None:
+    """What is wrong with a saved run's settings, naming the key (None: nothing)."""
+    if not isinstance(settings, dict):
+        return f"settings: expected a table, got {settings!r}"
+    missing = [k for k in _SETTING_TYPES if k not in settings]
+    if missing:
+        return f"settings: {', '.join(missing)} missing"
+    unknown = [k for k in settings if k not in _SETTING_TYPES]
+    if unknown:
+        return f"settings: unknown {', '.join(map(repr, unknown))}"
+    for key, (allowed, ok) in _SETTING_TYPES.items():
+        if not ok(settings[key]):
+            return f"settings.{key}: expected {allowed}, got {settings[key]!r}"
+    for key, value in settings["options"].items():
+        if not isinstance(value, (int, float, bool, str)):
+            return f"settings.options.{key}: expected a number, true/false or text, got {value!r}"
+    if (settings["iterations"] is None) == (settings["evals"] is None):
+        return "settings: exactly one of iterations and evals must be given, the other null"
+    if len(settings["p_min"]) != len(settings["p_max"]):
+        return "settings.p_min and p_max: need equally many values"
+    return None
+
+
+def scenario_differences(theirs: Any, ours: Any, path: str = "", limit: int = 4) -> list[str]:
+    """The dotted paths where two scenario tables differ, with both values (at most ``limit``)."""
+    out: list[str] = []
+
+    def walk(a: Any, b: Any, where: str) -> None:
+        if len(out) >= limit or _canonical(a) == _canonical(b):
+            return
+        if isinstance(a, dict) and isinstance(b, dict):
+            for key in sorted(set(a) | set(b), key=str):
+                walk(a.get(key), b.get(key), f"{where}.{key}" if where else str(key))
+        elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+            for k, (x, y) in enumerate(zip(a, b, strict=True)):
+                walk(x, y, f"{where}[{k}]")
+        else:
+            out.append(f"{where or 'scenario'} ({_short(a)} there, {_short(b)} in this run)")
+
+    walk(theirs, ours, path)
+    return out
+
+
+def _short(value: Any) -> str:
+    text = "absent" if value is None else repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def settings_payload(settings: Any, scenario: Scenario) -> str:
@@ -216,10 +295,24 @@ def check_resume(out: Path, scenario: Scenario, settings: Any, argument: str) ->
     saved = read_settings(out, argument)
     bound = binding(settings, scenario)
     if _canonical(saved["scenario"]) != _canonical(scenario_to_dict(scenario)):
+        diffs = scenario_differences(saved["scenario"], scenario_to_dict(scenario))
         raise InputError(
             argument,
-            f"{out}: the run there was made with another scenario; pass the same scenario "
+            f"{out}: the run there was made with another scenario; it differs in "
+            f"{'; '.join(diffs)}{' ...' if len(diffs) >= 4 else ''}; pass the same scenario "
             "(or start a fresh run in another folder)",
+        )
+    recorded = saved.get("binding")
+    if isinstance(recorded, dict) and recorded.get("scenario_sha256") not in (
+        None,
+        bound["scenario_sha256"],
+    ):
+        # run.json records the hash of the scenario it was written with
+        raise InputError(
+            argument,
+            f"{out / SETTINGS}: its scenario was changed since the run started (it no longer "
+            "has the SHA-256 recorded beside it); restore the file, or start a fresh run in "
+            "another folder",
         )
     theirs, ours = saved["settings"], settings.to_dict()
     for key in ("optimizer", "seed", "options", "p_min", "p_max"):
@@ -230,6 +323,16 @@ def check_resume(out: Path, scenario: Scenario, settings: Any, argument: str) ->
                 f"{ours[key]!r} now)",
             )
     if not (out / CHECKPOINT).is_file():
+        # the final files are written after the last checkpoint: a folder that has
+        # them lost its checkpoint, and starting over would silently replace a run
+        later = [name for name in (RESULTS, HISTORY) if (out / name).exists()]
+        if later:
+            raise InputError(
+                argument,
+                f"{out}: {CHECKPOINT} is missing, but the folder holds a run that got "
+                f"further ({', '.join(later)}); it cannot be continued without its checkpoint "
+                "(restore it, or replace the run with `overwrite`)",
+            )
         # killed before the first checkpoint: nothing done yet, start from scratch
         return ResumePoint(None, None, False, False)  # type: ignore[arg-type]
     sc = load_checkpoint(out / CHECKPOINT, argument)

@@ -394,6 +394,12 @@ def tune(
             if resume:
                 point = F.check_resume(out, scenario, settings, "out_dir")
                 checkpoint = point.checkpoint
+                if checkpoint is None:
+                    print(
+                        f"note: {out}: no checkpoint yet (the run stopped before its first); "
+                        "it starts from its beginning",
+                        file=sys.stderr,
+                    )
             elif F.check_fresh(out, overwrite, "out_dir"):
                 F.remove_run(out)
             write_text(out / SETTINGS, F.settings_payload(settings, scenario))
