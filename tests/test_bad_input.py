@@ -259,3 +259,54 @@ def test_a_resume_without_its_checkpoint_is_refused(finished_run, tmp_path, caps
     err = capsys.readouterr().err
     assert "--resume" in err and "checkpoint.pkl is missing" in err and "--overwrite" in err
     assert _folder_state(run) == before
+
+
+# -- budgets ---------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("args", "flag"),
+    [
+        (["pareto", "--pop", "10000000", "--generations", "1000"], "--pop"),
+        (["pareto", "--pop", "10000", "--generations", "1001"], "--generations"),
+        (["stability", "--points", "10000000"], "--points"),
+    ],
+)
+def test_a_budget_too_large_is_refused_up_front(tmp_path, capsys, args, flag):
+    out = tmp_path / "out"
+    assert main([*args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {flag}: ") and "limit" in err, err
+    assert not out.exists()
+
+
+# -- limits on metrics a run cannot have -------------------------------------------------------
+def _limit(metric):
+    return {"objective.constraints": [{"metric": metric, "max": 1.0}]}
+
+
+@pytest.mark.parametrize(
+    ("metric", "cause"),
+    [
+        ("settling_time_s_seg99", "the task has 7 segments"),
+        ("settling_time_s_seg8", "the task has 7 segments"),
+        ("impact_force_peak_n_seg5", "does not press"),
+    ],
+)
+def test_a_limit_on_a_segment_the_task_does_not_press_is_refused(paper, metric, cause):
+    with pytest.raises(ScenarioError, match=rf"objective.constraints\[0\].metric: .*{cause}"):
+        with_values(paper, _limit(metric))
+    assert with_values(paper, _limit("settling_time_s_seg3")).objective.constraints
+
+
+@pytest.mark.parametrize(
+    ("table", "named"),
+    [
+        ({"controller": {"law": "admittance"}}, "controller.law"),
+        ({"plate": {"shape": "sphere", "center": [0.8, 0.8, -0.75], "radius": 1.0}}, "surface"),
+    ],
+)
+def test_a_stability_limit_the_certificate_cannot_give_is_refused_at_load(paper, table, named):
+    data = scenario_to_dict(with_values(paper, _limit("stability_margin")))
+    data.pop("tuning")  # the law's own bounds
+    data.update(table)
+    with pytest.raises(ScenarioError, match=rf"objective.constraints\[0\].metric: .*{named}"):
+        scenario_from_dict(data)

@@ -723,7 +723,49 @@ class Scenario(_Spec):
             delay_steps(delay, dt, f"sensor.{name}")
         self._law_checks()
         self._uncertainty_checks()
+        self._constraint_checks()
         return self
+
+    def _constraint_checks(self) -> None:
+        """Limits on metrics this scenario's runs can have: refused at load, not per run."""
+        from imptune.sim.metrics import STABILITY_METRICS
+
+        segments = self.task.segments
+        pressed = [k + 1 for k, s in enumerate(segments) if s.contact and s.force > 0]
+        for i, c in enumerate(self.objective.constraints):
+            where = f"objective.constraints[{i}].metric"
+            _base, sep, index = c.metric.rpartition("_seg")
+            if sep and index.isdigit():
+                k = int(index)
+                which = f"contact segments with a force: {', '.join(map(str, pressed))}"
+                if k > len(segments):
+                    raise ValueError(
+                        f"{where}: {c.metric!r} names segment {k}; the task has "
+                        f"{len(segments)} segments ({which if pressed else 'none presses'})"
+                    )
+                if k not in pressed:
+                    raise ValueError(
+                        f"{where}: {c.metric!r} names segment {k}, which does not press on the "
+                        f"surface (contact = true with a force > 0); the task's "
+                        f"{which if pressed else 'segments never press'}"
+                    )
+            if c.metric in STABILITY_METRICS:
+                # the certificate's own refusals, made before any kernel compiles
+                if self.controller.law != "impedance":
+                    raise ValueError(
+                        f"{where}: {c.metric!r} comes from the stability certificate, which "
+                        f"handles controller.law = 'impedance' only, not {self.controller.law!r}"
+                    )
+                if self.plate.shape != "plane":
+                    raise ValueError(
+                        f"{where}: {c.metric!r} comes from the stability certificate, which "
+                        f"handles a plane surface only, not surface.shape = {self.plate.shape!r}"
+                    )
+                if not any(seg.contact for seg in segments):
+                    raise ValueError(
+                        f"{where}: {c.metric!r} is certified at the contact operating points, "
+                        "and no task segment has contact = true"
+                    )
 
     def _law_checks(self) -> None:
         from imptune.controllers import check_count

@@ -570,6 +570,10 @@ def _jacobian_at(
 
 
 # -- the certificate -------------------------------------------------------------------------
+#: most operating points per contact segment a certificate takes
+MAX_POINTS = 1000
+
+
 def stability(
     scenario: Scenario | str,
     gains: ArrayLike | None = None,
@@ -585,7 +589,7 @@ def stability(
     ----------
     scenario : Scenario, TOML path or bundled name
     gains : k, b, i or 9 per-axis gains (default: the scenario's ``controller.gains``)
-    per_segment : operating points per contact segment (>= 1)
+    per_segment : operating points per contact segment (1 to :data:`MAX_POINTS`)
     stiffness_limit : also search the largest stable plate stiffness (the costly part)
     check_steps : repeat each Jacobian at a quarter of the step (``fd_change``)
     result : a run of ``scenario`` with ``gains`` to take the points from
@@ -607,6 +611,12 @@ def stability(
         raise InputError("per_segment", f"must be an integer >= 1, got {per_segment!r}")
     if per_segment < 1:
         raise InputError("per_segment", f"must be >= 1, got {per_segment}")
+    if per_segment > MAX_POINTS:
+        raise InputError(
+            "per_segment",
+            f"{per_segment} is more than the limit of {MAX_POINTS} operating points per contact "
+            "segment (each is a linearisation of its own)",
+        )
     if backend not in ("reference", "kernel"):
         raise InputError("backend", f"must be 'reference' or 'kernel', got {backend!r}")
     if scenario.controller.law != "impedance":

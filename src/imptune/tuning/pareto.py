@@ -63,6 +63,12 @@ PICK_RULES = ("position-limit", "knee")
 INSTALL_HINT = 'imptune pareto needs pymoo: pip install "imptune[pareto]" (or pymoo)'
 UNDEFINED = 1e12  # objective value of a metric a run does not define (never touches)
 _G_CAP = 1e12  # pymoo wants finite constraint values
+#: largest population: NSGA-II keeps an object per member and sorts the 2 x pop_size
+#: candidates of a generation by domination (pop_size^2 comparisons)
+MAX_POP = 10_000
+#: most runs (pop_size x generations) a front keeps: every run's gains, objectives
+#: and violation stay in memory to the end, (d + 4) * 8 bytes each
+MAX_RUNS = 10_000_000
 
 
 def objectives_of(
@@ -227,8 +233,9 @@ def pareto_front(
     Parameters
     ----------
     scenario : Scenario, TOML path or bundled name
-    pop_size : population size, ``>= 4``
-    generations : generations, ``>= 1`` (``pop_size * generations`` runs)
+    pop_size : population size, ``4`` to :data:`MAX_POP`
+    generations : generations, ``>= 1`` (``pop_size * generations`` runs, at most
+        :data:`MAX_RUNS`)
     seed : seed of NSGA-II's random stream
     workers : threads for the runs (default: all cores)
     out_dir : writes ``pareto.json``, ``pareto.csv`` and ``pareto.png`` there
@@ -245,6 +252,20 @@ def pareto_front(
                                      ("seed", seed, 0)):  # fmt: skip
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
             raise InputError(argument, f"must be an integer >= {minimum}, got {value!r}")
+    if pop_size > MAX_POP:
+        raise InputError(
+            "pop_size",
+            f"{pop_size} is more than the limit of {MAX_POP} (NSGA-II sorts each generation "
+            "by domination, in time growing with the square of the population)",
+        )
+    if pop_size * generations > MAX_RUNS:
+        d = len(sc.tuning.p_min)
+        raise InputError(
+            "generations",
+            f"{pop_size} x {generations} generations = {pop_size * generations} runs, "
+            f"whose results take {pop_size * generations * (d + 4) * 8 / 1e9:.3g} GB; the "
+            f"limit is {MAX_RUNS} runs (lower `generations` or `pop_size`)",
+        )
     if rule not in PICK_RULES:
         raise InputError("rule", f"unknown {rule!r}; allowed: {', '.join(PICK_RULES)}")
     check_workers(workers)
