@@ -310,3 +310,30 @@ def test_a_stability_limit_the_certificate_cannot_give_is_refused_at_load(paper,
     data.update(table)
     with pytest.raises(ScenarioError, match=rf"objective.constraints\[0\].metric: .*{named}"):
         scenario_from_dict(data)
+
+
+# -- uncertainty laws --------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "law",
+    [{"normal": [0.0, 1000.0]}, {"normal": [0.0, 12.7]}, {"normal": [85.0, 1.0]}],
+)
+def test_a_normal_tilt_law_that_can_leave_89_degrees_is_refused(paper, law):
+    changes = {"uncertainty": {"plate": {"tilt_y_deg": law}}}
+    with pytest.raises(ScenarioError, match=r"\nuncertainty\.plate\.tilt_y_deg: .*89 deg"):
+        with_values(paper, changes)
+
+
+def test_every_draw_of_an_accepted_normal_tilt_law_is_within_89_degrees(paper):
+    from imptune.scenario.uncertainty import world_table
+
+    law = {"normal": [0.0, 12.6]}
+    table = {"plate": {"tilt_x_deg": law}, "samples": 4096, "sampling": "random", "seed": 1}
+    sc = with_values(paper, {"uncertainty": table})
+    drawn = np.array([w["plate.tilt_x_deg"] for w in world_table(sc)])
+    assert drawn.size == 4096 and np.all(np.abs(drawn) < 89)
+    # the extreme uniforms the sampler can hand out stay inside too
+    from imptune.scenario.schema import NORMAL_REACH, UNIFORM_EDGE
+    from imptune.scenario.uncertainty import inverse_cdf
+
+    edges = inverse_cdf(sc.uncertainty.plate.tilt_x_deg, np.array([UNIFORM_EDGE]))
+    assert abs(edges[0]) == pytest.approx(12.6 * NORMAL_REACH) and abs(edges[0]) < 89

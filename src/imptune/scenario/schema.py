@@ -9,6 +9,7 @@ a documented default (see docs/assumptions.md).
 from __future__ import annotations
 
 import math
+import statistics
 from typing import Annotated, Literal
 
 from pydantic import (
@@ -462,6 +463,12 @@ class TuningSpec(_Spec):
         return self
 
 
+#: the sampler's uniforms lie in [UNIFORM_EDGE, 1 - UNIFORM_EDGE] (a normal law never
+#: maps to +-inf), so a normal law draws within mean +- NORMAL_REACH sd
+UNIFORM_EDGE = 1e-12
+NORMAL_REACH = -statistics.NormalDist().inv_cdf(UNIFORM_EDGE)
+
+
 class Distribution(_Spec):
     """One uncertain quantity: exactly one of ``log_uniform``, ``uniform``, ``normal``.
 
@@ -839,12 +846,20 @@ class Scenario(_Spec):
             ("tilt_x_deg", u.plate.tilt_x_deg),
             ("tilt_y_deg", u.plate.tilt_y_deg),
         ):
-            if (
-                field is not None
-                and field.law != "normal"
-                and max(map(abs, field.parameters)) >= 89
-            ):
+            if field is None:
+                continue
+            if field.law != "normal" and max(map(abs, field.parameters)) >= 89:
                 raise ValueError(f"uncertainty.plate.{name}: tilts must stay within +-89 deg")
+            mean, sd = field.parameters
+            if field.law == "normal" and abs(mean) + NORMAL_REACH * sd >= 89:
+                # every draw, not most: the sampler's uniforms stop UNIFORM_EDGE short of
+                # 0 and 1, so a normal law draws within mean +- NORMAL_REACH sd
+                raise ValueError(
+                    f"uncertainty.plate.{name}: normal = [{mean:g}, {sd:g}] can draw tilts of "
+                    f"{abs(mean) + NORMAL_REACH * sd:.4g} deg (mean +- {NORMAL_REACH:.3g} sd "
+                    f"are drawn); tilts must stay within +-89 deg: for this mean an sd below "
+                    f"{math.floor(max(89 - abs(mean), 0) / NORMAL_REACH * 100) / 100:g} deg"
+                )
 
     def _corner_checks(self, u: UncertaintySpec) -> None:
         unbounded = [name for name, law in u.parameters if law.law == "normal"]

@@ -26,7 +26,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import ndtri
 
-from imptune.scenario.schema import Distribution, Scenario, SensorUncertainty, UncertaintySpec
+from imptune.scenario.schema import (
+    UNIFORM_EDGE,
+    Distribution,
+    Scenario,
+    SensorUncertainty,
+    UncertaintySpec,
+)
 
 __all__ = [
     "corner_table",
@@ -39,7 +45,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 #: uniforms are kept this far from 0 and 1 so a normal law never maps to +-inf
-_EDGE = 1e-12
+_EDGE = UNIFORM_EDGE
 
 
 def unit_samples(spec: UncertaintySpec) -> FloatArray:
