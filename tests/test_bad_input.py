@@ -8,6 +8,7 @@ kernel compile or any write.
 from __future__ import annotations
 
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +22,9 @@ from imptune.scenario.schema import PlateSpec
 @pytest.fixture(scope="module")
 def paper():
     return imptune.paper_scenario()
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def _paper_toml() -> str:
@@ -337,3 +341,48 @@ def test_every_draw_of_an_accepted_normal_tilt_law_is_within_89_degrees(paper):
 
     edges = inverse_cdf(sc.uncertainty.plate.tilt_x_deg, np.array([UNIFORM_EDGE]))
     assert abs(edges[0]) == pytest.approx(12.6 * NORMAL_REACH) and abs(edges[0]) < 89
+
+
+# -- what an arm's joints allow ------------------------------------------------------------------
+def test_the_preset_joint_counts_are_the_arms():
+    from imptune.scenario.schema import PRESET_JOINTS
+
+    for name, n in PRESET_JOINTS.items():
+        if name in ("panda", "ur5"):
+            pytest.importorskip("pinocchio")
+        assert imptune.robot_preset(name).n_joints == n, name
+
+
+@pytest.mark.parametrize("orientation", ["fixed", "surface-normal"])
+def test_orientation_on_the_3_joint_arm_is_refused_at_load(paper, orientation):
+    with pytest.raises(ScenarioError, match=r"\ncontroller\.orientation: .*cannot hold a pose"):
+        with_values(paper, {"controller.orientation": orientation})
+
+
+@pytest.mark.parametrize(
+    ("scenario", "changes", "field"),
+    [
+        ("paper", {"controller.null_space_stiffness": 5.0}, "null_space_stiffness"),
+        ("paper", {"controller.null_space_damping": [0.0, 1.0, 0.0]}, "null_space_damping"),
+        (
+            "puma560-press",
+            {"controller.null_space_damping": 2.0, "controller.orientation": "fixed"},
+            "null_space_damping",
+        ),
+    ],
+)
+def test_posture_gains_on_an_arm_without_a_null_space_are_refused(
+    paper, scenario, changes, field
+):
+    from imptune.scenario import load_scenario
+
+    sc = paper if scenario == "paper" else load_scenario(EXAMPLES / f"{scenario}.toml")
+    with pytest.raises(ScenarioError, match=rf"\ncontroller\.{field}: .*has none"):
+        with_values(sc, changes)
+
+
+def test_posture_gains_on_a_redundant_task_are_accepted():
+    from imptune.scenario import load_scenario
+
+    puma = load_scenario(EXAMPLES / "puma560-press.toml")  # 6 joints, 3 task rows
+    assert with_values(puma, {"controller.null_space_stiffness": 5.0}).controller

@@ -60,6 +60,10 @@ class LinkSpec(_Spec):
         return self
 
 
+#: joints of each preset (checked against the arm's model in tests/test_bad_input.py)
+PRESET_JOINTS = {"paper": 3, "planar-2r": 2, "puma560": 6, "panda": 7, "ur5": 6}
+
+
 class RobotSpec(_Spec):
     """A preset by name, the links spelled out, or a description file."""
 
@@ -731,7 +735,42 @@ class Scenario(_Spec):
         self._law_checks()
         self._uncertainty_checks()
         self._constraint_checks()
+        n = PRESET_JOINTS.get(self.robot.preset) if self.robot.links is None else None
+        n = len(self.robot.links) if self.robot.links is not None else n
+        if n is not None:  # a description file's joints are counted when it is read
+            self.joint_checks(n)
         return self
+
+    def joint_checks(self, n: int) -> None:
+        """What the controller asks of an arm with ``n`` joints; a ValueError naming the field.
+
+        Holding a tool rotation takes six joints (three for the end point, three for
+        the rotation), and posture control needs joints left over by the task: with
+        ``n`` no more than the task's rows the null space is empty and its gains act
+        on nothing.
+        """
+        c = self.controller
+        arm = f"robot ({n} joint{'s' if n != 1 else ''})"
+        if c.orientation != "off" and n < 6:
+            raise ValueError(
+                f"controller.orientation: {c.orientation!r} holds the tool's rotation as well "
+                f"as its position, which takes 6 joints; this {arm} cannot hold a pose "
+                "(use orientation = 'off')"
+            )
+        rows = 6 if c.orientation != "off" else 3
+        for name in ("null_space_stiffness", "null_space_damping"):
+            value = getattr(c, name)
+            if n <= rows and any(v != 0 for v in (value if isinstance(value, list) else [value])):
+                task = "the tool's pose (6)" if rows == 6 else "the end point's position (3)"
+                raise ValueError(
+                    f"controller.{name}: posture control acts in the null space of the task, "
+                    f"and this {arm} has none: the task controls {task}; set it to 0 (it is "
+                    "for redundant arms)"
+                )
+            if isinstance(value, list) and len(value) != n:
+                raise ValueError(
+                    f"controller.{name}: needs one value per joint ({n}) or a single value"
+                )
 
     def _constraint_checks(self) -> None:
         """Limits on metrics this scenario's runs can have: refused at load, not per run."""

@@ -288,6 +288,10 @@ def limit_data(c: object, robot: RobotModel) -> dict[str, object]:
 def _prepare(scenario: Scenario) -> Prepared:
     robot = build_robot(scenario.robot)
     n = robot.n_joints
+    try:  # a description file's arm: its joints are known only now
+        scenario.joint_checks(n)
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
     c = scenario.controller
     if c.torque_limits is not None and len(c.torque_limits) != n:
         raise ScenarioError(f"controller.torque_limits: needs one value per joint ({n})")
