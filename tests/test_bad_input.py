@@ -371,9 +371,7 @@ def test_orientation_on_the_3_joint_arm_is_refused_at_load(paper, orientation):
         ),
     ],
 )
-def test_posture_gains_on_an_arm_without_a_null_space_are_refused(
-    paper, scenario, changes, field
-):
+def test_posture_gains_on_an_arm_without_a_null_space_are_refused(paper, scenario, changes, field):
     from imptune.scenario import load_scenario
 
     sc = paper if scenario == "paper" else load_scenario(EXAMPLES / f"{scenario}.toml")
