@@ -384,3 +384,131 @@ def test_posture_gains_on_a_redundant_task_are_accepted():
 
     puma = load_scenario(EXAMPLES / "puma560-press.toml")  # 6 joints, 3 task rows
     assert with_values(puma, {"controller.null_space_stiffness": 5.0}).controller
+
+
+# -- robot description files -------------------------------------------------------------------
+ROBOTS = Path(__file__).resolve().parent / "data" / "robots"
+
+
+def _mimic_urdf(tmp_path):
+    """branchy.urdf with j2 (on the chain to the tcp) mimicking j1."""
+    text = (ROBOTS / "branchy.urdf").read_text()
+    coupled = text.replace(
+        '<limit effort="30" velocity="3.0"/>',
+        '<limit effort="30" velocity="3.0"/>\n    <mimic joint="j1" multiplier="2" offset="0.1"/>',
+    )
+    assert coupled != text
+    path = tmp_path / "mimic.urdf"
+    path.write_text(coupled)
+    return path
+
+
+def _with_robot(paper, robot):
+    return with_values(paper, {"robot": robot})
+
+
+def test_a_mimic_joint_on_the_chain_is_refused_unless_allowed(paper, tmp_path):
+    pytest.importorskip("pinocchio")
+    from imptune.scenario.build import build_robot
+
+    file = str(_mimic_urdf(tmp_path))
+    robot = {"file": file, "base_link": "base_link", "tip_link": "tcp"}
+    with pytest.raises(ScenarioError, match=r"robot\.tip_link: .*'j2' mimics 'j1'.*allow"):
+        build_robot(_with_robot(paper, robot).robot)
+    with pytest.warns(UserWarning, match="mimic"):
+        arm = build_robot(_with_robot(paper, {**robot, "allow": ["mimic"]}).robot)
+    assert arm.joint_names == ("j1", "j2", "j3")
+    # off the chain a mimic joint is locked like any other
+    assert build_robot(_with_robot(paper, {**robot, "tip_link": "link1"}).robot).n_joints == 1
+
+
+def test_a_base_off_the_path_to_the_tip_is_refused_unless_allowed(paper):
+    pytest.importorskip("pinocchio")
+    from imptune.scenario.build import build_robot
+
+    robot = {"file": str(ROBOTS / "branchy.urdf"), "base_link": "sensor", "tip_link": "tcp"}
+    with pytest.raises(ScenarioError, match=r"robot\.base_link: link 'sensor' is not on the path"):
+        build_robot(_with_robot(paper, robot).robot)
+    with pytest.warns(UserWarning, match="base-off-path"):
+        arm = build_robot(_with_robot(paper, {**robot, "allow": ["base-off-path"]}).robot)
+    assert arm.joint_names == ("j2", "j3")
+    # on a side branch, not fixed to the path: always refused
+    side = {**robot, "base_link": "aux", "allow": ["base-off-path"]}
+    with pytest.raises(ScenarioError, match=r"robot\.base_link: link 'aux' is not on the path"):
+        build_robot(_with_robot(paper, side).robot)
+
+
+def test_allow_is_for_description_files_only(paper):
+    with pytest.raises(ScenarioError, match=r"\nrobot\.allow: "):
+        with_values(paper, {"robot.allow": ["mimic"]})
+    with pytest.raises(ScenarioError, match=r"robot\.allow\[0\]: "):
+        _with_robot(paper, {"file": str(ROBOTS / "arm3.xml"), "allow": ["everything"]})
+
+
+@pytest.mark.parametrize(
+    ("text", "cause"),
+    [
+        (
+            '<robot name="x"><link name="a"/><joint name="j" type="revolute"><parent link="a"/>'
+            '<child link="b"/></joint></robot>',
+            "does not specify limits",
+        ),
+        ('<robot name="x"><link name="a"></robot>', "XML_ERROR"),
+    ],
+)
+def test_a_broken_urdf_error_carries_the_parsers_cause(tmp_path, capfd, text, cause):
+    pytest.importorskip("pinocchio")
+    path = tmp_path / "broken.urdf"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=rf"file: broken\.urdf could not be read: .*{cause}"):
+        imptune.load_robot(path)
+    assert cause not in capfd.readouterr().err  # in the error line, not as noise on stderr
+
+
+def test_a_waypoint_out_of_reach_of_a_file_chain_names_the_links(paper):
+    pytest.importorskip("pinocchio")
+    robot = {"file": str(ROBOTS / "branchy.urdf"), "base_link": "link2", "tip_link": "tcp"}
+    sc = with_values(paper, {"robot": robot, "task.unreachable": "error"})
+    named = r"out of reach .*robot\.base_link 'link2'.*1 joint: j3"
+    with pytest.raises(ScenarioError, match=named):
+        imptune.simulate(sc)
+
+
+def test_orientation_on_a_3_joint_file_arm_is_refused_before_planning(paper):
+    pytest.importorskip("pinocchio")
+    robot = {"file": str(ROBOTS / "branchy.urdf"), "base_link": "base_link", "tip_link": "tcp"}
+    sc = with_values(paper, {"robot": robot, "controller.orientation": "fixed"})
+    with pytest.raises(ScenarioError, match=r"controller\.orientation: .*cannot hold a pose"):
+        imptune.simulate(sc)
+
+
+# -- output files ------------------------------------------------------------------------------
+def _unwritable(tmp_path):
+    """Places no file can be written: under a file, and (Linux) in /proc, even for root."""
+    (tmp_path / "afile").write_text("")
+    places = [(tmp_path / "afile" / "x", "not a folder")]
+    if Path("/proc/self").exists():
+        places.append((Path("/proc") / f"imptune-{tmp_path.name}", "cannot write"))
+    return places
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["export", "--gains", "1,2,3", "--format", "yaml"],
+        ["mujoco-export", "paper"],
+        ["stability", "--no-limit", "--points", "1"],
+    ],
+)
+def test_an_unwritable_output_file_names_the_flag(tmp_path, capsys, command):
+    if command[0] == "mujoco-export":
+        pytest.importorskip("mujoco")
+    suffix = {"export": ".yaml", "mujoco-export": ".xml", "stability": ".json"}[command[0]]
+    for place, cause in _unwritable(tmp_path):
+        out = place.with_suffix(suffix)
+        assert main([*command, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: --out: ") and cause in err, err
+        assert "tmp" not in err.replace(str(tmp_path), "")  # no temporary file named
+        assert not list(out.parent.glob("*tmp*")) if out.parent.is_dir() else True
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]

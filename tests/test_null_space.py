@@ -154,9 +154,9 @@ def test_posture_torque_matches_its_definition(panda):
 def test_null_space_gains_need_one_value_per_joint(example):
     from imptune.scenario import ScenarioError
 
-    bad = with_values(example, {"controller.null_space_stiffness": [1.0, 2.0]})
+    # a preset's joints are known at load: refused there, before any planning
     with pytest.raises(ScenarioError, match=r"controller\.null_space_stiffness: needs one value"):
-        prepare(bad)
+        with_values(example, {"controller.null_space_stiffness": [1.0, 2.0]})
 
 
 def test_the_files_effort_limits_clip_the_torque_unless_the_scenario_sets_its_own(example):

@@ -148,28 +148,40 @@ def test_kernel_with_orientation_matches_the_numpy_reference(press):
 
 def test_a_six_joint_arm_holding_the_full_pose_gets_no_posture_torque():
     """The UR5 holds all six pose coordinates: no null space is left, so posture control
-    adds nothing; the kernel agrees with the reference and with posture control off."""
+    adds nothing. A scenario asking for it is refused; a plan with it anyway (the kernel
+    sees only the plan) runs like the reference and like posture control off."""
     pytest.importorskip("pinocchio")
+    import dataclasses
+
     import imptune
     from imptune.gains import to_axes
-    from imptune.scenario import with_values
+    from imptune.scenario import ScenarioError, with_values
+    from imptune.sim import kernel as Kn
     from imptune.sim.plan import prepare
     from imptune.sim.reference import reference_rollout
 
     base = imptune.load_scenario(EXAMPLES / "ur5-tilted-plate.toml")
     short = {"task.segments[0].duration": 0.1, "task.segments[1].duration": 0.05}
-    held = with_values(base, short | {"controller.null_space_stiffness": 20.0,
-                                      "controller.null_space_damping": 3.0})  # fmt: skip
-    prepared = prepare(held)
+    posture = {"controller.null_space_stiffness": 20.0, "controller.null_space_damping": 3.0}
+    with pytest.raises(ScenarioError, match=r"controller\.null_space_stiffness: .*has none"):
+        with_values(base, short | posture)
+    free = prepare(with_values(base, short))
+    controller = free.plan.controller._replace(
+        null_space=True, null_stiffness=np.full(6, 20.0), null_damping=np.full(6, 3.0)
+    )
+    plan = free.plan._replace(controller=controller)
+    prepared = dataclasses.replace(free, plan=plan)
     assert prepared.plan.controller.null_space and prepared.plan.controller.orientation
-    gains = to_axes(held.controller.gains, "gains")[0]
+    gains = to_axes(base.controller.gains, "gains")[0]
     ref = reference_rollout(prepared, gains, n_steps=150)
-    res = imptune.simulate(held)
-    np.testing.assert_allclose(res.q[:150], ref["q"], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(res.tau[:150], ref["tau"], rtol=0, atol=1e-7)
-    free = imptune.simulate(with_values(base, short))
-    np.testing.assert_allclose(res.tau, free.tau, rtol=0, atol=1e-9)
-    assert res.metrics["max_orientation_error_rad"] > 1e-4  # the law had work to do
+    rec = Kn.empty_recording(6, prepared.n_steps)
+    Kn.rollout(plan, gains, True, rec)
+    np.testing.assert_allclose(rec.q[:150], ref["q"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rec.tau[:150], ref["tau"], rtol=0, atol=1e-7)
+    off = Kn.empty_recording(6, prepared.n_steps)
+    Kn.rollout(free.plan, gains, True, off)
+    np.testing.assert_allclose(rec.tau, off.tau, rtol=0, atol=1e-9)
+    assert imptune.simulate(with_values(base, short)).metrics["max_orientation_error_rad"] > 1e-4
 
 
 def posture_step(press, orientation):

@@ -9,6 +9,7 @@ which merges the locked bodies itself, and evaluated by our kernels.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -131,7 +132,11 @@ def test_panda_and_ur5_carry_their_files_limits_and_damping():
 )
 def test_a_branched_urdf_with_prismatic_and_skew_joints_agrees_with_pinocchio(base, tip):
     file = DATA / "branchy.urdf"
-    robot = imptune.load_robot(file, base=base, tip=tip, tool=TOOL)
+    # the sensor is fixed to link 1, off the path to the tcp: a base there is asked for
+    allow = ["base-off-path"] if base == "sensor" else []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore" if allow else "error")
+        robot = imptune.load_robot(file, base=base, tip=tip, tool=TOOL, allow=allow)
     worst = agreement(robot, build_pinocchio_model(file), base, tip)
     assert max(worst.values()) < TOL, worst
 

@@ -34,6 +34,11 @@ def run_export(args: argparse.Namespace) -> int:
 
     if (args.results is None) == (args.gains is None):
         raise ValueError("give exactly one of --results FILE or --gains K,B,I")
+    if args.out:
+        from imptune.runfolder import check_output_file
+
+        args.flag_names = {"out": "--out"}
+        check_output_file(args.out, "out")
     source: dict[str, object] = {}
     scenario = None
     if args.results is not None:
@@ -73,12 +78,10 @@ def run_export(args: argparse.Namespace) -> int:
             ) from None
     exported = export_gains(gains, args.format, scenario=scenario, mass=mass, source=source)
     if args.out:
-        from imptune.runfolder import write_text
+        from imptune.runfolder import write_output_file
 
-        out = Path(args.out)
-        if out.is_dir():
-            raise ValueError(f"--out: {out} is a folder; give the file to write")
-        write_text(out, exported.text)  # whole: an old file is replaced only by a complete one
+        # whole: an old file is replaced only by a complete one
+        write_output_file(args.out, exported.text, "out")
         print(f"wrote {args.out} ({args.format})")
     else:
         print(exported.text, end="")
@@ -214,9 +217,13 @@ def run_stability(args: argparse.Namespace) -> int:
     from imptune import jsonio
     from imptune.sim.stability import stability
 
-    args.flag_names = {"per_segment": "--points", "results": "--from"}
+    args.flag_names = {"per_segment": "--points", "results": "--from", "out": "--out"}
     if args.results is not None and args.gains is not None:
         raise ValueError("give --from RUN or --gains K,B,I, not both")
+    if args.out:
+        from imptune.runfolder import check_output_file
+
+        check_output_file(args.out, "out", make_folders=True)
     gains, scenario = None, None
     if args.results is not None:
         gains, scenario, path = _read_results(args.results, "--from")
@@ -237,14 +244,11 @@ def run_stability(args: argparse.Namespace) -> int:
     print(cert.table())
     print(f"({cert.elapsed_s:.1f} s)")
     if args.out:
-        from imptune.runfolder import write_text
+        from imptune.runfolder import write_output_file
 
-        out = Path(args.out)
-        if out.is_dir():
-            raise ValueError(f"--out: {out} is a folder; give the file to write")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        write_text(out, jsonio.dumps(cert.to_dict(), indent=2))
-        print(f"wrote {out}")
+        text = jsonio.dumps(cert.to_dict(), indent=2)
+        write_output_file(args.out, text, "out", make_folders=True)
+        print(f"wrote {args.out}")
     return 0 if cert.stable else 1
 
 

@@ -104,6 +104,7 @@ def run_export(args: argparse.Namespace) -> int:
     from imptune.errors import InputError
     from imptune.mujoco_bridge import MIN_IMPEDANCE
     from imptune.mujoco_export import export_scenario
+    from imptune.runfolder import check_output_file, write_output_file
 
     _needs_mujoco()
     out = Path(args.out)
@@ -111,14 +112,12 @@ def run_export(args: argparse.Namespace) -> int:
         raise InputError("out", f"expected an .xml file name, got {args.out!r}")
     if out.exists() and not args.overwrite:
         raise InputError("out", f"{out} exists; give --overwrite to replace it")
-    if not out.parent.is_dir():
-        raise InputError("out", f"no such folder: {out.parent}")
+    check_output_file(out, "out")
     impedance = MIN_IMPEDANCE if args.impedance is None else args.impedance
     scene = export_scenario(args.scenario, impedance=impedance)
     model = scene.compile()
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(scene.xml)
-    tmp.replace(out)  # never a half-written model under the name
+    # never a half-written model under the name, and no temporary file left on failure
+    write_output_file(out, scene.xml, "out")
     for note in scene.notes:
         print(f"note: {note}")
     print(

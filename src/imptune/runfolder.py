@@ -76,6 +76,42 @@ def write_bytes(path: str | Path, data: bytes) -> Path:
     return atomic_write(path, lambda p: p.write_bytes(data))
 
 
+def check_output_file(path: str | Path, argument: str, make_folders: bool = False) -> Path:
+    """A file the user named for output, checked before any work: refused naming ``argument``.
+
+    ``make_folders``: its missing folders are made when it is written, so the
+    nearest folder that exists must take them.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(argument, f"{path} is a folder; give the file to write")
+    parent = path.parent
+    if make_folders:
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+    if not parent.exists():
+        raise InputError(argument, f"no such folder: {parent}")
+    if not parent.is_dir():
+        raise InputError(argument, f"{parent} is not a folder, so {path} cannot be written")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(argument, f"cannot write into {parent} (permission denied)")
+    return path
+
+
+def write_output_file(
+    path: str | Path, text: str, argument: str, make_folders: bool = False
+) -> Path:
+    """``text`` written whole to the file the user named; a failure names ``argument`` and
+    that file (never the temporary one, which is removed)."""
+    path = check_output_file(path, argument, make_folders)
+    try:
+        if make_folders:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        return write_text(path, text)
+    except OSError as err:
+        raise InputError(argument, f"cannot write {path}: {err.strerror or err}") from None
+
+
 @contextlib.contextmanager
 def staged(out: str | Path) -> Iterator[Path]:
     """A private folder inside ``out``; on success each file in it moves into ``out``.

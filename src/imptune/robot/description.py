@@ -20,9 +20,16 @@ link out of it as a :class:`~imptune.robot.model.RobotModel`:
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
+import os
+import sys
+import tempfile
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -78,10 +85,69 @@ def build_pinocchio_model(path: str | Path, field: str = "file") -> Any:
             f"{field}: {path.name}: unknown format {suffix!r}; use .urdf (URDF) or "
             ".xml/.mjcf (MJCF)"
         )
+    with _parser_messages() as said:
+        try:
+            model = build(str(path))
+        except (RuntimeError, ValueError) as err:
+            failed = err
+        else:
+            failed = None
+    if failed is not None:
+        # the parser's own reasons (urdfdom prints them to stderr, not into the exception)
+        causes = [
+            line.split(":", 1)[1].strip()
+            for line in said[0].splitlines()
+            if line.strip().startswith("Error:") and ":" in line
+        ]
+        cause = "; ".join(dict.fromkeys(c for c in causes if c)) or str(failed)
+        raise ValueError(f"{field}: {path.name} could not be read: {cause}") from None
+    if said[0].strip():  # a model that was read: the parser's warnings pass through
+        sys.stderr.write(said[0])
+    return model
+
+
+def mimic_joints(path: str | Path) -> dict[str, str]:
+    """A URDF's mimic joints: each mimicking joint's name and the joint it copies.
+
+    Pinocchio's model-only parser reads a mimic joint as an independent one, and
+    its mimic support refuses couplings of unequal coordinates (a continuous joint
+    mimicking a revolute one), so the ``<mimic>`` elements are read from the XML
+    here. MJCF files: none (their couplings are equality constraints).
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".urdf":
+        return {}
     try:
-        return build(str(path))
-    except (RuntimeError, ValueError) as err:
-        raise ValueError(f"{field}: {path.name} could not be read: {err}") from None
+        root = ElementTree.parse(path).getroot()
+    except (ElementTree.ParseError, OSError):
+        return {}  # Pinocchio's parser read it; its error is the one to show
+    out = {}
+    for joint in root.iter("joint"):
+        mimic = joint.find("mimic")
+        if mimic is not None and joint.get("name"):
+            out[joint.get("name")] = mimic.get("joint", "another joint")
+    return out
+
+
+@contextlib.contextmanager
+def _parser_messages() -> Iterator[list[str]]:
+    """What the C++ parsers print to the process's stderr meanwhile, caught (``said[0]``)."""
+    said = [""]
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr to catch
+        yield said
+        return
+    with tempfile.TemporaryFile() as caught:
+        os.dup2(caught.fileno(), 2)
+        try:
+            yield said
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            caught.seek(0)
+            said[0] = caught.read().decode("utf-8", errors="replace")
 
 
 def _body_frames(pin: Any, model: Any) -> dict[str, int]:
@@ -109,6 +175,10 @@ def _limit(value: float) -> float:
     return np.inf if (abs(value) >= _NO_LIMIT or value <= 0.0) else value
 
 
+#: what a description file has that the chain models differently, accepted only when asked
+ALLOW = ("mimic", "base-off-path")
+
+
 def chain_from_pinocchio(
     model: Any,
     base: str | None = None,
@@ -116,13 +186,20 @@ def chain_from_pinocchio(
     tool: ArrayLike = (0.0, 0.0, 0.0),
     name: str | None = None,
     source: str = "the model",
+    mimic: dict[str, str] | None = None,
+    allow: tuple[str, ...] = (),
 ) -> RobotModel:
     """The serial chain of Pinocchio ``model`` from link ``base`` to link ``tip``.
 
     ``base`` defaults to the root link, ``tip`` to the last link in the
     file. Raises ValueError naming ``base`` or ``tip`` for links that are
     not in the model or not on one path, and ``tip`` for joints the chain
-    cannot hold.
+    cannot hold. What the chain would model differently from the file is
+    refused unless ``allow`` names it (:data:`ALLOW`), and then warned about:
+    ``"mimic"``, a joint of ``mimic`` (mimicking joint -> the joint it copies)
+    on the chain moving on its own; ``"base-off-path"``, a ``base`` off the path
+    from the root to ``tip`` (fixed to a link of it), the chain then starting at
+    that link.
     """
     pin = import_pinocchio()
     frames = _body_frames(pin, model)
@@ -134,6 +211,27 @@ def chain_from_pinocchio(
     fb = _frame_id(frames, base, "base", source)
     ft = _frame_id(frames, tip, "tip", source)
     jb = model.frames[fb].parentJoint
+    ancestors = {ft}
+    f = ft
+    while f != 0:
+        f = model.frames[f].parentFrame
+        ancestors.add(f)
+    off_path = fb not in ancestors
+    if off_path:
+        # the link of the path that base is fixed to, if any (through fixed joints only)
+        f = fb
+        while f not in ancestors:
+            f = model.frames[f].parentFrame
+        fixed_to = model.frames[f].name if model.frames[f].parentJoint == jb else None
+        said = f"base: link {base!r} is not on the path from the root to tip {tip!r}"
+        if fixed_to is None:
+            raise ValueError(said)
+        said += f" (it is fixed to {fixed_to!r}, which is)"
+        if "base-off-path" not in allow:
+            raise ValueError(
+                f"{said}; give a link on that path, or allow 'base-off-path' to start the "
+                f"chain at {fixed_to!r} with the frame of {base!r} as the base frame"
+            )
     path = []
     j = model.frames[ft].parentJoint
     while j != jb and j != 0:
@@ -144,6 +242,25 @@ def chain_from_pinocchio(
     chain_joints = path[::-1]
     if not chain_joints:
         raise ValueError(f"tip: no moving joint between base {base!r} and tip {tip!r}")
+    if off_path:
+        warnings.warn(
+            f"{said}: the chain starts at {fixed_to!r}, with joint "
+            f"{model.names[chain_joints[0]]!r} (allowed: base-off-path)",
+            stacklevel=2,
+        )
+    copies = [model.names[j] for j in chain_joints if model.names[j] in (mimic or {})]
+    if copies:
+        which = ", ".join(f"{n!r} mimics {mimic[n]!r}" for n in copies)
+        if "mimic" not in allow:
+            raise ValueError(
+                f"tip: the chain from {base!r} to {tip!r} has mimic joints ({which}), which "
+                "it cannot couple; allow 'mimic' to move each on its own, or end the chain "
+                "before them"
+            )
+        warnings.warn(
+            f"robot: mimic joints on the chain move on their own ({which}; allowed: mimic)",
+            stacklevel=2,
+        )
 
     # poses at the neutral configuration: what is locked stays there
     data = model.createData()
@@ -249,6 +366,7 @@ def load_robot(
     tip: str | None = None,
     tool: ArrayLike = (0.0, 0.0, 0.0),
     name: str | None = None,
+    allow: tuple[str, ...] | list[str] = (),
 ) -> RobotModel:
     """A robot from a URDF or MJCF file: the chain from link ``base`` to link ``tip``.
 
@@ -259,14 +377,24 @@ def load_robot(
     tip : link whose frame is the last frame (default: the file's last link)
     tool : (3,) end point in the tip frame [m]
     name : model name (default: the file's)
+    allow : what the chain may model differently from the file (:data:`ALLOW`):
+        ``"mimic"`` (mimic joints on the chain move on their own),
+        ``"base-off-path"`` (a base fixed to a link of the path, not on it);
+        refused otherwise, warned about when allowed
 
     Returns
     -------
     RobotModel
         Joints in the file's chain order from base to tip.
     """
+    unknown = [a for a in allow if a not in ALLOW]
+    if unknown:
+        raise ValueError(f"allow: unknown {unknown}; allowed: {', '.join(ALLOW)}")
     model = build_pinocchio_model(file)
-    return chain_from_pinocchio(model, base, tip, tool, name, source=Path(file).name)
+    return chain_from_pinocchio(
+        model, base, tip, tool, name, source=Path(file).name, mimic=mimic_joints(file),
+        allow=tuple(allow),
+    )  # fmt: skip
 
 
 #: Robot-description presets: file inside example-robot-data, base and tip links.

@@ -50,14 +50,18 @@ def _build_arm(spec: RobotSpec) -> RobotModel:
     if spec.preset is not None or spec.file is not None:
         try:
             if spec.file is not None:
-                robot = load_robot(spec.file, spec.base_link, spec.tip_link, name=spec.name)
+                robot = load_robot(
+                    spec.file, spec.base_link, spec.tip_link, name=spec.name, allow=spec.allow
+                )
             else:
                 robot = robot_preset(spec.preset)
         except ImportError as err:
             raise ScenarioError(f"robot.{'file' if spec.file else 'preset'}: {err}") from None
         except ValueError as err:
             field = str(err).split(":", 1)[0]
-            where = {"file": "file", "base": "base_link", "tip": "tip_link"}.get(field)
+            where = {"file": "file", "base": "base_link", "tip": "tip_link", "allow": "allow"}.get(
+                field
+            )
             if where is None:
                 raise ScenarioError(f"robot: {err}") from None
             raise ScenarioError(f"robot.{where}: {str(err).split(': ', 1)[1]}") from None
@@ -92,6 +96,20 @@ def _build_arm(spec: RobotSpec) -> RobotModel:
         )
     except ValueError as err:
         raise ScenarioError(f"robot: {err}") from None
+
+
+def _chain_hint(scenario: Scenario, robot: RobotModel) -> str:
+    """Which chain of a description file the reach is of: a wrong link is the usual cause."""
+    spec = scenario.robot
+    if spec.file is None:
+        return ""
+    names = ", ".join(robot.joint_names)
+    return (
+        f" for the chain of robot.file from robot.base_link {robot.base_frame!r} to "
+        f"robot.tip_link {robot.tip_frame!r} ({robot.n_joints} joint"
+        f"{'s' if robot.n_joints != 1 else ''}: {names}; check "
+        "that these are the arm's base and tool links)"
+    )
 
 
 def reachable_waypoints(
@@ -129,8 +147,9 @@ def reachable_waypoints(
         where = f"task.waypoints[{k}] (point {k + 1}) {pts[k].tolist()}"
         if scenario.task.unreachable == "error":
             raise ScenarioError(
-                f"{where}: out of reach by {miss * 1000:.1f} mm; move it, or set "
-                "task.unreachable = 'project' to pull it onto the workspace boundary"
+                f"{where}: out of reach by {miss * 1000:.1f} mm{_chain_hint(scenario, robot)}; "
+                "move it, or set task.unreachable = 'project' to pull it onto the workspace "
+                "boundary"
             )
         try:
             new = project_to_workspace(robot, pts[k], scenario.task.projection_margin)

@@ -77,6 +77,10 @@ class RobotSpec(_Spec):
     base_link: str | None = None
     #: file only: the link whose frame is the last frame (default: the file's last link)
     tip_link: str | None = None
+    #: file only: what the chain may model differently from the file, refused unless
+    #: named here: "mimic" (a mimic joint on the chain moves on its own), "base-off-path"
+    #: (base_link fixed to a link of the path to the tip, not on it)
+    allow: list[Literal["mimic", "base-off-path"]] = []
     gravity: Vec3 = [0.0, 0.0, -9.81]  # [m/s^2]
     base_position: Vec3 = [0.0, 0.0, 0.0]  # [m]
     base_rpy_deg: Vec3 = [0.0, 0.0, 0.0]
@@ -96,6 +100,8 @@ class RobotSpec(_Spec):
             for key in ("base_link", "tip_link"):
                 if getattr(self, key) is not None:
                     raise ValueError(f"'{key}' names a link of a description file: give 'file'")
+            if self.allow:
+                raise ValueError("allow: is about a description file: give 'file'")
         return self
 
 
