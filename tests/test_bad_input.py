@@ -512,3 +512,92 @@ def test_an_unwritable_output_file_names_the_flag(tmp_path, capsys, command):
         assert "tmp" not in err.replace(str(tmp_path), "")  # no temporary file named
         assert not list(out.parent.glob("*tmp*")) if out.parent.is_dir() else True
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+# -- the kernel cache ---------------------------------------------------------------------------
+#: a small cached kernel (compiles in about a second): the end point of a 2-link pose
+_KERNEL = """
+import numpy as np
+from imptune.robot import kernels
+R = np.stack([np.eye(3)] * 3)
+o = np.array([[0.0, 0, 0], [1.0, 0, 0], [1.5, 0.5, 0]])
+p = np.zeros(3)
+kernels.end_point(R, o, np.array([0.25, 0.125, 1.0]), p)
+print("POINT", repr(p.tolist()))
+"""
+
+
+def _run_kernel(cache):
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
+    env |= {"IMPTUNE_CACHE_DIR": str(cache), "IMPTUNE_PREBUILT": "0"}
+    return subprocess.run(
+        [sys.executable, "-c", _KERNEL], env=env, capture_output=True, text=True, timeout=300
+    )
+
+
+def _damages():
+    def truncate(data):
+        return data[: len(data) // 2]
+
+    def garble(data):  # bytes changed in the middle, the length kept
+        mid = len(data) // 2
+        return data[:mid] + bytes(b ^ 0x5A for b in data[mid : mid + 16]) + data[mid + 16 :]
+
+    return {
+        "empty": lambda data: b"",
+        "truncated": truncate,
+        "garbled": garble,
+        "cut at the end": lambda data: data[:-1],
+    }
+
+
+@pytest.fixture(scope="module")
+def kernel_cache(tmp_path_factory):
+    """A cache folder holding the small kernel, and what it prints."""
+    cache = tmp_path_factory.mktemp("cache")
+    first = _run_kernel(cache)
+    assert first.returncode == 0, first.stderr
+    point = next(line for line in first.stdout.splitlines() if line.startswith("POINT"))
+    assert point == "POINT [1.75, 0.625, 1.0]"
+    return cache, point
+
+
+@pytest.mark.parametrize("kind", ["nbi", "nbc"])
+@pytest.mark.parametrize("damage", list(_damages()))
+def test_a_damaged_cache_file_is_reported_once_and_recompiled(
+    kernel_cache, tmp_path, kind, damage
+):
+    import shutil
+
+    source, point = kernel_cache
+    cache = tmp_path / "cache"
+    shutil.copytree(source, cache)
+    (path,) = cache.rglob(f"*end_point*.{kind}")
+    path.write_bytes(_damages()[damage](path.read_bytes()))
+    res = _run_kernel(cache)
+    assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
+    assert point in res.stdout.splitlines()  # the right numbers
+    notices = [line for line in res.stderr.splitlines() if "is damaged" in line]
+    assert len(notices) == 1 and path.name in notices[0], res.stderr
+    # healed: the next process loads the recompiled entry without a word
+    again = _run_kernel(cache)
+    assert again.returncode == 0 and point in again.stdout.splitlines()
+    assert "damaged" not in again.stderr, again.stderr
+
+
+def test_cache_files_are_sealed_and_numba_still_reads_them(kernel_cache):
+    import pickle
+
+    from imptune.numba_setup import _unsealed
+
+    cache, _ = kernel_cache
+    (index,) = cache.rglob("*end_point*.nbi")
+    (data,) = cache.rglob("*end_point*.nbc")
+    for path in (index, data):
+        assert _unsealed(path.read_bytes()) is not None, path
+    # pickle stops at its end mark: the seal does not stop Numba's own reader
+    assert isinstance(pickle.loads(data.read_bytes()), tuple)

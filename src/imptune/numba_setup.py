@@ -27,7 +27,9 @@ import copy
 import functools
 import glob
 import hashlib
+import io
 import os
+import pickle
 import shutil
 import sys
 import tempfile
@@ -288,7 +290,121 @@ def _copy_new(src: Path, dest: Path) -> bool:
         tmp.unlink(missing_ok=True)
 
 
+#: what ends each index and data file imptune writes: a mark, then the SHA-256 of the rest
+_SEAL = b"\n#imptune-sha256:"
+_SEAL_SIZE = len(_SEAL) + 32
+_reported: set[str] = set()
+
+
+def _sealed(data: bytes) -> bytes:
+    # pickle ignores bytes past its STOP: Numba's own loader still reads a sealed file
+    return data + _SEAL + hashlib.sha256(data).digest()
+
+
+def _unsealed(blob: bytes) -> bytes | None:
+    """The content of a sealed file; None for one truncated, changed or never sealed."""
+    if len(blob) < _SEAL_SIZE or blob[-_SEAL_SIZE:-32] != _SEAL:
+        return None
+    body = blob[:-_SEAL_SIZE]
+    return body if hashlib.sha256(body).digest() == blob[-32:] else None
+
+
+def _report_damage(path: str, why: str) -> None:
+    if path in _reported:
+        return
+    _reported.add(path)
+    print(f"imptune: the kernel cache file {path} is damaged ({why}); its kernel is "
+          "compiled again and the file replaced", file=sys.stderr)  # fmt: skip
+
+
+def _seal_cache_files() -> None:
+    """Index and data files of imptune's cache carry a checksum; a damaged one recompiles.
+
+    Numba unpickles its cache files unchecked: a truncated or garbled index
+    raises (``UnpicklingError``, ``EOFError``) in every later process, and a
+    data file changed inside its machine code could load and run. Files under
+    :data:`CACHE_DIR` are written sealed (:func:`_sealed`) and read only when
+    their checksum holds; otherwise the damage is reported once and the entry
+    counts as absent, so the kernel compiles and its files are written anew.
+    Other code's Numba caches are left to Numba.
+    """
+    cls = caching.IndexDataCacheFile
+    if getattr(cls, "_imptune_sealed", False):
+        return
+    needed = ("_load_index", "_save_index", "_load_data", "_save_data", "_dump")
+    if not all(hasattr(cls, name) for name in needed):  # pragma: no cover - another Numba
+        return
+    load_index, save_index = cls._load_index, cls._save_index
+    load_data, save_data = cls._load_data, cls._save_data
+
+    def ours(self) -> bool:
+        root = None if CACHE_DIR is None else str(CACHE_DIR)
+        path = str(getattr(self, "_cache_path", ""))
+        return root is not None and (path == root or path.startswith(root + os.sep))
+
+    def _load_index_sealed(self):
+        if not ours(self):
+            return load_index(self)
+        try:
+            with open(self._index_path, "rb") as f:
+                blob = f.read()
+        except FileNotFoundError:
+            return {}
+        body = _unsealed(blob)
+        if body is None:
+            _report_damage(self._index_path, "its checksum does not match: truncated or changed")
+            return {}
+        try:
+            stream = io.BytesIO(body)
+            version = pickle.load(stream)
+            if version != self._version:
+                return {}
+            stamp, overloads = pickle.loads(stream.read())
+        except Exception as exc:  # sealed, yet not Numba's index: a file of another kind
+            _report_damage(self._index_path, f"{type(exc).__name__}")
+            return {}
+        return overloads if stamp == self._source_stamp else {}
+
+    def _save_index_sealed(self, overloads):
+        if not ours(self):
+            return save_index(self, overloads)
+        data = pickle.dumps(self._version, protocol=-1) + self._dump(
+            (self._source_stamp, overloads)
+        )
+        with self._open_for_write(self._index_path) as f:
+            f.write(_sealed(data))
+
+    def _load_data_sealed(self, name):
+        if not ours(self):
+            return load_data(self, name)
+        path = self._data_path(name)
+        with open(path, "rb") as f:  # a missing file: OSError, which Numba takes as absent
+            blob = f.read()
+        body = _unsealed(blob)
+        if body is None:
+            _report_damage(path, "its checksum does not match: truncated or changed")
+            raise OSError(f"damaged cache file {path}")
+        try:
+            return pickle.loads(body)
+        except Exception as exc:
+            _report_damage(path, f"{type(exc).__name__}")
+            raise OSError(f"damaged cache file {path}") from None
+
+    def _save_data_sealed(self, name, data):
+        if not ours(self):
+            return save_data(self, name, data)
+        with self._open_for_write(self._data_path(name)) as f:
+            f.write(_sealed(self._dump(data)))
+
+    cls._load_index = _load_index_sealed
+    cls._save_index = _save_index_sealed
+    cls._load_data = _load_data_sealed
+    cls._save_data = _save_data_sealed
+    cls._imptune_sealed = True
+
+
 CACHE_DIR = _cache_dir()
+_seal_cache_files()
 if CACHE_DIR is not None:
     if not _use_package_locator():  # pragma: no cover - a Numba without the locator list
         numba.config.CACHE_DIR = str(CACHE_DIR)
