@@ -7,11 +7,14 @@ kernel compile or any write.
 
 from __future__ import annotations
 
+import math
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import imptune
 from imptune.cli import main
@@ -601,3 +604,166 @@ def test_cache_files_are_sealed_and_numba_still_reads_them(kernel_cache):
         assert _unsealed(path.read_bytes()) is not None, path
     # pickle stops at its end mark: the seal does not stop Numba's own reader
     assert isinstance(pickle.loads(data.read_bytes()), tuple)
+
+
+# -- properties of the new tables (Hypothesis) ----------------------------------------------
+PROPERTY = settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+#: any number a file or a caller could hand in, the awkward ones included
+ANY_NUMBER = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(-1e3, 1e3),
+    st.sampled_from([0.0, 1e-3, 0.0105, 14.0, 1e300, -0.0]),
+    st.integers(-(10**6), 10**6),
+)
+
+
+def _refused_by_name(changes, paper, *names):
+    """``with_values(paper, changes)``: the scenario, or None when refused naming a field."""
+    try:
+        return with_values(paper, changes)
+    except ScenarioError as err:
+        lines = str(err).splitlines()[1:]
+        assert lines and all(any(n in line for n in names) for line in lines), str(err)
+        assert "constrained" not in str(err) and "Traceback" not in str(err)
+        return None
+
+
+@PROPERTY
+@given(
+    pose=ANY_NUMBER,
+    force=ANY_NUMBER,
+    noise=st.one_of(ANY_NUMBER, st.just("0.1")),
+    seed=st.one_of(st.integers(-5, 2**70), st.floats()),
+)
+def test_property_a_sensor_table_loads_sound_or_is_refused_by_field(
+    paper, pose, force, noise, seed
+):
+    changes = {
+        "sensor.pose_delay": pose,
+        "sensor.force_delay": force,
+        "sensor.position_noise": noise,
+        "sensor.seed": seed,
+    }
+    sc = _refused_by_name(changes, paper, "sensor.")
+    if sc is None:
+        return
+    dt, duration = sc.simulation.dt, sc.duration
+    for delay in (sc.sensor.pose_delay, sc.sensor.force_delay):
+        steps = delay / dt
+        assert 0 <= delay < duration and abs(steps - round(steps)) < 1e-6
+    assert sc.sensor.position_noise >= 0 and math.isfinite(sc.sensor.position_noise)
+
+
+_UNCERTAIN = [
+    "plate.stiffness",
+    "plate.damping",
+    "plate.offset",
+    "plate.tilt_x_deg",
+    "plate.tilt_y_deg",
+    "plate.friction",
+    "payload_mass",
+    "sensor.pose_delay",
+    "sensor.force_noise",
+]
+
+
+@PROPERTY
+@given(
+    field=st.sampled_from(_UNCERTAIN),
+    law=st.sampled_from(["uniform", "log_uniform", "normal"]),
+    a=ANY_NUMBER,
+    b=ANY_NUMBER,
+    samples=st.one_of(st.integers(-2, 40), st.just(10**6)),
+    sampling=st.sampled_from(["latin-hypercube", "random"]),
+)
+def test_property_every_world_of_an_accepted_uncertainty_table_is_in_range(
+    paper, field, law, a, b, samples, sampling
+):
+    from imptune.scenario.uncertainty import world_table
+
+    table: dict = {"samples": samples, "sampling": sampling}
+    group, _, key = field.rpartition(".")
+    (table.setdefault(group, {}) if group else table)[key] = {law: [a, b]}
+    sc = _refused_by_name({"uncertainty": table}, paper, "uncertainty")
+    if sc is None:
+        return
+    drawn = np.array([w[field] for w in world_table(sc)])
+    assert drawn.size == samples and np.all(np.isfinite(drawn))
+    if "tilt" in field:
+        assert np.all(np.abs(drawn) < 89)
+    elif field == "plate.stiffness":
+        assert np.all(drawn > 0)
+    elif field != "plate.offset":
+        assert np.all(drawn >= 0)
+    if "delay" in field:
+        assert np.all(drawn < sc.duration)
+
+
+@PROPERTY
+@given(
+    grid=st.lists(
+        st.lists(st.one_of(st.floats(-0.1, 0.1), st.floats()), min_size=0, max_size=5),
+        min_size=0,
+        max_size=5,
+    ),
+    spacing=st.lists(ANY_NUMBER, min_size=0, max_size=3),
+)
+def test_property_an_inline_height_map_loads_as_given_or_is_refused_by_field(paper, grid, spacing):
+    changes = {"plate": {"shape": "heightmap", "heights": grid, "spacing": spacing}}
+    sc = _refused_by_name(changes, paper, "plate.")
+    if sc is None:
+        return
+    assert sc.plate.heights == grid
+    assert len(grid) >= 2 and all(len(r) == len(grid[0]) >= 2 for r in grid)
+    assert all(math.isfinite(h) for r in grid for h in r)
+
+
+@PROPERTY
+@given(data=st.binary(max_size=300), suffix=st.sampled_from([".npy", ".csv"]))
+def test_property_a_heights_file_of_any_bytes_is_read_or_refused_by_field(
+    tmp_path_factory, data, suffix
+):
+    path = tmp_path_factory.mktemp("maps") / f"map{suffix}"
+    path.write_bytes(data)
+    try:
+        spec = PlateSpec(**_heightmap(path))
+    except ValueError as err:
+        assert "heights_file" in str(err) and str(path) in str(err), str(err)
+        assert "allow_pickle" not in str(err)
+        return
+    h = np.array(spec.heights)
+    assert h.ndim == 2 and min(h.shape) >= 2 and np.all(np.isfinite(h))
+
+
+@PROPERTY
+@given(
+    array=st.one_of(
+        st.lists(st.lists(st.floats(), min_size=1, max_size=4), min_size=1, max_size=4).map(
+            lambda rows: (
+                np.array(rows, dtype=object) if len({len(r) for r in rows}) > 1 else np.array(rows)
+            )
+        ),
+        st.sampled_from(
+            [
+                np.zeros((3, 3), dtype=np.complex128),
+                np.zeros((2, 2), dtype=np.float32),
+                np.arange(6, dtype=np.int16).reshape(2, 3),
+                np.zeros((2, 2, 2)),
+                np.array([["1", "2"], ["3", "4"]]),
+                np.zeros((2, 2), dtype=">f8"),
+            ]
+        ),
+    )
+)
+def test_property_a_saved_array_is_read_exactly_or_refused_by_field(tmp_path_factory, array):
+    path = tmp_path_factory.mktemp("maps") / "map.npy"
+    np.save(path, array, allow_pickle=True)
+    try:
+        spec = PlateSpec(**_heightmap(path))
+    except ValueError as err:
+        assert "heights_file" in str(err), str(err)
+        return
+    assert array.dtype.kind in "iuf" and array.ndim == 2 and min(array.shape) >= 2
+    assert np.array_equal(np.array(spec.heights), array.astype(float))

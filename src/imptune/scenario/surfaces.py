@@ -48,6 +48,11 @@ def read_heights(path: str, field: str = "heights_file") -> list[list[float]]:
         raise ValueError(
             f"{where}: expected a 2-D array of heights (one row per y node), got shape {h.shape}"
         )
+    if min(h.shape) < 2:
+        raise ValueError(
+            f"{where}: needs a grid of at least 2 x 2 nodes (one row per y node), "
+            f"got shape {h.shape}"
+        )
     bad = np.argwhere(~np.isfinite(h))
     if bad.size:
         j, i = bad[0]
