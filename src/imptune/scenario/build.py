@@ -50,8 +50,9 @@ def _build_arm(spec: RobotSpec) -> RobotModel:
     if spec.preset is not None or spec.file is not None:
         try:
             if spec.file is not None:
+                allow = spec.allow or ()
                 robot = load_robot(
-                    spec.file, spec.base_link, spec.tip_link, name=spec.name, allow=spec.allow
+                    spec.file, spec.base_link, spec.tip_link, name=spec.name, allow=allow
                 )
             else:
                 robot = robot_preset(spec.preset)

@@ -79,8 +79,8 @@ class RobotSpec(_Spec):
     tip_link: str | None = None
     #: file only: what the chain may model differently from the file, refused unless
     #: named here: "mimic" (a mimic joint on the chain moves on its own), "base-off-path"
-    #: (base_link fixed to a link of the path to the tip, not on it)
-    allow: list[Literal["mimic", "base-off-path"]] = []
+    #: (base_link fixed to a link of the path to the tip, not on it); None: nothing
+    allow: list[Literal["mimic", "base-off-path"]] | None = None
     gravity: Vec3 = [0.0, 0.0, -9.81]  # [m/s^2]
     base_position: Vec3 = [0.0, 0.0, 0.0]  # [m]
     base_rpy_deg: Vec3 = [0.0, 0.0, 0.0]
