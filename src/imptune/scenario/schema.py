@@ -9,6 +9,7 @@ a documented default (see docs/assumptions.md).
 from __future__ import annotations
 
 import math
+import statistics
 from typing import Annotated, Literal
 
 from pydantic import (
@@ -59,6 +60,10 @@ class LinkSpec(_Spec):
         return self
 
 
+#: joints of each preset (checked against the arm's model in tests/test_bad_input.py)
+PRESET_JOINTS = {"paper": 3, "planar-2r": 2, "puma560": 6, "panda": 7, "ur5": 6}
+
+
 class RobotSpec(_Spec):
     """A preset by name, the links spelled out, or a description file."""
 
@@ -72,6 +77,10 @@ class RobotSpec(_Spec):
     base_link: str | None = None
     #: file only: the link whose frame is the last frame (default: the file's last link)
     tip_link: str | None = None
+    #: file only: what the chain may model differently from the file, refused unless
+    #: named here: "mimic" (a mimic joint on the chain moves on its own), "base-off-path"
+    #: (base_link fixed to a link of the path to the tip, not on it); None: nothing
+    allow: list[Literal["mimic", "base-off-path"]] | None = None
     gravity: Vec3 = [0.0, 0.0, -9.81]  # [m/s^2]
     base_position: Vec3 = [0.0, 0.0, 0.0]  # [m]
     base_rpy_deg: Vec3 = [0.0, 0.0, 0.0]
@@ -91,6 +100,8 @@ class RobotSpec(_Spec):
             for key in ("base_link", "tip_link"):
                 if getattr(self, key) is not None:
                     raise ValueError(f"'{key}' names a link of a description file: give 'file'")
+            if self.allow:
+                raise ValueError("allow: is about a description file: give 'file'")
         return self
 
 
@@ -463,6 +474,12 @@ class TuningSpec(_Spec):
         return self
 
 
+#: the sampler's uniforms lie in [UNIFORM_EDGE, 1 - UNIFORM_EDGE] (a normal law never
+#: maps to +-inf), so a normal law draws within mean +- NORMAL_REACH sd
+UNIFORM_EDGE = 1e-12
+NORMAL_REACH = -statistics.NormalDist().inv_cdf(UNIFORM_EDGE)
+
+
 class Distribution(_Spec):
     """One uncertain quantity: exactly one of ``log_uniform``, ``uniform``, ``normal``.
 
@@ -750,10 +767,94 @@ class Scenario(_Spec):
                     f"({len(self.robot.links)})"
                 )
         for name in ("pose_delay", "force_delay"):
-            delay_steps(getattr(self.sensor, name), dt, f"sensor.{name}")
+            delay = getattr(self.sensor, name)
+            # checked before the steps: a delay of 1e300 s is no whole number to print
+            if delay >= total:
+                raise ValueError(
+                    f"sensor.{name}: {delay:g} s is not shorter than the run ({total:g} s, "
+                    "task.segments and final_hold); a reading that late never arrives"
+                )
+            delay_steps(delay, dt, f"sensor.{name}")
         self._law_checks()
         self._uncertainty_checks()
+        self._constraint_checks()
+        n = PRESET_JOINTS.get(self.robot.preset) if self.robot.links is None else None
+        n = len(self.robot.links) if self.robot.links is not None else n
+        if n is not None:  # a description file's joints are counted when it is read
+            self.joint_checks(n)
         return self
+
+    def joint_checks(self, n: int) -> None:
+        """What the controller asks of an arm with ``n`` joints; a ValueError naming the field.
+
+        Holding a tool rotation takes six joints (three for the end point, three for
+        the rotation), and posture control needs joints left over by the task: with
+        ``n`` no more than the task's rows the null space is empty and its gains act
+        on nothing.
+        """
+        c = self.controller
+        arm = f"robot ({n} joint{'s' if n != 1 else ''})"
+        if c.orientation != "off" and n < 6:
+            raise ValueError(
+                f"controller.orientation: {c.orientation!r} holds the tool's rotation as well "
+                f"as its position, which takes 6 joints; this {arm} cannot hold a pose "
+                "(use orientation = 'off')"
+            )
+        rows = 6 if c.orientation != "off" else 3
+        for name in ("null_space_stiffness", "null_space_damping"):
+            value = getattr(c, name)
+            if n <= rows and any(v != 0 for v in (value if isinstance(value, list) else [value])):
+                task = "the tool's pose (6)" if rows == 6 else "the end point's position (3)"
+                raise ValueError(
+                    f"controller.{name}: posture control acts in the null space of the task, "
+                    f"and this {arm} has none: the task controls {task}; set it to 0 (it is "
+                    "for redundant arms)"
+                )
+            if isinstance(value, list) and len(value) != n:
+                raise ValueError(
+                    f"controller.{name}: needs one value per joint ({n}) or a single value"
+                )
+
+    def _constraint_checks(self) -> None:
+        """Limits on metrics this scenario's runs can have: refused at load, not per run."""
+        from imptune.sim.metrics import STABILITY_METRICS
+
+        segments = self.task.segments
+        pressed = [k + 1 for k, s in enumerate(segments) if s.contact and s.force > 0]
+        for i, c in enumerate(self.objective.constraints):
+            where = f"objective.constraints[{i}].metric"
+            _base, sep, index = c.metric.rpartition("_seg")
+            if sep and index.isdigit():
+                k = int(index)
+                which = f"contact segments with a force: {', '.join(map(str, pressed))}"
+                if k > len(segments):
+                    raise ValueError(
+                        f"{where}: {c.metric!r} names segment {k}; the task has "
+                        f"{len(segments)} segments ({which if pressed else 'none presses'})"
+                    )
+                if k not in pressed:
+                    raise ValueError(
+                        f"{where}: {c.metric!r} names segment {k}, which does not press on the "
+                        f"surface (contact = true with a force > 0); the task's "
+                        f"{which if pressed else 'segments never press'}"
+                    )
+            if c.metric in STABILITY_METRICS:
+                # the certificate's own refusals, made before any kernel compiles
+                if self.controller.law != "impedance":
+                    raise ValueError(
+                        f"{where}: {c.metric!r} comes from the stability certificate, which "
+                        f"handles controller.law = 'impedance' only, not {self.controller.law!r}"
+                    )
+                if self.plate.shape != "plane":
+                    raise ValueError(
+                        f"{where}: {c.metric!r} comes from the stability certificate, which "
+                        f"handles a plane surface only, not surface.shape = {self.plate.shape!r}"
+                    )
+                if not any(seg.contact for seg in segments):
+                    raise ValueError(
+                        f"{where}: {c.metric!r} is certified at the contact operating points, "
+                        "and no task segment has contact = true"
+                    )
 
     def _law_checks(self) -> None:
         from imptune.controllers import check_count
@@ -807,6 +908,14 @@ class Scenario(_Spec):
                     f"values {'<=' if strict else '<'} {low:g}; use log_uniform or a "
                     f"uniform range {'above' if strict else 'from'} {low:g}"
                 )
+        for name in ("pose_delay", "force_delay"):
+            law = getattr(u.sensor, name)
+            if law is not None and law.law != "normal" and law.parameters[1] >= self.duration:
+                raise ValueError(
+                    f"uncertainty.sensor.{name}: {law.law} = {list(law.parameters)} can draw "
+                    f"delays of {law.parameters[1]:g} s, not shorter than the run "
+                    f"({self.duration:g} s)"
+                )
         if u.corners:
             self._corner_checks(u)
         tilted = u.plate.tilt_x_deg is not None or u.plate.tilt_y_deg is not None
@@ -819,12 +928,20 @@ class Scenario(_Spec):
             ("tilt_x_deg", u.plate.tilt_x_deg),
             ("tilt_y_deg", u.plate.tilt_y_deg),
         ):
-            if (
-                field is not None
-                and field.law != "normal"
-                and max(map(abs, field.parameters)) >= 89
-            ):
+            if field is None:
+                continue
+            if field.law != "normal" and max(map(abs, field.parameters)) >= 89:
                 raise ValueError(f"uncertainty.plate.{name}: tilts must stay within +-89 deg")
+            mean, sd = field.parameters
+            if field.law == "normal" and abs(mean) + NORMAL_REACH * sd >= 89:
+                # every draw, not most: the sampler's uniforms stop UNIFORM_EDGE short of
+                # 0 and 1, so a normal law draws within mean +- NORMAL_REACH sd
+                raise ValueError(
+                    f"uncertainty.plate.{name}: normal = [{mean:g}, {sd:g}] can draw tilts of "
+                    f"{abs(mean) + NORMAL_REACH * sd:.4g} deg (mean +- {NORMAL_REACH:.3g} sd "
+                    f"are drawn); tilts must stay within +-89 deg: for this mean an sd below "
+                    f"{math.floor(max(89 - abs(mean), 0) / NORMAL_REACH * 100) / 100:g} deg"
+                )
 
     def _corner_checks(self, u: UncertaintySpec) -> None:
         unbounded = [name for name, law in u.parameters if law.law == "normal"]
