@@ -146,6 +146,10 @@ def run_simulate(args: argparse.Namespace) -> int:
         print("\n".join(report.lines()))
     with locked(args.out, "simulate"), staged(args.out) as stage:
         written = result.save(stage, figures=not args.no_figures, screen=report)
+        if not args.no_figures:
+            from imptune.report import write_report
+
+            written += write_report(stage, "simulate", result, screen=report)
     print(f"wrote {len(written)} files to {args.out}/: " + ", ".join(p.name for p in written))
     return 1 if result.diverged else 0
 

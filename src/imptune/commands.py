@@ -172,6 +172,8 @@ def run_optimize(args: argparse.Namespace) -> int:
     print_screen(r.screen)
     if not r.already_complete:
         figures = "" if args.no_figures else ", convergence.png and the best run's figures"
+        if any(p.name == "report.html" for p in r.files):
+            figures += "; report.html, the page to look at"
         print(f"wrote {out}/results.json, history.npz{figures}")
     if not r.recommended:
         print(
@@ -296,7 +298,8 @@ def run_reproduce(args: argparse.Namespace) -> int:
         landscape=None if args.landscape == "none" else read_scenario(args.landscape),
     )
     print(report.table())
-    print(f"\nwrote {Path(args.out) / 'report.md'} with figures")
+    page = " and report.html" if (Path(args.out) / "report.html").is_file() else ""
+    print(f"\nwrote {Path(args.out) / 'report.md'}{page} with figures")
     return 0
 
 
@@ -361,7 +364,8 @@ def run_compare(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     print(table.markdown())
-    print(f"\nwrote {args.out}/compare.json, compare.md and convergence.png")
+    page = ", report.html" if (Path(args.out) / "report.html").is_file() else ""
+    print(f"\nwrote {args.out}/compare.json, compare.md{page} and convergence.png")
     return 0
 
 

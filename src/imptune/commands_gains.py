@@ -153,7 +153,7 @@ def run_pareto(args: argparse.Namespace) -> int:
     from imptune.commands import NOT_SAFE, print_screen
 
     print_screen(report)
-    print(f"wrote {args.out}/pareto.json, pareto.csv, pareto.png")
+    print(f"wrote {args.out}/" + ", ".join(p.name for p in r.files))
     if report is not None and not report.passed:
         print("error: no point of the front passes the safety screen", file=sys.stderr)
         return NOT_SAFE

@@ -281,4 +281,7 @@ def _compare(scenario, optimizers, seeds, evals, out_dir, evaluator, progress) -
             (stage / "compare.json").write_text(jsonio.dumps(payload))
             (stage / "compare.md").write_text(table.markdown() + "\n")
             plot_convergence_bands(table.curves, stage / "convergence.png", "evaluations")
+            from imptune.report import write_report
+
+            write_report(stage, "compare", table, scenario)
     return table

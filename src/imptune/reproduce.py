@@ -480,6 +480,9 @@ def _report(scenario, out: Path, initial, paper_opt, tuned, land_run=None) -> Re
             fmt="%.9g",
         )
         (stage / "reproduction.json").write_text(jsonio.dumps(summary, indent=2))
+        from imptune.report import write_report
+
+        write_report(stage, "reproduce", rep)
         # the report last: it is what a reader opens first
         (stage / "report.md").write_text(rep.markdown() + "\n")
     return rep

@@ -49,6 +49,7 @@ RUN_FILES = (
     "path.png",
     "position_error.png",
     "torques.png",
+    "report.html",  # the interactive page (imptune.report), of the run or the reproduction
     # imptune reproduce's report of the run
     "report.md",
     "reproduction.json",

@@ -357,5 +357,8 @@ def _pareto(sc, pymoo, pop_size, generations, seed, w, out_dir, rule, progress) 
             files = [stage / "pareto.json", stage / "pareto.csv"]
             if len(result.F):
                 files.append(result.plot(stage / "pareto.png", rule))
+            from imptune.report import write_report
+
+            files += write_report(stage, "pareto", result, rule)
         result.files = moved_paths(files, stage, out)
     return result

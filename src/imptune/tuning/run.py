@@ -654,5 +654,8 @@ def _write_outputs(result: TuningResult, out: Path, bound: dict, figures: bool) 
             caption = "" if screen is None else f"safety screen of these gains: {screen.verdict}"
             names += ["convergence.png"]
             names += [p.name for p in best.plot(out_dir=stage, caption=caption)]
+            from imptune.report import write_report
+
+            names += [p.name for p in write_report(stage, "tuning", result)]
     write_text(out / RESULTS, jsonio.dumps(result.to_dict()))
     result.files = [out / RESULTS, out / HISTORY, *(out / n for n in names)]
