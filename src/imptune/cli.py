@@ -124,7 +124,14 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         "(default: the scenario's controller.gains)",
     )
     p.add_argument("--out", "-o", default="out/simulate", help="output folder")
-    p.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
+    p.add_argument(
+        "--no-figures", action="store_true", help="write CSV and JSON only (no PNG, no page)"
+    )
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="also write arm.gif: the arm and its force, animated (imageio; takes seconds)",
+    )
 
 
 def run_simulate(args: argparse.Namespace) -> int:
@@ -132,6 +139,11 @@ def run_simulate(args: argparse.Namespace) -> int:
 
     scenario = read_scenario(args.scenario)
     gains = parse_gains(args.gains, scenario=scenario) if args.gains is not None else None
+    if args.video:
+        from imptune.report import video
+
+        if not video.available():
+            raise ValueError(f"--video: {video.INSTALL_HINT}")
     result = simulate(scenario, gains)
     for note in result.notes:
         print(f"note: {note}")
@@ -150,6 +162,8 @@ def run_simulate(args: argparse.Namespace) -> int:
             from imptune.report import write_report
 
             written += write_report(stage, "simulate", result, screen=report)
+        if args.video:
+            written.append(video.write_gif(result, stage / video.GIF_NAME))
     print(f"wrote {len(written)} files to {args.out}/: " + ", ".join(p.name for p in written))
     return 1 if result.diverged else 0
 

@@ -405,7 +405,11 @@ def arm_figure(r, robot, fid: str = "arm") -> Figure:
         "pad": {"t": 10, "b": 0},
         "len": 0.88,
         "x": 0.1,
-        "currentvalue": {"prefix": "t = ", "suffix": " s", "font": {"size": 12}},
+        "currentvalue": {
+            "prefix": "t = ",
+            "suffix": " s",
+            "font": {"size": 13, "color": "#1d2430"},
+        },
         # 200 step labels would overlap: the current one is shown above the rail
         "font": {"color": "rgba(0,0,0,0)"},
         "ticklen": 3,

@@ -326,7 +326,10 @@ def compare_page(table_, scenario=None) -> Page:
 
 
 def pareto_page(pr, rule: str, picked_run=None) -> Page:
-    """``imptune pareto``: the front with hover, the pick, and the pick's run."""
+    """``imptune pareto``: the front with hover, the pick, and the pick's run.
+
+    ``picked_run``: the pick's simulation (default: simulated here, one run).
+    """
     from imptune.tuning.pareto import OBJECTIVES
     from imptune.tuning.tradeoff import position_limit_m
 
@@ -364,6 +367,9 @@ def pareto_page(pr, rule: str, picked_run=None) -> Page:
             screen_table(report),
         ),
     )
-    if picked_run is not None:
-        page.add(*run_section(picked_run, "The picked gains' run"))
+    if picked_run is None:
+        from imptune.sim.rollout import simulate
+
+        picked_run = simulate(sc, pr.X[picked])
+    page.add(*run_section(picked_run, "The picked gains' run"))
     return page
