@@ -456,8 +456,13 @@ def arm_figure(r, robot, fid: str = "arm") -> Figure:
     return Figure(fid, data, layout, frames, height=640, times=times)
 
 
-def convergence_figure(history, fid: str = "convergence", title: str = "") -> Figure:
-    """Best objective after each evaluation, and every evaluation's objective with its gains."""
+def convergence_figure(
+    history, fid: str = "convergence", title: str = "", names: list[str] | None = None
+) -> Figure:
+    """Best objective after each evaluation, and every evaluation's objective with its gains.
+
+    ``names``: the gains' names in the hover (default ``g1``, ``g2``, ...).
+    """
     f = np.asarray(history.f, dtype=float)
     best = np.asarray(history.best_per_eval, dtype=float)
     ev = np.arange(1, f.size + 1)
@@ -470,7 +475,8 @@ def convergence_figure(history, fid: str = "convergence", title: str = "") -> Fi
     b_idx = b_idx[sampling.changes(best[b_idx])] if b_idx.size else b_idx
     X = np.asarray(history.X, dtype=float)
     d = X.shape[1] if X.ndim == 2 else 0
-    gains = "<br>".join(f"g{j + 1} = %{{customdata[{j}]:.4g}}" for j in range(min(d, 9)))
+    names = names or [f"g{j + 1}" for j in range(d)]
+    gains = "<br>".join(f"{names[j]} = %{{customdata[{j}]:.4g}}" for j in range(min(d, 9)))
     positive = bool(ok.any() and np.all(f[ok] > 0))
     data = [
         {

@@ -225,6 +225,7 @@ def tuning_page(tr) -> Page:
             tr.optimize.history,
             title=f"Convergence of the objective ({s.optimizer}, per "
             "evaluation); hover a point for its gains",
+            names=gain_names(sc, len(tr.x)),
         ),
         _metrics_html(b.metrics),
         *run_section(b, "The recommended gains' run"),
@@ -286,6 +287,7 @@ def reproduce_page(rep) -> Page:
             opt.optimize.history,
             "convergence",
             f"Bees Algorithm on {opt.best_run.scenario.name}, per evaluation",
+            gain_names(sc, len(opt.x)),
         ),
     )
     if rep.landscape is not None:
@@ -294,6 +296,7 @@ def reproduce_page(rep) -> Page:
                 t.optimize.history,
                 "convergence_own",
                 f"Bees Algorithm on {sc.name}, per evaluation",
+                gain_names(sc, len(t.x)),
             )
         )
     page.add(
