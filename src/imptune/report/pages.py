@@ -178,7 +178,9 @@ def tuning_page(tr) -> Page:
     boxes = [
         _screen_box(tr.screen, "safety screen of the recommendation"),
         verdict_box("objective", f"{tr.fun:.6g}"),
-        verdict_box(
+        verdict_box("limits", "none set", "neutral")
+        if not tr.constraints
+        else verdict_box(
             "limits", "met" if tr.feasible else "NOT met", "pass" if tr.feasible else "fail"
         ),
         verdict_box(
@@ -207,7 +209,8 @@ def tuning_page(tr) -> Page:
     page.add(
         f"<h1>Tuning of <code>{esc(sc.name)}</code></h1>",
         f"<p>{'Recommended gains' if tr.recommended else 'Gains (NOT safe to try)'}: "
-        f"<b>{esc(gains_text(sc, tr.x))}</b>. {esc(tr.optimize.message)}</p>",
+        f"<b>{esc(gains_text(sc, tr.x))}</b>.</p>",
+        f'<p class="note">The search stopped: {esc(tr.optimize.message)}.</p>',
         verdicts(*boxes),
         warnings_html(tr.warnings),
         ""
