@@ -138,7 +138,8 @@ class Opened:
             """([fig, uid]) => {
                 const t = document.getElementById(fig).data.find(d => d.uid === uid);
                 const arr = v => (v === undefined ? null : Array.from(v));
-                const rows = t.customdata ? Array.from(t.customdata, r => Array.from(r)) : null;
+                const row = r => (typeof r === "object" ? Array.from(r) : r);
+                const rows = t.customdata ? Array.from(t.customdata, row) : null;
                 return {x: arr(t.x), y: arr(t.y), z: arr(t.z), customdata: rows};
             }""",
             [fig, uid],
@@ -389,3 +390,49 @@ def test_a_video_without_imageio_is_an_error_before_the_run(monkeypatch, tmp_pat
     err = capsys.readouterr().err
     assert 'error: --video: the video needs imageio: pip install "imptune[report]"' in err
     assert "Traceback" not in err and not out.exists()
+
+
+# -- the live view of a running optimize --------------------------------------------------------
+@pytest.fixture(scope="module")
+def running(quick, tmp_path_factory):
+    """A run folder as a running optimize leaves it: run.json and a checkpoint, no results.json.
+
+    (A short run with its commit mark taken away: a live run's checkpoint is the same file.)
+    """
+    from imptune.tuning import TuningSettings, tune
+
+    out = tmp_path_factory.mktemp("running") / "run"
+    settings = TuningSettings.from_scenario(quick, iterations=2, seed=2)
+    tune(quick, settings, out_dir=out, progress=False, workers=1, figures=False)
+    (out / "results.json").unlink()
+    return out
+
+
+def test_the_live_view_shows_the_checkpoint_and_never_writes_the_run_folder(
+    browser, running, tmp_path, capsys
+):
+    from imptune.tuning.folder import load_checkpoint
+
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in running.iterdir())
+    page = tmp_path / "live.html"
+    assert main(["watch", str(running), "--once", "--out", str(page), "--every", "3"]) == 0
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in running.iterdir()) == before
+    text = page.read_text()
+    assert '<meta http-equiv="refresh" content="3">' in text  # a running run reloads
+    c = load_checkpoint(running / "checkpoint.pkl").checkpoint
+    opened = Opened(browser, page)
+    assert opened.errors == []
+    evals = opened.trace("convergence", "evaluations")
+    assert len(evals["x"]) == c.nfev
+    assert min(opened.trace("convergence", "best")["y"]) == pytest.approx(c.f.min(), rel=1e-6)
+    # the candidates are the last completed batch: its size, its gains
+    last = int(c.batch_sizes[-1])
+    shown = [opened.trace("candidates", f"candidate_{k}")["customdata"] for k in range(last)]
+    assert np.array(shown) == pytest.approx(c.X[-last:], rel=1e-6)
+    assert "running" in opened.page.inner_text("body")
+    opened.screenshot(tmp_path / "live.png")
+    opened.close()
+    # inside the run folder is refused: the running command is its only writer
+    assert main(["watch", str(running), "--once", "--out", str(running / "x.html")]) == 2
+    assert "inside the run folder" in capsys.readouterr().err
+    assert not (running / "x.html").exists()

@@ -260,7 +260,9 @@ def _load_commands() -> None:
     """Import the modules that register further sub-commands."""
     import importlib
 
-    for mod in ("imptune.commands", "imptune.commands_gains", "imptune.commands_mujoco"):
+    modules = ("imptune.commands", "imptune.commands_gains", "imptune.commands_mujoco",
+               "imptune.report.commands")  # fmt: skip
+    for mod in modules:
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as err:

@@ -59,6 +59,8 @@ class Page:
     title: str
     blocks: list[str | Figure] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    #: seconds after which the browser reloads the page (a live view); None: never
+    refresh: int | None = None
 
     def add(self, *blocks: str | Figure) -> Page:
         self.blocks.extend(blocks)
@@ -165,7 +167,8 @@ def render(page: Page) -> tuple[str, dict[str, int]]:
     head = (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        f"<title>{esc(page.title)}</title><style>{CSS}</style>\n"
+        + ("" if page.refresh is None else f'<meta http-equiv="refresh" content="{page.refresh}">')
+        + f"<title>{esc(page.title)}</title><style>{CSS}</style>\n"
         f"<script>/* plotly.js {esc(version)}, embedded: the page needs no network */\n"
     )
     middle = "\n</script></head><body><main>\n" + "\n".join(body)
