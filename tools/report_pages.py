@@ -1,8 +1,9 @@
 """Measure report.html and take the screenshots of docs/report.md.
 
-    python tools/report_pages.py time [SCENARIO ...]
+    python tools/report_pages.py time [SCENARIO ...] [--tuning]
         the time to build and write the simulate page of each scenario (default:
-        paper, paper-calibrated), the median of 5, and the page's size
+        paper, paper-calibrated), the median of 5, and the page's size; with
+        --tuning also the page of a 60-evaluation optimize and of a 12 x 3 pareto
     python tools/report_pages.py shot PAGE.html OUT.png [--at 0.4]
         open the page in headless Chromium (/usr/bin/chromium, driven by
         playwright), move the arm's slider to that fraction of the run, and
@@ -23,24 +24,40 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-net
         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 
 
-def time_pages(scenarios: list[str]) -> None:
-    import imptune
+def _timed(label: str, *args, **kwargs) -> None:
+    """Median of 5 writes of ``write_report(folder, *args, **kwargs)``, and the page's size."""
     from imptune.report import write_report
+
+    with tempfile.TemporaryDirectory() as tmp:
+        times = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            [path] = write_report(tmp, *args, **kwargs)
+            times.append(time.perf_counter() - t0)
+        size = path.stat().st_size
+    took = statistics.median(times)
+    print(f"{label}: report.html {size / 1e6:.2f} MB, written in {took:.2f} s "
+          f"(median of 5; min {min(times):.2f} s)")  # fmt: skip
+
+
+def time_pages(scenarios: list[str], tuning: bool) -> None:
+    import imptune
     from imptune.safety import screen
+    from imptune.scenario import as_scenario
+    from imptune.tuning import TuningSettings, tune
+    from imptune.tuning.pareto import pareto_front
 
     for name in scenarios:
         r = imptune.simulate(name)
-        rep = screen(r)
-        with tempfile.TemporaryDirectory() as tmp:
-            times = []
-            for _ in range(5):
-                t0 = time.perf_counter()
-                [path] = write_report(tmp, "simulate", r, screen=rep)
-                times.append(time.perf_counter() - t0)
-            size = path.stat().st_size
-        took = statistics.median(times)
-        print(f"{name}: {r.t.size} steps, report.html {size / 1e6:.2f} MB, written in "
-              f"{took:.2f} s (median of 5; min {min(times):.2f} s)")  # fmt: skip
+        _timed(f"simulate {name} ({r.t.size} steps)", "simulate", r, screen=screen(r))
+        if not tuning:
+            continue
+        sc = as_scenario(name)
+        t = tune(sc, TuningSettings.from_scenario(sc, evals=60), progress=False)
+        _timed(f"optimize {name} (60 evaluations)", "tuning", t)
+        pr = pareto_front(sc, pop_size=12, generations=3)
+        # the pareto page simulates its pick once: that run is part of the time
+        _timed(f"pareto {name} (36 runs)", "pareto", pr, "position-limit")
 
 
 def shot(page: Path, out: Path, at: float | None) -> None:
@@ -77,13 +94,14 @@ def main() -> None:
     sub = ap.add_subparsers(dest="what", required=True)
     t = sub.add_parser("time")
     t.add_argument("scenarios", nargs="*", default=["paper", "paper-calibrated"])
+    t.add_argument("--tuning", action="store_true", help="also an optimize and a pareto page")
     s = sub.add_parser("shot")
     s.add_argument("page", type=Path)
     s.add_argument("out", type=Path)
     s.add_argument("--at", type=float, default=0.4, help="slider position, 0-1")
     a = ap.parse_args()
     if a.what == "time":
-        time_pages(a.scenarios)
+        time_pages(a.scenarios, a.tuning)
     else:
         shot(a.page, a.out, a.at)
 
