@@ -436,3 +436,17 @@ def test_the_live_view_shows_the_checkpoint_and_never_writes_the_run_folder(
     assert main(["watch", str(running), "--once", "--out", str(running / "x.html")]) == 2
     assert "inside the run folder" in capsys.readouterr().err
     assert not (running / "x.html").exists()
+
+
+def test_a_fault_in_drawing_the_page_costs_the_page_only(monkeypatch, tmp_path, capsys):
+    from imptune.report import pages
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no such figure")
+
+    monkeypatch.setattr(pages, "simulate_page", broken)
+    assert main(["simulate", "-s", "paper", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "summary.json").is_file() and (tmp_path / "force.png").is_file()
+    assert not (tmp_path / "report.html").exists()
+    err = capsys.readouterr().err
+    assert "report.html not written (RuntimeError: no such figure)" in err

@@ -59,5 +59,13 @@ def write_report(folder: str | Path, kind: str, *args, **kwargs) -> list[Path]:
         "compare": pages.compare_page,
         "pareto": pages.pareto_page,
     }[kind]
-    path, _sizes = html.write(build(*args, **kwargs), Path(folder) / HTML_NAME)
+    target = Path(folder) / HTML_NAME
+    try:
+        path, _sizes = html.write(build(*args, **kwargs), target)
+    except Exception as err:
+        # the page is a view of results already computed: a run of hours must not lose its
+        # other files to a fault in drawing it
+        target.unlink(missing_ok=True)
+        print(f"note: {HTML_NAME} not written ({type(err).__name__}: {err})", file=sys.stderr)
+        return []
     return [path]
