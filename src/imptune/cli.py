@@ -125,7 +125,14 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         "(default: the scenario's controller.gains)",
     )
     p.add_argument("--out", "-o", default="out/simulate", help="output folder")
-    p.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
+    p.add_argument(
+        "--no-figures", action="store_true", help="write CSV and JSON only (no PNG, no page)"
+    )
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="also write arm.gif: the arm and its force, animated (imageio; takes seconds)",
+    )
 
 
 def run_simulate(args: argparse.Namespace) -> int:
@@ -133,6 +140,11 @@ def run_simulate(args: argparse.Namespace) -> int:
 
     scenario = read_scenario(args.scenario)
     gains = parse_gains(args.gains, scenario=scenario) if args.gains is not None else None
+    if args.video:
+        from imptune.report import video
+
+        if not video.available():
+            raise ValueError(f"--video: {video.INSTALL_HINT}")
     result = simulate(scenario, gains)
     for note in result.notes:
         print(f"note: {note}")
@@ -147,6 +159,12 @@ def run_simulate(args: argparse.Namespace) -> int:
         print("\n".join(report.lines()))
     with locked(args.out, "simulate"), staged(args.out) as stage:
         written = result.save(stage, figures=not args.no_figures, screen=report)
+        if not args.no_figures:
+            from imptune.report import write_report
+
+            written += write_report(stage, "simulate", result, screen=report)
+        if args.video:
+            written.append(video.write_gif(result, stage / video.GIF_NAME))
     print(f"wrote {len(written)} files to {args.out}/: " + ", ".join(p.name for p in written))
     return 1 if result.diverged else 0
 
@@ -248,6 +266,7 @@ def _load_commands() -> None:
         "imptune.commands_gains",
         "imptune.commands_mujoco",
         "imptune.commands_identify",
+        "imptune.report.commands",
     ):
         try:
             importlib.import_module(mod)

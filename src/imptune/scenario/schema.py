@@ -686,7 +686,7 @@ class Scenario(_Spec):
         ctrl, tuning = data.get("controller"), data.get("tuning")
         get = (lambda t, k: t.get(k)) if isinstance(ctrl, dict) else getattr
         name = get(ctrl, "law") if ctrl is not None else None
-        if name not in LAWS or name == "impedance":
+        if not isinstance(name, str) or name not in LAWS or name == "impedance":
             return data
         task = data.get("task")
         segments = (
