@@ -187,10 +187,13 @@ def test_a_huge_delay_in_a_file_is_one_error_line(tmp_path, capsys):
 # -- resuming a run folder ---------------------------------------------------------------
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
-    """A finished one-iteration run of the paper scenario (10 evaluations)."""
+    """A finished one-iteration run of the paper scenario (10 evaluations).
+
+    Nothing it finds passes the safety screen (status 3); the folder holds the run.
+    """
     run = tmp_path_factory.mktemp("runs") / "run"
     args = ["optimize", "--iterations", "1", "--out", str(run), "--no-progress"]
-    assert main([*args, "--no-figures", "--workers", "1"]) == 0
+    assert main([*args, "--no-figures", "--workers", "1"]) == 3
     return run
 
 
@@ -472,7 +475,7 @@ def test_a_waypoint_out_of_reach_of_a_file_chain_names_the_links(paper):
     pytest.importorskip("pinocchio")
     robot = {"file": str(ROBOTS / "branchy.urdf"), "base_link": "link2", "tip_link": "tcp"}
     sc = with_values(paper, {"robot": robot, "task.unreachable": "error"})
-    named = r"out of reach .*robot\.base_link 'link2'.*1 joint: j3"
+    named = r"robot\.base_link 'link2'.*1 joint: j3"
     with pytest.raises(ScenarioError, match=named):
         imptune.simulate(sc)
 
@@ -498,7 +501,7 @@ def _unwritable(tmp_path):
 @pytest.mark.parametrize(
     "command",
     [
-        ["export", "--gains", "1,2,3", "--format", "yaml"],
+        ["export", "--gains", "1,2,3", "--format", "yaml", "--accept-unsafe"],
         ["mujoco-export", "paper"],
         ["stability", "--no-limit", "--points", "1"],
     ],

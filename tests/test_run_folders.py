@@ -720,7 +720,10 @@ def test_the_library_names_arguments_and_the_cli_names_flags(tmp_path):
     offenders = []
     for path in SRC.rglob("*.py"):
         # the CLI itself
-        if path.name in ("cli.py", "commands.py", "commands_gains.py", "commands_mujoco.py"):
+        if path.name in (
+            "cli.py", "commands.py", "commands_gains.py", "commands_mujoco.py",
+            "commands_identify.py",
+        ) or path.parts[-2:] == ("report", "commands.py"):  # fmt: skip
             continue
         tree = ast.parse(path.read_text())
         docstrings = {

@@ -86,7 +86,7 @@ def check_task(scenario: Scenario, robot: RobotModel) -> None:
         for a value about 1000 times a plausible one, the likely unit mistake.
     """
     pts = np.array(scenario.task.waypoints, dtype=float)
-    _far_waypoints(robot, pts)
+    _far_waypoints(robot, pts, scenario)
     pts = _projected_contact_waypoints(scenario, robot, pts)
     limits = torque_limits(scenario, robot)
     if not np.all(np.isfinite(limits)):
@@ -142,7 +142,7 @@ def reach(robot: RobotModel) -> Reach:
     return Reach(robot.base_p.copy(), radius, "base")
 
 
-def _far_waypoints(robot: RobotModel, pts: FloatArray) -> None:
+def _far_waypoints(robot: RobotModel, pts: FloatArray, scenario: Scenario) -> None:
     ball = reach(robot)
     if not np.isfinite(ball.radius):
         return
@@ -154,6 +154,9 @@ def _far_waypoints(robot: RobotModel, pts: FloatArray) -> None:
             f"{ball.about}, {dist[k] / ball.radius:.3g} times its reach of {ball.radius:.3g} m; "
             f"waypoints further than {FAR_FACTOR:g} times the reach are refused"
         )
+        from imptune.scenario.build import _chain_hint  # a wrong link is the usual cause
+
+        text += _chain_hint(scenario, robot)
         scaled = pts[k] / 1000.0
         if (
             dist[k] >= UNIT_HINT_RATIO * limit
