@@ -10,35 +10,15 @@ cases of particular fields are in ``test_bad_input.py``.
 from __future__ import annotations
 
 import math
-import typing
 
 import pytest
-from pydantic import BaseModel
 
 from imptune.scenario.loader import ScenarioError, as_scenario, scenario_to_dict
 from imptune.scenario.schema import Scenario
+from tests.test_docs import field_paths
 
 # fields whose value is free text, or a table of free keys
 FREE = {"name", "description", "safety.reason", "tuning.options", "robot.name"}
-
-
-def leaf_paths(model: type[BaseModel], prefix: str = "") -> list[tuple[str, object]]:
-    """(dotted path, annotation) of every leaf field; list-of-table fields as ``[0]``."""
-    out = []
-    for name, f in model.model_fields.items():
-        path = prefix + name
-        sub, is_list = None, False
-        for a in (f.annotation, *typing.get_args(f.annotation)):
-            for b in (a, *typing.get_args(a)):
-                if isinstance(b, type) and issubclass(b, BaseModel):
-                    sub = b
-                if typing.get_origin(b) is list:
-                    is_list = True
-        if sub is None:
-            out.append((path, f.annotation))
-        else:
-            out += leaf_paths(sub, path + ("[0]." if is_list else "."))
-    return out
 
 
 def _get(data: dict, path: str):
@@ -77,7 +57,7 @@ def _base(path: str) -> dict:
 
 def _cases():
     data = _base("")
-    for path, _ in leaf_paths(Scenario):
+    for path in (p.replace("[i]", "[0]") for p in field_paths(Scenario)):
         if path in FREE:
             continue
         value = _get(data, path)
