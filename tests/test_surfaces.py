@@ -196,3 +196,18 @@ def test_the_force_figure_names_the_surface():
     fig = plot_force(imptune.simulate(curved(SPHERE), [238.84, 49.62, 10.66]))
     assert fig.axes[0].get_title() == "Reaction force of the sphere"
     assert fig.axes[0].get_legend().get_texts()[0].get_text().startswith("sphere reaction")
+
+
+def test_a_ramp_path_on_a_sphere_plans_no_impulse_at_its_corners():
+    """Assumption A7b on a curved surface: the projected path is differenced leg by leg.
+
+    A ramp profile steps its velocity at each waypoint; differencing the projected
+    velocity across the corner turned that step into a 236 m/s^2 spike (0.06 m/s^2
+    elsewhere). Within each leg the largest acceleration stays at the curvature's.
+    """
+    from imptune.scenario.loader import as_scenario, with_values
+    from imptune.sim.plan import prepare
+
+    sc = with_values(as_scenario("examples/polishing-dome.toml"), {"task.profile": "ramp"})
+    a = np.linalg.norm(prepare(sc).path.xdd, axis=1)
+    assert a.max() < 10 * np.median(a[a > 0]) and a.max() < 1.0

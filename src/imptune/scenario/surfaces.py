@@ -260,7 +260,12 @@ def depth_normal(spec: PlateSpec, x: FloatArray) -> tuple[FloatArray, FloatArray
 
 
 def project(
-    spec: PlateSpec, x: FloatArray, xd: FloatArray, xdd: FloatArray, dt: float
+    spec: PlateSpec,
+    x: FloatArray,
+    xd: FloatArray,
+    xdd: FloatArray,
+    dt: float,
+    legs: NDArray[np.int64] | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The closest surface points of a path and their velocity and acceleration.
 
@@ -268,7 +273,9 @@ def project(
     its velocity is exact (the map's Jacobian times ``xd``: for a sphere
     ``(R / rho) (I - n n^T)``, for a cylinder the same across the axis plus the
     motion along it), its acceleration the central difference of that velocity
-    at ``dt`` (one-sided at the ends). A height map's closest points are
+    at ``dt`` (one-sided at the ends), within each run of equal ``legs`` label
+    (the samples of one leg between waypoints): a velocity step at a waypoint
+    is not turned into an impulse (assumption A7b). A height map's closest points are
     Newton's (:func:`heightmap_closest`), their velocity and acceleration
     central differences of the projected Taylor curve of the path, point by
     point. Planes need no projection.
@@ -297,5 +304,10 @@ def project(
     vs = (spec.radius / rho)[:, None] * across
     if spec.shape == "cylinder":
         vs = vs + along
-    acc = np.gradient(vs, dt, axis=0) if len(vs) > 1 else np.zeros_like(vs)
+    acc = np.zeros_like(vs)
+    labels = np.zeros(len(vs), dtype=np.int64) if legs is None else np.asarray(legs)
+    cuts = np.flatnonzero(np.diff(labels)) + 1
+    for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(vs)], strict=True):
+        if b - a > 1:
+            acc[a:b] = np.gradient(vs[a:b], dt, axis=0)
     return xs, vs, acc

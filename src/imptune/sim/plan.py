@@ -394,9 +394,14 @@ def _onto_surface(
         return path
     if plate.shape == "heightmap":
         _on_the_grid(plate, path.x[contact])
+    # a leg: consecutive contact steps of one task segment (no difference across a waypoint
+    # or a gap between contact stretches)
+    idx = np.flatnonzero(contact)
+    breaks = (np.diff(idx) != 1) | (np.diff(path.segment[idx]) != 0)
+    legs = np.r_[0, np.cumsum(breaks)]
     try:
         xs, vs, acc = surfaces.project(
-            plate, path.x[contact], path.xd[contact], path.xdd[contact], dt
+            plate, path.x[contact], path.xd[contact], path.xdd[contact], dt, legs
         )
     except ValueError as err:
         raise ScenarioError(f"task.waypoints: {err}") from None
