@@ -40,7 +40,7 @@ linearise). A gain vector *passes the screen* when no check fails.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -441,12 +441,3 @@ def screen_gains(scenario: Scenario | str, gains: Any) -> tuple[ScreenReport, Si
 
     r = simulate(as_scenario(scenario), gains)
     return screen(r), r
-
-
-def enforced(report: ScreenReport) -> bool:
-    """Whether the report blocks a recommendation (it failed and the screen is on)."""
-    return report.enabled and not report.passed
-
-
-def summary_dict(report: ScreenReport | None) -> Mapping[str, Any] | None:
-    return None if report is None else report.to_dict()
