@@ -194,6 +194,19 @@ def test_the_panda_scenario_runs_in_mujoco_as_in_our_kernel():
     assert_agrees(c)
 
 
+@pytest.mark.parametrize("law", ["variable-impedance", "admittance", "hybrid", "force-tracking"])
+def test_every_law_runs_in_mujoco_as_in_our_kernel(law):
+    """The paper task's first leg (0.6 s: first contact, pushing 50 N) under each other law,
+    its step the kernel's own on MuJoCo's state. The force-reading laws read MuJoCo's contact
+    force of the step before (docs/mujoco.md), one step older than our kernel's reading."""
+    from tests.test_controllers import paper_dict
+    from imptune.scenario import scenario_from_dict
+
+    c = compare(scenario_from_dict(paper_dict(law=law)), duration=0.6)
+    assert c.ours["force_peak"] > 40.0  # it pushed
+    assert_agrees(c)
+
+
 def test_orientation_and_joint_limit_torques_run_in_mujoco_as_in_our_kernel():
     """The Panda wiping with its tool along the table's normal, joint-limit springs engaged.
 

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from imptune import controllers
 from imptune.bridges.mujoco_bridge import MIN_IMPEDANCE, import_mujoco
 from imptune.bridges.mujoco_export import SURFACE_GEOM, TOOL_SITE, MujocoScene, export_prepared
 from imptune.infra.errors import InputError
@@ -36,6 +37,7 @@ from imptune.infra.vecmath import SINCOS_LIMIT
 from imptune.robot.redundancy import posture_torque
 from imptune.sim import kernel as Kn
 from imptune.sim.orientation import limit_torque, orientation_torque
+from imptune.sim.plan import gain_rows
 
 FloatArray = NDArray[np.float64]
 
@@ -65,12 +67,6 @@ def _full_mass_matrix(mujoco: Any, model: Any, data: Any, out: FloatArray) -> No
 
 
 def _check_plan(prepared: Any) -> None:
-    if prepared.scenario.controller.law != "impedance":
-        raise InputError(
-            "controller.law",
-            "the MuJoCo loop runs the impedance law only, got "
-            f"{prepared.scenario.controller.law!r} (docs/controllers.md)",
-        )
     if prepared.plan.run.integrator != Kn.SEMI_IMPLICIT_EULER:
         raise InputError(
             "simulation.integrator",
@@ -89,12 +85,18 @@ def _check_plan(prepared: Any) -> None:
 def run_mujoco(
     prepared: Any, gains: ArrayLike, n_steps: int | None = None, scene: MujocoScene | None = None
 ) -> MujocoRun:
-    """Run the prepared scenario's controller and task in MuJoCo with 9 per-axis ``gains``.
+    """Run the prepared scenario's controller and task in MuJoCo with one row of ``gains``.
+
+    The control law's step is the kernel's own (:meth:`imptune.controllers.Law.step`),
+    on MuJoCo's state; a law that reads the force sensor reads the tool's contact
+    force of the step before (MuJoCo solves the contact in ``mj_step2``, after
+    the controller has acted: a real sensor's latest sample is as old).
 
     Parameters
     ----------
     prepared : Prepared (:func:`imptune.sim.plan.prepare`)
-    gains : (9,) ``kx ky kz bx by bz ix iy iz``
+    gains : one row of the law's kernel gains (:func:`imptune.sim.plan.gain_rows`;
+        impedance: the 9 per-axis ``kx ky kz bx by bz ix iy iz``)
     n_steps : steps to run (default: all)
     scene : the MJCF scene (default: :func:`~imptune.bridges.mujoco_export.export_prepared`
         without joint damping, which this loop applies explicitly)
@@ -111,10 +113,13 @@ def run_mujoco(
     task, ctrl, run, obj = plan.task, plan.controller, plan.run, plan.objective
     robot = prepared.robot
     n = robot.n_joints
+    law = controllers.BY_ID[ctrl.law]
     g = np.asarray(gains, dtype=float)
-    if g.shape != (9,):
-        raise InputError("gains", f"expected 9 per-axis values, got shape {g.shape}")
-    Kp, Bd, Ki = g[0:3], g[3:6], g[6:9]
+    count = gain_rows(prepared.scenario, prepared.scenario.controller.gains).shape[1]
+    if g.shape != (count,):
+        raise InputError(
+            "gains", f"expected one row of {count} {law.name} kernel gains, got shape {g.shape}"
+        )
     S = task.x_d.shape[0] if n_steps is None else int(n_steps)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TOOL_SITE)
     surface = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, SURFACE_GEOM)
@@ -124,6 +129,8 @@ def run_mujoco(
     data.qpos[:] = run.q0
     data.qvel[:] = run.qd0
     integral = np.zeros(3)
+    state = np.zeros(controllers.STATE_ROWS)
+    f_tool = np.zeros(3)  # the tool's contact force of the step before (world) [N]
     J = np.zeros((3, model.nv))
     Jr = np.zeros((3, model.nv))  # the tool site's angular Jacobian (world frame)
     M = np.zeros((n, n))
@@ -137,13 +144,14 @@ def run_mujoco(
         p = data.site_xpos[site].copy()
         mujoco.mj_jacSite(model, data, J, Jr if ctrl.orientation else None, site)
         v = J @ qd
-        offset = 0.0
         n_d = task.n_d[s]
-        if task.vt_force[s] > 0.0:  # the virtual trajectory, as sim.reference reads it
-            kn = n_d @ (Kp * n_d)
-            offset = task.vt_deflection[s] + (task.vt_force[s] / kn if kn > 0 else 0.0)
-        e = task.x_d[s] - offset * n_d - p
-        F = Kp * e + Bd * (task.xd_d[s] - v) + Ki * integral + task.f_ff[s]  # eqs. 12, 16
+        f_m = float(f_tool[0] * n_d[0] + f_tool[1] * n_d[1] + f_tool[2] * n_d[2])
+        e, F, state = law.step(
+            g, state, integral, task.x_d[s], task.xd_d[s], task.f_ff[s],
+            (float(task.vt_deflection[s]), float(task.vt_force[s])), n_d,
+            float(task.f_des[s]), p, v, f_m if law.reads_force else 0.0,
+            law.step_inputs(ctrl, s, run.dt),
+        )  # fmt: skip
         if ctrl.feedforward == Kn.FF_DESIRED:
             tau_id = task.tau_d[s]
         elif ctrl.feedforward == Kn.FF_MEASURED:
@@ -180,16 +188,23 @@ def run_mujoco(
         data.qfrc_applied[:] = -damping * qd  # explicit joint damping, as in our kernel
         mujoco.mj_step2(model, data)  # the contact solve and the Euler step
         fn = 0.0
+        f_tool[:] = 0.0
         for c in range(data.ncon):
-            if surface in (data.contact[c].geom1, data.contact[c].geom2):
+            contact = data.contact[c]
+            if surface in (contact.geom1, contact.geom2):
                 mujoco.mj_contactForce(model, data, c, force6)
                 fn += force6[0]  # the normal part, in the contact frame
+                # the frame's rows are its axes, the normal from geom1 to geom2; the force
+                # acts on geom2 as given and on geom1 reversed
+                sign = 1.0 if contact.geom1 == surface else -1.0
+                f_tool += sign * (contact.frame.reshape(3, 3).T @ force6[:3])
         objective += (
             obj.w_pos[s] * np.sum((task.x_d[s] - p) ** 2)
             + obj.w_force[s] * (fn - task.f_des[s]) ** 2
         )
         out_x[s], out_f[s], out_tau[s], out_q[s] = p, fn, data.actuator_force, q
-        integral = integral + run.dt * (task.x_d[s] - p)
+        # the task path's error, or the reference error (force tracking), as the kernel
+        integral = integral + run.dt * (e if law.integrates_reference_error else task.x_d[s] - p)
         steps = s + 1
         q1, qd1 = data.qpos, data.qvel
         bad_acc = data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
@@ -278,14 +293,14 @@ def compare(
     MuJoCo contact departs from the plate law, which the figures then show).
     """
     from imptune.scenario import as_scenario
-    from imptune.sim.plan import gains_to_axes, prepare
+    from imptune.sim.plan import gain_rows, prepare
     from imptune.sim.rollout import simulate
 
     scenario = as_scenario(scenario)
     prepared = prepare(scenario)
     # what MuJoCo cannot match is refused before our kernel runs (or compiles)
     _check_plan(prepared)
-    g = gains_to_axes(scenario.controller.gains if gains is None else gains)[0]
+    g = gain_rows(scenario, scenario.controller.gains if gains is None else gains)[0]
     scene = export_prepared(prepared, joint_damping=False, impedance=impedance)
     ours = simulate(scenario, g)
     steps = ours.steps

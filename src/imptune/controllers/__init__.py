@@ -1,12 +1,16 @@
 """The control laws a scenario can choose (``controller.law``), one module each.
 
-Each module holds its law written once on scalars (compiled inline into the
-kernel, :mod:`imptune.sim.kernel`), its NumPy twin (used by
-:mod:`imptune.sim.reference`), its gain layout and its defaults. This
-registry maps the law's name to the integer the kernel is specialised on
-and to that module; a new law is one module plus one line below (and its
-branch in the kernel's and the reference's control step). The definitions,
-gains, units and defaults are in docs/controllers.md.
+Each module holds its law's step written once on scalars, ``control``: the
+kernel (:mod:`imptune.sim.kernel`) inlines it, compiled for that law alone;
+the NumPy reference (:mod:`imptune.sim.reference`) and the MuJoCo loop
+(:mod:`imptune.bridges.mujoco_run`) run the same code as plain Python
+(:func:`imptune.infra.numba_setup.python_twin`). Beside it: ``step_inputs``
+(what the step reads of the plan at a step), its gain layouts, defaults,
+state rows, whether it reads the force sensor and which error its integral
+acts on. This registry maps the
+law's name to the integer the kernel is specialised on and to that module; a
+new law is one module plus one line below (docs/controllers.md, "A law's
+step", says what each name means).
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import numpy as np
 from imptune.controllers import admittance, force_tracking, hybrid, impedance
 from imptune.controllers import variable_impedance as variable
 from imptune.controllers.gains import GainLayout, describe, to_axes, to_rows
+from imptune.infra.numba_setup import python_twin
 
 # imptune: kernel constants (the law ids and STATE_ROWS below are compiled into the kernel)
 #: the kernel's compile-time law ids
@@ -59,6 +64,49 @@ class Law:
     @property
     def reads_force(self) -> bool:
         return bool(self.module.READS_FORCE)
+
+    @property
+    def state_rows(self) -> int:
+        """How many of the :data:`STATE_ROWS` rows the law keeps its state in."""
+        return int(self.module.STATE)
+
+    @property
+    def integrates_reference_error(self) -> bool:
+        """Whether the integral acts on the reference error (else the task path's)."""
+        return bool(self.module.INTEGRATES_REFERENCE_ERROR)
+
+    def plan(self, scenario, path, contact: np.ndarray) -> dict:
+        """The per-step arrays of ``ControllerData`` the law's step reads: the module's
+        ``plan(scenario, path, contact)`` over the defaults (no schedule, the contact
+        steps selected, no clamp)."""
+        S = path.t.shape[0]
+        arrays = dict(
+            blend_from=np.zeros(S, dtype=np.int64),
+            blend_to=np.zeros(S, dtype=np.int64),
+            blend=np.ones(S),
+            selection=np.ascontiguousarray(contact, dtype=float),
+            force_limit=0.0,
+        )
+        planner = getattr(self.module, "plan", None)
+        if planner is not None:
+            arrays.update(planner(scenario, path, contact))
+        return arrays
+
+    def step(self, gains, state, integral, xd, vd, ff, vt, normal, f_d, p, v, f_m, inputs):
+        """The law's compiled step run as Python on one gain vector (stride 1, lane 0):
+        ``(e, F, state)`` as (3,), (3,) and (STATE_ROWS,) arrays."""
+        w = np.zeros(9 + STATE_ROWS)  # rows E, FI, INTEG (3 each), then the state's
+        w[6:9] = integral
+        w[9:] = state
+        python_twin(self.module.control)(
+            np.asarray(gains, dtype=float), w, 1, 0, (0, 3, 6, 9), tuple(xd), tuple(vd),
+            tuple(ff), vt, tuple(normal), f_d, tuple(p), tuple(v), f_m, inputs,
+        )  # fmt: skip
+        return w[0:3].copy(), w[3:6].copy(), w[9:].copy()
+
+    def step_inputs(self, controller, s: int, dt: float):
+        """What the law's step reads of the plan's ``ControllerData`` at step ``s``."""
+        return python_twin(self.module.step_inputs)(controller, s, dt)
 
 
 LAWS = {

@@ -23,8 +23,9 @@ from __future__ import annotations
 
 from numba import njit
 
-from imptune.controllers.common import clamp
+from imptune.controllers.common import clamp, integral_of, state_of, store
 from imptune.controllers.gains import GainLayout
+from imptune.controllers.impedance import shifted_force
 from imptune.infra.numba_setup import INLINE
 
 NAME = "force-tracking"
@@ -40,6 +41,7 @@ DEFAULT_P_MAX = (250.0, 50.0, 20.0, 0.01, 0.1)
 DEFAULT_SHIFT_LIMIT = 0.1  # [m]
 STATE = 1  # u [m]
 READS_FORCE = True
+INTEGRATES_REFERENCE_ERROR = True  # the position integral acts on x_r - p
 
 
 
@@ -51,8 +53,25 @@ def shift(kf, ki, u, f_d, f_m, select, limit, dt):
     return u1, select * (kf * err + u1)
 
 
-def reference_shift(kf, ki, u, f_d, f_m, select, limit, dt):
-    """NumPy twin of :func:`shift`."""
-    err = f_d - f_m
-    u1 = select * min(max(u + dt * ki * err, -limit), limit)
-    return u1, select * (kf * err + u1)
+def plan(scenario, path, contact):
+    """The shift's clamp the step reads: ``controller.force_shift_limit`` [m]."""
+    return dict(force_limit=float(scenario.controller.force_shift_limit))
+
+
+@njit(**INLINE)
+def step_inputs(controller, s, dt):
+    """The selection at step ``s`` (1 on contact segments), the shift's clamp [m], ``dt``."""
+    return controller.selection[s], controller.force_limit, dt
+
+
+@njit(**INLINE)
+def control(g, w, stride, l, rows, xd, vd, ff, vt, normal, f_d, p, v, f_m, inputs):
+    """Gains ``k b i kf ki``: the impedance law on the reference shifted by the force loop;
+    stores state, error and force at ``rows`` (:func:`imptune.controllers.common.store`)."""
+    select, limit, dt = inputs
+    u0 = state_of(w, stride, l, rows)[0]
+    u, delta = shift(g[3 * stride + l], g[4 * stride + l], u0, f_d, f_m, select, limit, dt)
+    integral = integral_of(w, stride, l, rows)
+    e, f = shifted_force(g[l], g[stride + l], g[2 * stride + l], delta, integral, xd, vd, ff,
+                         vt, normal, p, v)  # fmt: skip
+    return store(w, stride, l, rows, (u, 0.0), e, f)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from imptune.controllers.common import clamp
+from imptune.controllers.common import clamp, state_of, store
 from imptune.controllers.gains import GainLayout
 from imptune.infra.numba_setup import INLINE
 
@@ -40,6 +40,7 @@ DEFAULT_P_MAX = (5000.0, 300.0, 5.0, 50.0, 500.0)
 DEFAULT_INTEGRAL_LIMIT = 100.0  # [N]
 STATE = 1  # u [N]
 READS_FORCE = True
+INTEGRATES_REFERENCE_ERROR = False
 
 
 
@@ -51,8 +52,35 @@ def normal_command(kf, ki, dn, u, f_d, f_m, vn, select, limit, dt):
     return u1, -(f_d + kf * err + u1) - dn * vn
 
 
-def reference_normal_command(kf, ki, dn, u, f_d, f_m, vn, select, limit, dt):
-    """NumPy twin of :func:`normal_command`."""
-    err = f_d - f_m
-    u1 = select * min(max(u + dt * ki * err, -limit), limit)
-    return u1, -(f_d + kf * err + u1) - dn * vn
+def plan(scenario, path, contact):
+    """The integral's clamp the step reads: ``controller.force_integral_limit`` [N]."""
+    return dict(force_limit=float(scenario.controller.force_integral_limit))
+
+
+@njit(**INLINE)
+def step_inputs(controller, s, dt):
+    """The selection at step ``s`` (1 on contact segments), the integral's clamp [N], ``dt``."""
+    return controller.selection[s], controller.force_limit, dt
+
+
+@njit(**INLINE)
+def control(g, w, stride, l, rows, xd, vd, ff, vt, normal, f_d, p, v, f_m, inputs):
+    """Gains ``kp kd kf ki dn``: the motion PD, its normal part the force command where
+    selected (the reference error is the task path's: no virtual trajectory); stores
+    state, error and force at ``rows`` (:func:`imptune.controllers.common.store`)."""
+    select, limit, dt = inputs
+    nx, ny, nz = normal
+    u0 = state_of(w, stride, l, rows)[0]
+    kp, kd = g[l], g[stride + l]
+    e0 = xd[0] - p[0]
+    e1 = xd[1] - p[1]
+    e2 = xd[2] - p[2]
+    m0 = kp * e0 + kd * (vd[0] - v[0])
+    m1 = kp * e1 + kd * (vd[1] - v[1])
+    m2 = kp * e2 + kd * (vd[2] - v[2])
+    vn = nx * v[0] + ny * v[1] + nz * v[2]
+    u, fn_cmd = normal_command(g[2 * stride + l], g[3 * stride + l], g[4 * stride + l],
+                               u0, f_d, f_m, vn, select, limit, dt)  # fmt: skip
+    swap = select * (fn_cmd - (nx * m0 + ny * m1 + nz * m2))
+    f = (m0 + swap * nx, m1 + swap * ny, m2 + swap * nz)
+    return store(w, stride, l, rows, (u, 0.0), (e0, e1, e2), f)

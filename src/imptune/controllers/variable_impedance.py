@@ -23,8 +23,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from imptune.controllers.common import smoothstep
+from imptune.controllers.common import integral_of, smoothstep, store
 from imptune.controllers.gains import SCALAR
+from imptune.controllers.impedance import shifted_force
 from imptune.infra.numba_setup import INLINE
 
 NAME = "variable-impedance"
@@ -35,6 +36,7 @@ DEFAULT_P_MAX = (250.0, 50.0, 20.0)
 DEFAULT_TRANSITION = 0.1  # [s]
 STATE = 0
 READS_FORCE = False
+INTEGRATES_REFERENCE_ERROR = False
 
 
 
@@ -52,6 +54,36 @@ def expand(gains: list[float], n_segments: int) -> list[float]:
 def blended(ga, gb, beta):
     """The gain ``beta`` of the way from ``ga`` to ``gb``."""
     return ga + beta * (gb - ga)
+
+
+@njit(**INLINE)
+def step_inputs(controller, s, dt):
+    """The schedule at step ``s``: the segment blended from, the one blended to, how far."""
+    return controller.blend_from[s], controller.blend_to[s], controller.blend[s]
+
+
+@njit(**INLINE)
+def control(g, w, stride, l, rows, xd, vd, ff, vt, normal, f_d, p, v, f_m, inputs):
+    """The impedance law with the blend of two segments' ``k, b, i`` (``inputs``); stores
+    state, error and force at ``rows`` (:func:`imptune.controllers.common.store`)."""
+    a, b, beta = inputs
+    k = blended(g[3 * a * stride + l], g[3 * b * stride + l], beta)
+    bd = blended(g[(3 * a + 1) * stride + l], g[(3 * b + 1) * stride + l], beta)
+    ki = blended(g[(3 * a + 2) * stride + l], g[(3 * b + 2) * stride + l], beta)
+    integral = integral_of(w, stride, l, rows)
+    e, f = shifted_force(k, bd, ki, 0.0, integral, xd, vd, ff, vt, normal, p, v)
+    return store(w, stride, l, rows, (0.0, 0.0), e, f)
+
+
+def plan(scenario, path, contact):
+    """The schedule's per-step arrays (``ControllerData.blend_from, blend_to, blend``)."""
+    durations = [s.duration for s in scenario.task.segments]
+    a, b, beta = schedule(durations, path.t, path.segment, scenario.controller.transition)
+    return dict(
+        blend_from=np.ascontiguousarray(a),
+        blend_to=np.ascontiguousarray(b),
+        blend=np.ascontiguousarray(beta, dtype=float),
+    )
 
 
 def schedule(durations, t, segment, transition):

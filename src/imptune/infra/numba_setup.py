@@ -36,6 +36,7 @@ import sys
 import tempfile
 import threading
 import time
+import types as types_module
 import uuid
 from pathlib import Path
 
@@ -481,6 +482,49 @@ def pick(typingctx, condition, if_true, if_false):
         return builder.select(c, a, b)
 
     return types.float64(condition, if_true, if_false), codegen
+
+
+#: what the intrinsics above are as plain Python (for :func:`python_twin`)
+_PYTHON_INTRINSICS = {
+    id(as_constant): lambda value: value,
+    id(pick): lambda condition, if_true, if_false: if_true if condition else if_false,
+}
+_twins: dict[int, object] = {}
+
+
+def python_twin(function: object) -> object:
+    """A compiled scalar function run as plain Python, the functions it calls included.
+
+    ``dispatcher.py_func`` is the Python source, but what it calls still goes
+    through Numba's dispatchers (a compile per argument type and tens of
+    microseconds a call) or intrinsics (not callable from Python). The twin is
+    the same code object with a copy of its module's globals in which each
+    dispatcher is its own twin and each intrinsic its Python meaning. Float
+    arithmetic is IEEE double in both, without fused multiply-adds (Numba does
+    not contract by default), so a twin's number is the compiled one's bit for
+    bit. The NumPy reference and the MuJoCo loop run each control law's step
+    this way: the law is written once (imptune.controllers).
+    """
+    from numba.core.registry import CPUDispatcher
+
+    key = id(function)
+    if key in _twins:
+        return _twins[key]
+    if not isinstance(function, CPUDispatcher):
+        raise TypeError(f"python_twin: {function!r} is not a compiled function")
+    py = function.py_func
+    scope = dict(py.__globals__)
+    twin = types_module.FunctionType(
+        py.__code__, scope, py.__name__, py.__defaults__, py.__closure__
+    )
+    _twins[key] = twin
+    for name, value in py.__globals__.items():
+        if name in py.__code__.co_names:
+            if isinstance(value, CPUDispatcher):
+                scope[name] = python_twin(value)
+            elif id(value) in _PYTHON_INTRINSICS:
+                scope[name] = _PYTHON_INTRINSICS[id(value)]
+    return twin
 
 
 _announced: set[tuple[str, object]] = set()

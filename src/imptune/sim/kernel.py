@@ -51,8 +51,6 @@ from numba.extending import overload
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from imptune import controllers as C
-from imptune.controllers import admittance, force_tracking, hybrid, impedance
-from imptune.controllers import variable_impedance as variable
 from imptune.infra.numba_setup import INLINE, JIT, as_constant, compiling, pick
 from imptune.infra.vecmath import SINCOS_LIMIT
 from imptune.robot import closed_form_pattern as CFP
@@ -81,12 +79,6 @@ LANES = LD.LANES
 N_GAINS = 9
 IMPEDANCE, VARIABLE_IMPEDANCE, ADMITTANCE = C.IMPEDANCE, C.VARIABLE_IMPEDANCE, C.ADMITTANCE
 HYBRID, FORCE_TRACKING = C.HYBRID, C.FORCE_TRACKING
-#: the compile-time key of the control law: the impedance law compiles on its own
-#: (exactly its code from before the other laws); every other law shares one
-#: kernel and is chosen at run time (one compile instead of four, docs/performance.md)
-IMPEDANCE_FAMILY, OTHER_LAWS = 0, 1
-#: gain rows the other laws' kernel reads at least (zero-padded in run_block)
-_MIN_GAIN_ROWS = 5
 
 
 class RobotData(NamedTuple):
@@ -163,7 +155,8 @@ class ControllerData(NamedTuple):
     limit_damping: float  # [N m s/rad]
     velocity_limit: np.ndarray  # (n,) [rad/s], inf for none
     velocity_damping: float  # [N m s/rad]
-    # the control law (imptune.controllers: IMPEDANCE ... FORCE_TRACKING), a compile-time key
+    # the control law (imptune.controllers: IMPEDANCE ... FORCE_TRACKING), a compile-time key:
+    # each law's kernel compiles that law's step alone
     law: int = 0
     # variable impedance, per step: the segments whose gains are blended, and how far
     blend_from: np.ndarray = np.zeros(0, dtype=np.int64)  # (S,)
@@ -598,130 +591,6 @@ def _pose_torques(from_projector, plan, n, s, w, G):
 
 
 @njit(**INLINE)
-def _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force, normal, p0,
-             p1, p2, v0, v1, v2, null, with_null):  # fmt: skip
-    """Eqs. 12, 15, 16 for lane ``l``: interaction force and clipped torque into ``w``.
-
-    ``p0..p2`` and ``v0..v2`` are the measured end point and velocity,
-    ``xd, vd, ff`` this step's desired point, velocity and force
-    feed-forward (3-tuples), ``defl`` and ``force`` the virtual trajectory's;
-    ``null`` the first of the ``n`` rows holding the lane's posture torque, added
-    when ``with_null`` (a compile-time constant: the closed-form path never reads it).
-    """
-    (_, _, _, _, _, _, E, FI, _, _, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
-    nx, ny, nz = normal
-    kn = gains[l] * nx * nx + gains[LANES + l] * ny * ny + gains[2 * LANES + l] * nz * nz
-    off = laws.virtual_offset(defl, force, kn)
-    e0 = (xd[0] - off * nx) - p0
-    e1 = (xd[1] - off * ny) - p1
-    e2 = (xd[2] - off * nz) - p2
-    w[E * LANES + l] = e0
-    w[(E + 1) * LANES + l] = e1
-    w[(E + 2) * LANES + l] = e2
-    f0 = (gains[l] * e0 + gains[3 * LANES + l] * (vd[0] - v0)
-          + gains[6 * LANES + l] * w[INTEG * LANES + l] + ff[0])  # fmt: skip
-    f1 = (gains[LANES + l] * e1 + gains[4 * LANES + l] * (vd[1] - v1)
-          + gains[7 * LANES + l] * w[(INTEG + 1) * LANES + l] + ff[1])  # fmt: skip
-    f2 = (gains[2 * LANES + l] * e2 + gains[5 * LANES + l] * (vd[2] - v2)
-          + gains[8 * LANES + l] * w[(INTEG + 2) * LANES + l] + ff[2])  # fmt: skip
-    w[FI * LANES + l] = f0
-    w[(FI + 1) * LANES + l] = f1
-    w[(FI + 2) * LANES + l] = f2
-    _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null)
-
-
-@njit(**INLINE)
-def _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
-                 normal, p0, p1, p2, v0, v1, v2, null, with_null, f_m, f_d, sched, select, flim,
-                 dt):  # fmt: skip
-    """The other control laws for lane ``l`` (:mod:`imptune.controllers`; docs/controllers.md).
-
-    Like :func:`_control` (``p0..p2``, ``v0..v2`` the measured end point and
-    velocity), plus the law's id ``law`` (read at run time: one
-    compiled kernel serves every law but the impedance one), the measured
-    normal force ``f_m`` (the force sensor's reading along ``normal``), the
-    desired ``f_d``, the variable-impedance blend
-    ``sched = (from, to, how far)`` (``(0, 0, 1)`` for the other laws, which
-    then read their first three gains unchanged), the force-control selection
-    ``select`` (1.0 on contact segments), the integrator clamp ``flim`` and
-    the control period ``dt``. Every law's force is computed and the law's
-    one selected, as for the feed-forward mode: a branch on the law would
-    keep the lane loop from vectorising. A law's state lives in the rows
-    :func:`law_rows`, updated here once per step. ``gains`` has at least
-    ``_MIN_GAIN_ROWS`` rows (zero-padded), so no candidate reads past it.
-    """
-    (_, _, _, _, _, _, E, FI, _, _, _, _, _, _, _, INTEG, _, _, _, _) = layout(n)
-    LS = law_rows(n)
-    is_vi = law == VARIABLE_IMPEDANCE
-    is_ft = law == FORCE_TRACKING
-    is_ad = law == ADMITTANCE
-    is_hy = law == HYBRID
-    nx, ny, nz = normal
-    s0 = w[LS * LANES + l]
-    s1 = w[(LS + 1) * LANES + l]
-    # impedance with scheduled gains (variable impedance) or a shifted reference
-    # (force tracking): k, b, i are the blend of two segments' gains, exactly the
-    # first three gains when from == to
-    a, b, beta = sched
-    k = variable.blended(gains[3 * a * LANES + l], gains[3 * b * LANES + l], beta)
-    bd = variable.blended(gains[(3 * a + 1) * LANES + l], gains[(3 * b + 1) * LANES + l], beta)
-    ki = variable.blended(gains[(3 * a + 2) * LANES + l], gains[(3 * b + 2) * LANES + l], beta)
-    u_ft, shift = force_tracking.shift(gains[3 * LANES + l], gains[4 * LANES + l], s0, f_d, f_m,
-                                       select, flim, dt)  # fmt: skip
-    shift = pick(is_ft, shift, 0.0)
-    off = laws.virtual_offset(defl, force, k) + shift
-    ei0 = (xd[0] - off * nx) - p0
-    ei1 = (xd[1] - off * ny) - p1
-    ei2 = (xd[2] - off * nz) - p2
-    fi0 = impedance.axis_force(k, bd, ki, ei0, vd[0] - v0, w[INTEG * LANES + l], ff[0])
-    fi1 = impedance.axis_force(k, bd, ki, ei1, vd[1] - v1, w[(INTEG + 1) * LANES + l], ff[1])
-    fi2 = impedance.axis_force(k, bd, ki, ei2, vd[2] - v2, w[(INTEG + 2) * LANES + l], ff[2])
-    # admittance: the virtual mass on the force error shifts the inner PD's reference
-    m_a = pick(is_ad, gains[l], 1.0)  # another law's first gain may be 0
-    z, zd = admittance.step(m_a, gains[LANES + l], gains[2 * LANES + l], s0, s1, f_m - f_d, dt)
-    kp, kd = gains[3 * LANES + l], gains[4 * LANES + l]
-    off = laws.virtual_offset(defl, force, kp) - z
-    ea0 = (xd[0] - off * nx) - p0
-    ea1 = (xd[1] - off * ny) - p1
-    ea2 = (xd[2] - off * nz) - p2
-    fa0 = kp * ea0 + kd * ((vd[0] + zd * nx) - v0) + ff[0]
-    fa1 = kp * ea1 + kd * ((vd[1] + zd * ny) - v1) + ff[1]
-    fa2 = kp * ea2 + kd * ((vd[2] + zd * nz) - v2) + ff[2]
-    # hybrid: motion PD, its normal part replaced by the force command where selected
-    kp, kd = gains[l], gains[LANES + l]
-    eh0 = xd[0] - p0
-    eh1 = xd[1] - p1
-    eh2 = xd[2] - p2
-    m0 = kp * eh0 + kd * (vd[0] - v0)
-    m1 = kp * eh1 + kd * (vd[1] - v1)
-    m2 = kp * eh2 + kd * (vd[2] - v2)
-    vn = nx * v0 + ny * v1 + nz * v2
-    u_hy, fn_cmd = hybrid.normal_command(gains[2 * LANES + l], gains[3 * LANES + l],
-                                         gains[4 * LANES + l], s0, f_d, f_m, vn, select, flim,
-                                         dt)  # fmt: skip
-    swap = select * (fn_cmd - (nx * m0 + ny * m1 + nz * m2))
-    # the law's own, by selects (numba_setup.pick: a branch would sink each law's loads
-    # into its arm, and masked loads keep the loop scalar on most AVX2 CPUs)
-    imp = is_vi | is_ft
-    e0 = pick(imp, ei0, pick(is_ad, ea0, eh0))
-    e1 = pick(imp, ei1, pick(is_ad, ea1, eh1))
-    e2 = pick(imp, ei2, pick(is_ad, ea2, eh2))
-    f0 = pick(imp, fi0, pick(is_ad, fa0, m0 + swap * nx))
-    f1 = pick(imp, fi1, pick(is_ad, fa1, m1 + swap * ny))
-    f2 = pick(imp, fi2, pick(is_ad, fa2, m2 + swap * nz))
-    s0 = pick(is_ft, u_ft, pick(is_ad, z, pick(is_hy, u_hy, 0.0)))
-    w[LS * LANES + l] = s0
-    w[(LS + 1) * LANES + l] = pick(is_ad, zd, 0.0)
-    w[E * LANES + l] = e0
-    w[(E + 1) * LANES + l] = e1
-    w[(E + 2) * LANES + l] = e2
-    w[FI * LANES + l] = f0
-    w[(FI + 1) * LANES + l] = f1
-    w[(FI + 2) * LANES + l] = f2
-    _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null)
-
-
-@njit(**INLINE)
 def _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null):
     """Eq. 15 for lane ``l``: ``tau = tau_id + J^T F``, clipped, into ``w``."""
     (_, _, _, _, DYN, _, _, _, _, TAU, _, _, _, _, _, _, _, _, _, _) = layout(n)
@@ -839,38 +708,62 @@ def _read_force_if_read(reads_force, n, model, shape, surf, w, l, v0, v1, v2, la
     return read
 
 
-def _other_laws(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
-                force, normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
-    """The other laws' :func:`_control_law` for lane ``l``; nothing in the impedance kernel."""
+def _law_inputs(law, controller, s, dt):
+    """What law ``law``'s step reads of the plan at step ``s`` (its module's ``step_inputs``)."""
     raise NotImplementedError("compiled code only (imptune.sim.kernel)")
 
 
-@overload(_other_laws, prefer_literal=True, jit_options=JIT, inline="always")
-def _other_laws_of_family(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit,
-                          defl, force, normal, p0, p1, p2, v0, v1, v2, null, with_null,
-                          fd):  # fmt: skip
-    if not isinstance(family, types.IntegerLiteral):
+@overload(_law_inputs, prefer_literal=True, jit_options=JIT, inline="always")
+def _law_inputs_of(law, controller, s, dt):
+    if not isinstance(law, types.IntegerLiteral):
         return None
-    if family.literal_value == IMPEDANCE_FAMILY:
+    step_inputs = C.BY_ID[law.literal_value].module.step_inputs
 
-        def none(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
-                 force, normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
-            return None
+    def inputs(law, controller, s, dt):
+        return step_inputs(controller, s, dt)
 
-        return none
+    return inputs
 
-    def other_laws(family, inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl,
-                   force, normal, p0, p1, p2, v0, v1, v2, null, with_null, fd):  # fmt: skip
-        law, sched, select, flim, dt = inputs
-        MF = sensor_rows(n)[2]
-        # the measured contact force along the planned normal
-        f_m = (w[MF * LANES + l] * normal[0] + w[(MF + 1) * LANES + l] * normal[1]
-               + w[(MF + 2) * LANES + l] * normal[2])  # fmt: skip
-        _control_law(law, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
-                     normal, p0, p1, p2, v0, v1, v2, null, with_null, f_m, fd, sched, select,
-                     flim, dt)  # fmt: skip
 
-    return other_laws
+def _law_control(law, g, w, stride, l, rows, xd, vd, ff, vt, normal, f_d, p, v, f_m, inputs):
+    """Law ``law``'s step for lane ``l`` (its module's ``control``): its state, reference
+    error and force stored in ``w`` at ``rows``; the force returned."""
+    raise NotImplementedError("compiled code only (imptune.sim.kernel)")
+
+
+@overload(_law_control, prefer_literal=True, jit_options=JIT, inline="always")
+def _law_control_of(law, g, w, stride, l, rows, xd, vd, ff, vt, normal, f_d, p, v, f_m,
+                    inputs):  # fmt: skip
+    if not isinstance(law, types.IntegerLiteral):
+        return None
+    control = C.BY_ID[law.literal_value].module.control
+
+    def step(law, g, w, stride, l, rows, xd, vd, ff, vt, normal, f_d, p, v, f_m, inputs):
+        return control(g, w, stride, l, rows, xd, vd, ff, vt, normal, f_d, p, v, f_m, inputs)
+
+    return step
+
+
+def _integral_row(law, reference_error, path_error):
+    """The row the integral integrates: law ``law``'s reference error or the task path's."""
+    raise NotImplementedError("compiled code only (imptune.sim.kernel)")
+
+
+@overload(_integral_row, prefer_literal=True, jit_options=JIT, inline="always")
+def _integral_row_of(law, reference_error, path_error):
+    if not isinstance(law, types.IntegerLiteral):
+        return None
+    if C.BY_ID[law.literal_value].integrates_reference_error:
+
+        def reference(law, reference_error, path_error):
+            return reference_error
+
+        return reference
+
+    def path(law, reference_error, path_error):
+        return path_error
+
+    return path
 
 
 def _generic_dynamics(dynamics, posture_rows, plan, n, control, s, w, G):
@@ -924,7 +817,7 @@ def _generic_dynamics_of_kind(dynamics, posture_rows, plan, n, control, s, w, G)
 
 
 @njit(**INLINE)
-def _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, posture_rows, control,
+def _stage(kind, model, shape, n, reads_force, law, pattern, dynamics, posture_rows, control,
            plan, w, gains, Kc, step):  # fmt: skip
     """One evaluation of the closed loop on every lane at the stage state ``y, yd``.
 
@@ -973,10 +866,11 @@ def _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, postur
     # posture, orientation and joint-limit torques (zero when all are off)
     G = layout(n)[19] // LANES
     null = G + LD.generic_rows(n)[10]
-    if as_constant(family) != IMPEDANCE_FAMILY:  # the other laws' inputs at this step
-        ct = plan.controller
-        law_inputs = (ct.law, (ct.blend_from[s], ct.blend_to[s], ct.blend[s]), ct.selection[s],
-                      ct.force_limit, plan.run.dt)  # fmt: skip
+    # what the law's step reads of the plan at this step, and where its state and integral sit
+    law_inputs = _law_inputs(law, plan.controller, s, plan.run.dt)
+    rows = (layout(n)[6], layout(n)[7], layout(n)[15], law_rows(n))  # E, FI, INTEG, LS
+    MF = sensor_rows(n)[2]
+    vt = (defl, force)
     with_null = kind == GENERIC
     if kind == GENERIC:
         _generic_dynamics(dynamics, posture_rows, plan, n, control, s, w, G)
@@ -1023,15 +917,16 @@ def _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, postur
             u2 = w[(MV + 2) * LANES + l]
             # the overloads sit in branches that fold: a call through one costs the
             # generic path 7 % even where it does nothing (measured on the PUMA 560)
+            f_m = 0.0
             if as_constant(reads_force):
                 _read_force(reads_force, n, model, shape, surf, w, l, v0, v1, v2, late_force, ef)
-            if as_constant(family) == IMPEDANCE_FAMILY:
-                _control(n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d, limit, defl, force,
-                         normal, m0, m1, m2, u0, u1, u2, null, with_null)  # fmt: skip
-            else:
-                _other_laws(family, law_inputs, n, mode, w, gains, l, xd, vd, ff, tau_d, qdd_d,
-                            limit, defl, force, normal, m0, m1, m2, u0, u1, u2, null, with_null,
-                            fd)  # fmt: skip
+                # the measured contact force along the planned normal
+                f_m = (w[MF * LANES + l] * normal[0] + w[(MF + 1) * LANES + l] * normal[1]
+                       + w[(MF + 2) * LANES + l] * normal[2])  # fmt: skip
+            # the law's step stores its state, reference error and force in the rows
+            f = _law_control(law, gains, w, LANES, l, rows, xd, vd, ff, vt, normal, fd,
+                             (m0, m1, m2), (u0, u1, u2), f_m, law_inputs)  # fmt: skip
+            _torque(n, mode, w, l, f[0], f[1], f[2], tau_d, qdd_d, limit, null, with_null)
     # a loop of its own for the physics: one loop holding the whole step is more than the
     # compiler's vectoriser accepts. The controller's stage starts every lane ok
     for l in range(LANES):
@@ -1090,7 +985,7 @@ assert CF.N_CONSTANTS == 115, "_coefficients' tuple length must be CF.N_CONSTANT
 
 
 @njit(**INLINE)
-def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows, plan, gains,
+def _lockstep(kind, model, shape, n, reads_force, law, pattern, posture_rows, plan, gains,
               active, record, rec, objective, status, steps):  # fmt: skip
     """Advance every lane of ``gains`` (9 LANES, gain-major) through the whole task.
 
@@ -1110,8 +1005,8 @@ def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows,
     seeded run must give the same numbers in every process.
     """
     # constants from here on: branches on them fold, joint loops unroll
-    # (``reads_force`` and ``family`` stay literal: the code they choose is picked
-    # by their type, see _other_laws)
+    # (``reads_force`` and ``law`` stay literal: the code they choose is picked
+    # by their type, see _read_force and _law_control)
     dynamics = kind  # literal still: picks the generic path's code by type (_generic_dynamics)
     kind, model, shape, n = (
         as_constant(kind),
@@ -1144,8 +1039,7 @@ def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows,
     H = max(pose_delay, force_delay) + 1
     history = np.zeros(H * 9 * LANES if delayed else 0)
     # the integral's error: the task path's, force tracking's the reference's
-    tracking = as_constant(family) != IMPEDANCE_FAMILY and plan.controller.law == FORCE_TRACKING
-    ERR = E if tracking else DX
+    ERR = _integral_row(law, E, DX)
     n_alive = 0
     for l in range(LANES):
         w[ALIVE * LANES + l] = 1.0 if active[l] else 0.0
@@ -1177,7 +1071,7 @@ def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows,
                 _stage_state(n, w, a, KQ + n, KV + n)
             else:
                 _stage_state(n, w, a, KQ + 2 * n, KV + 2 * n)
-            _stage(kind, model, shape, n, reads_force, family, pattern, dynamics, posture_rows,
+            _stage(kind, model, shape, n, reads_force, law, pattern, dynamics, posture_rows,
                    stage == 0, plan, w, gains, Kc, s)  # fmt: skip
             if stage == 0 and delayed:
                 ws = s % H
@@ -1275,27 +1169,26 @@ def _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows,
 # the one entry point: each (dynamics, contact model, surface shape) it is called
 # with compiles (and is cached) on first use, and only that one
 @njit(**JIT)
-def _block(kind, model, shape, n, reads_force, family, pattern, posture_rows, plan, gains, active,
+def _block(kind, model, shape, n, reads_force, law, pattern, posture_rows, plan, gains, active,
            record, rec, objective, status, steps):  # fmt: skip
     # the joint count ``n`` is a constant too: the joint loops unroll, and only
-    # then does the lane loop vectorise; ``family`` (IMPEDANCE_FAMILY or OTHER_LAWS)
-    # compiles the impedance law alone or the other laws together; ``pattern`` the
+    # then does the lane loop vectorise; ``law`` (imptune.controllers' id) compiles that
+    # control law's step alone; ``pattern`` the
     # closed form for the robot's zero coefficients (imptune.robot.closed_form_pattern);
     # ``posture_rows`` the posture projector's row count (0, 3 or 6; see kernel_key)
     literally(kind)
     literally(model)
     literally(shape)
-    literally(family)
+    literally(law)
     literally(n)
     literally(reads_force)
     literally(pattern)
     literally(posture_rows)
-    _lockstep(kind, model, shape, n, reads_force, family, pattern, posture_rows, plan, gains,
+    _lockstep(kind, model, shape, n, reads_force, law, pattern, posture_rows, plan, gains,
               active, record, rec, objective, status, steps)  # fmt: skip
 
 
-#: the compiled specialisation of ``_block`` for each (kind, model, shape, n, reads_force,
-#: family) and argument types
+#: the compiled specialisation of ``_block`` for each :func:`kernel_key` and argument types
 _SPECIALISED: dict[tuple, object] = {}
 
 
@@ -1318,7 +1211,7 @@ def _call_block(key: tuple[int, int, int, int, bool, int, str, int], args: tuple
     # chain's 60-95 s (its dynamics and projector are unrolled for its joints)
     if key[0] != CLOSED_FORM:
         estimate = 90.0
-    elif key[5] != IMPEDANCE_FAMILY or key[2] != laws.PLANE:  # another law, or surface shape
+    elif key[5] != IMPEDANCE or key[2] != laws.PLANE:  # another law, or surface shape
         estimate = 40.0
     else:
         estimate = 35.0
@@ -1343,10 +1236,10 @@ def _layouts(value: object) -> object:
 
 def kernel_key(plan: KernelPlan) -> tuple[int, int, int, int, bool, int, str, int]:
     """What a compiled kernel is specialised to: dynamics, contact model, surface shape, joint
-    count, whether the law reads force, the law family, the closed form's zero pattern, and
+    count, whether the law reads force, the control law, the closed form's zero pattern, and
     the posture projector's row count (3, or 6 with orientation impedance; 0 without posture
     control or without a null space, ``rows >= n``, where the posture torque is zero)."""
-    law = plan.controller.law
+    law = int(plan.controller.law)
     closed_form = plan.dynamics == CLOSED_FORM
     if closed_form and plan.closed_form.shape != (CF.N_CONSTANTS,):
         raise ValueError(
@@ -1364,7 +1257,7 @@ def kernel_key(plan: KernelPlan) -> tuple[int, int, int, int, bool, int, str, in
         plan.surface.shape,
         plan.run.q0.shape[0],
         bool(plan.sensor.reads_force),
-        IMPEDANCE_FAMILY if law == IMPEDANCE else OTHER_LAWS,
+        law,
         CFP.zero_pattern(plan.closed_form) if closed_form else CFP.NO_ZEROS,
         posture_rows,
     )
@@ -1391,9 +1284,8 @@ def run_block(
     N = gains.shape[0]
     if not 1 <= N <= LANES:
         raise ValueError(f"gains: a block holds 1 to {LANES} rows, got {N}")
-    law = plan.controller.law
     G = gains.shape[1]
-    block = np.zeros((G if law == IMPEDANCE else max(G, _MIN_GAIN_ROWS), LANES))
+    block = np.zeros((G, LANES))
     block[:G, :N] = gains.T
     block[:G, N:] = gains[-1][:, None]  # idle lanes repeat a real row, masked out
     block = block.ravel()  # lanes are the contiguous axis: gain g of lane l at g * LANES + l

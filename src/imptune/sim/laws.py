@@ -225,14 +225,3 @@ def plate_deflection(model, k, expo, force):
     if model == KELVIN_VOIGT:
         return force / k
     return (force / k) ** (1.0 / expo)
-
-
-@njit(**INLINE)
-def virtual_offset(deflection, force, kn):
-    """How far below the surface to aim so the steady push equals ``force`` [m].
-
-    The plate's own ``deflection`` at that force (:func:`plate_deflection`)
-    plus the controller's spring along the normal, ``F / k_n``; zero for no
-    force (written without an early return, so the lane loop stays SIMD).
-    """
-    return deflection + (force / kn if kn > 0.0 else 0.0)

@@ -10,7 +10,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imptune import controllers
-from imptune.controllers import variable_impedance
 from imptune.controllers.gains import to_axes
 from imptune.robot import closed_form_rrr as CF
 from imptune.robot.model import RobotModel
@@ -83,21 +82,8 @@ def gain_rows(scenario: Scenario, gains: object, field_name: str = "gains") -> F
 
 def _controller_law(scenario: Scenario, path: SampledPath, contact: np.ndarray) -> dict:
     """The control law's id and the per-step arrays it reads (ControllerData fields)."""
-    c = scenario.controller
-    law = controllers.law(c.law)
-    S = path.t.shape[0]
-    a = np.zeros(S, dtype=np.int64)
-    b = np.zeros(S, dtype=np.int64)
-    blend = np.ones(S)
-    if law.id == controllers.VARIABLE_IMPEDANCE:
-        durations = [s.duration for s in scenario.task.segments]
-        a, b, blend = variable_impedance.schedule(durations, path.t, path.segment, c.transition)
-    limit = {controllers.HYBRID: c.force_integral_limit}.get(law.id, c.force_shift_limit)
-    return dict(
-        law=law.id, blend_from=np.ascontiguousarray(a), blend_to=np.ascontiguousarray(b),
-        blend=np.ascontiguousarray(blend, dtype=float),
-        selection=np.ascontiguousarray(contact, dtype=float), force_limit=float(limit),
-    )  # fmt: skip
+    law = controllers.law(scenario.controller.law)
+    return dict(law=law.id, **law.plan(scenario, path, contact))
 
 
 def contact_stiffness_notes(scenario: Scenario, robot: RobotModel, q0: FloatArray) -> list[str]:

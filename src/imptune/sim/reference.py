@@ -14,8 +14,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imptune import controllers
-from imptune.controllers import admittance, force_tracking, hybrid, impedance
-from imptune.controllers import variable_impedance as variable
 from imptune.infra.vecmath import SINCOS_LIMIT
 from imptune.robot import lagrange_euler as le
 from imptune.robot.redundancy import posture_torque
@@ -90,15 +88,6 @@ class Step(NamedTuple):
     law_state: FloatArray = np.zeros(controllers.STATE_ROWS)
 
 
-def virtual_offset(task: Kn.TaskData, s: int, kn: float) -> float:
-    """How far below the surface the virtual trajectory aims at step ``s`` [m] (0 without one)."""
-    force = task.vt_force[s]
-    if force <= 0.0:
-        return 0.0
-    # the plan's deflection at that force (sim.laws.plate_deflection), as the kernel reads it
-    return task.vt_deflection[s] + (force / kn if kn > 0 else 0.0)
-
-
 def control_force(
     prepared: Prepared,
     gains: FloatArray,
@@ -112,52 +101,24 @@ def control_force(
     """The control law's end-point force at step ``s`` (docs/controllers.md).
 
     ``p, v, f`` are what the controller measured: end point, velocity and the
-    contact force on the end point (3,).
+    contact force on the end point (3,). The law's step is the kernel's own
+    (:meth:`imptune.controllers.Law.step`), run as Python.
 
     Returns the force ``F`` [N], the reference error ``x_r - p`` [m] and the
     law's state after the step.
     """
-    plan, sc = prepared.plan, prepared.scenario
-    task, c, dt = plan.task, sc.controller, plan.run.dt
+    plan = prepared.plan
+    task = plan.task
+    law = controllers.BY_ID[plan.controller.law]
     n_d = task.n_d[s]  # the planned surface's normal at the desired point
-    x_d, v_d, f_ff, f_d = task.x_d[s], task.xd_d[s], task.f_ff[s], task.f_des[s]
-    state = state.copy()
-    if c.law == "impedance":
-        Kp, Bd, Ki = gains[0:3], gains[3:6], gains[6:9]
-        e = x_d - virtual_offset(task, s, impedance.normal_stiffness(Kp, n_d)) * n_d - p
-        return (
-            impedance.reference_force(Kp, Bd, Ki, e, v_d - v, integral, f_ff),
-            e,
-            state,
-        )  # eqs. 12, 16
-    f_m = float(n_d @ f)  # the force-reading laws' measurement along the normal
-    select = 1.0 if prepared.contact_steps[s] else 0.0
-    if c.law in ("variable-impedance", "force-tracking"):
-        if c.law == "variable-impedance":
-            durations = [seg.duration for seg in sc.task.segments]
-            k, b, i = variable.reference_gains(gains, durations, prepared.path.t[s], c.transition)
-            delta = 0.0
-        else:
-            k, b, i, kf, ki = gains
-            state[0], delta = force_tracking.reference_shift(
-                kf, ki, state[0], f_d, f_m, select, c.force_shift_limit, dt
-            )
-        e = x_d - (virtual_offset(task, s, k) + delta) * n_d - p
-        return impedance.reference_force(k, b, i, e, v_d - v, integral, f_ff), e, state
-    if c.law == "admittance":
-        m_a, d_a, k_a, kp, kd = gains
-        z, zd = admittance.reference_step(m_a, d_a, k_a, state[0], state[1], f_m - f_d, dt)
-        state[0], state[1] = z, zd
-        e = x_d - (virtual_offset(task, s, kp) - z) * n_d - p
-        return kp * e + kd * (v_d + zd * n_d - v) + f_ff, e, state
-    # hybrid: the normal under force control on contact segments, the rest under motion control
-    kp, kd, kf, ki, dn = gains
-    e = x_d - p
-    F_motion = kp * e + kd * (v_d - v)
-    state[0], F_normal = hybrid.reference_normal_command(
-        kf, ki, dn, state[0], f_d, f_m, n_d @ v, select, c.force_integral_limit, dt
-    )
-    F = F_motion - select * n_d * (n_d @ F_motion) + select * n_d * F_normal
+    # the force-reading laws' measurement along the normal, summed as the kernel does
+    f_m = float(f[0] * n_d[0] + f[1] * n_d[1] + f[2] * n_d[2]) if law.reads_force else 0.0
+    inputs = law.step_inputs(plan.controller, s, plan.run.dt)
+    e, F, state = law.step(
+        np.asarray(gains, dtype=float), state, integral, task.x_d[s], task.xd_d[s],
+        task.f_ff[s], (float(task.vt_deflection[s]), float(task.vt_force[s])), n_d,
+        float(task.f_des[s]), p, v, f_m, inputs,
+    )  # fmt: skip
     return F, e, state
 
 
@@ -272,8 +233,9 @@ def reference_step(
             kv.append(accelerate(qa, qda, tau, pa, Ja, va)[0])
         q1 = q + run.dt / 6 * (kq[0] + 2 * kq[1] + 2 * kq[2] + kq[3])
         qd1 = qd + run.dt / 6 * (kv[0] + 2 * kv[1] + 2 * kv[2] + kv[3])
-    # the task-path error, see kernel; force tracking: the reference error
-    error = e if prepared.scenario.controller.law == "force-tracking" else task.x_d[s] - p_m
+    # the task-path error, see kernel; or the reference error (force tracking)
+    integrates_e = controllers.BY_ID[ctrl.law].integrates_reference_error
+    error = e if integrates_e else task.x_d[s] - p_m
     integral1 = integral + run.dt * error
     return Step(q1, qd1, integral1, p, p_m, f_plate, float(fn), tau, state)
 
