@@ -134,7 +134,11 @@ def _mujoco_version() -> str:
 
 def _check_args(p: argparse.ArgumentParser) -> None:
     _scenario_positional(p)
-    p.add_argument("--gains", "-g", help="k,b,i or 9 per-axis values (default: the scenario's)")
+    p.add_argument(
+        "--gains", "-g",
+        help="the gains of the scenario's law; impedance: k,b,i or 9 per-axis values "
+        "(default: the scenario's)",
+    )  # fmt: skip
     p.add_argument(
         "--duration",
         type=float,
@@ -153,13 +157,16 @@ def _check_args(p: argparse.ArgumentParser) -> None:
 def run_check(args: argparse.Namespace) -> int:
     from imptune.bridges.mujoco_run import compare
     from imptune.cli.common import parse_gains
+    from imptune.scenario import as_scenario
 
     _needs_mujoco()
-    gains = parse_gains(args.gains) if args.gains is not None else None
+    scenario = as_scenario(args.scenario)
+    # the gains of the scenario's law (impedance: k,b,i or 9 per-axis values)
+    gains = parse_gains(args.gains, scenario=scenario) if args.gains is not None else None
     from imptune.bridges.mujoco_bridge import MIN_IMPEDANCE
 
     impedance = MIN_IMPEDANCE if args.impedance is None else args.impedance
-    result = compare(args.scenario, gains, duration=args.duration, impedance=impedance)
+    result = compare(scenario, gains, duration=args.duration, impedance=impedance)
     for note in result.notes:
         print(f"note: {note}")
     print(

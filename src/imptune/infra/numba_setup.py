@@ -499,11 +499,12 @@ def python_twin(function: object) -> object:
     through Numba's dispatchers (a compile per argument type and tens of
     microseconds a call) or intrinsics (not callable from Python). The twin is
     the same code object with a copy of its module's globals in which each
-    dispatcher is its own twin and each intrinsic its Python meaning. Float
-    arithmetic is IEEE double in both, without fused multiply-adds (Numba does
-    not contract by default), so a twin's number is the compiled one's bit for
-    bit. The NumPy reference and the MuJoCo loop run each control law's step
-    this way: the law is written once (imptune.controllers).
+    dispatcher is its own twin and each intrinsic its Python meaning. Both
+    compute in IEEE double, operation for operation; the compiled code may fuse
+    a multiply and an add (``JIT``'s one fastmath flag, ``contract``), the twin
+    rounds each, so they agree to rounding, not bit for bit. The NumPy
+    reference and the MuJoCo loop run each control law's step this way: the
+    law is written once (imptune.controllers).
     """
     from numba.core.registry import CPUDispatcher
 
