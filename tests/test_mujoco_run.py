@@ -197,14 +197,15 @@ def test_the_panda_scenario_runs_in_mujoco_as_in_our_kernel():
 @pytest.mark.parametrize("law", ["variable-impedance", "admittance", "hybrid", "force-tracking"])
 def test_every_law_runs_in_mujoco_as_in_our_kernel(law):
     """The paper task's first leg (0.6 s: first contact, pushing 50 N) under each other law,
-    its step the kernel's own on MuJoCo's state. The force-reading laws read MuJoCo's contact
-    force of the step before (docs/mujoco.md), one step older than our kernel's reading."""
-    from tests.test_controllers import paper_dict
+    its step the kernel's own on MuJoCo's state, the force-reading laws reading MuJoCo's
+    contact force at the step's start (measured: within 0.012 % in the objective, 0.0034 %
+    in the force peak; a reading one step late is 2-4 % off in the peak)."""
     from imptune.scenario import scenario_from_dict
+    from tests.test_controllers import paper_dict
 
     c = compare(scenario_from_dict(paper_dict(law=law)), duration=0.6)
     assert c.ours["force_peak"] > 40.0  # it pushed
-    assert_agrees(c)
+    assert_agrees(c, objective_tol=1e-3, force_tol=5e-4)
 
 
 def test_orientation_and_joint_limit_torques_run_in_mujoco_as_in_our_kernel():

@@ -66,6 +66,26 @@ def _full_mass_matrix(mujoco: Any, model: Any, data: Any, out: FloatArray) -> No
         mujoco.mj_fullM(model, out, data.qM)
 
 
+def _tool_force(
+    mujoco: Any, model: Any, data: Any, surface: int, force6: FloatArray, out: FloatArray
+) -> float:
+    """The surface's contact force on the tool into ``out`` (world, 3) [N]; its normal part.
+
+    A contact frame's rows are its axes, the normal pointing from geom1 to geom2; the
+    force acts on geom2 as ``mj_contactForce`` gives it and on geom1 reversed.
+    """
+    fn = 0.0
+    out[:] = 0.0
+    for c in range(data.ncon):
+        contact = data.contact[c]
+        if surface in (contact.geom1, contact.geom2):
+            mujoco.mj_contactForce(model, data, c, force6)
+            fn += force6[0]  # the normal part, in the contact frame
+            sign = 1.0 if contact.geom1 == surface else -1.0
+            out += sign * (contact.frame.reshape(3, 3).T @ force6[:3])
+    return fn
+
+
 def _check_plan(prepared: Any) -> None:
     if prepared.plan.run.integrator != Kn.SEMI_IMPLICIT_EULER:
         raise InputError(
@@ -88,9 +108,9 @@ def run_mujoco(
     """Run the prepared scenario's controller and task in MuJoCo with one row of ``gains``.
 
     The control law's step is the kernel's own (:meth:`imptune.controllers.Law.step`),
-    on MuJoCo's state; a law that reads the force sensor reads the tool's contact
-    force of the step before (MuJoCo solves the contact in ``mj_step2``, after
-    the controller has acted: a real sensor's latest sample is as old).
+    on MuJoCo's state; a law that reads the force sensor reads MuJoCo's contact force
+    at the step's start state (its constraint solved once more before the controller
+    acts, as our sensor samples the plate law at that state).
 
     Parameters
     ----------
@@ -130,7 +150,7 @@ def run_mujoco(
     data.qvel[:] = run.qd0
     integral = np.zeros(3)
     state = np.zeros(controllers.STATE_ROWS)
-    f_tool = np.zeros(3)  # the tool's contact force of the step before (world) [N]
+    f_tool = np.zeros(3)  # the tool's contact force (world) [N]
     J = np.zeros((3, model.nv))
     Jr = np.zeros((3, model.nv))  # the tool site's angular Jacobian (world frame)
     M = np.zeros((n, n))
@@ -145,11 +165,20 @@ def run_mujoco(
         mujoco.mj_jacSite(model, data, J, Jr if ctrl.orientation else None, site)
         v = J @ qd
         n_d = task.n_d[s]
-        f_m = float(f_tool[0] * n_d[0] + f_tool[1] * n_d[1] + f_tool[2] * n_d[2])
+        f_m = 0.0
+        if law.reads_force:
+            # the contact force at this state, as our sensor samples it: MuJoCo's solve
+            # of it (with the torque of the step before, which at the contact's floor
+            # impedance hardly moves it); mj_step2 solves again with the new torque
+            mujoco.mj_fwdActuation(model, data)
+            mujoco.mj_fwdAcceleration(model, data)
+            mujoco.mj_fwdConstraint(model, data)
+            _tool_force(mujoco, model, data, surface, force6, f_tool)
+            f_m = float(f_tool[0] * n_d[0] + f_tool[1] * n_d[1] + f_tool[2] * n_d[2])
         e, F, state = law.step(
             g, state, integral, task.x_d[s], task.xd_d[s], task.f_ff[s],
             (float(task.vt_deflection[s]), float(task.vt_force[s])), n_d,
-            float(task.f_des[s]), p, v, f_m if law.reads_force else 0.0,
+            float(task.f_des[s]), p, v, f_m,
             law.step_inputs(ctrl, s, run.dt),
         )  # fmt: skip
         if ctrl.feedforward == Kn.FF_DESIRED:
@@ -187,17 +216,7 @@ def run_mujoco(
         data.ctrl[:] = tau_id + null + J.T @ F  # eq. 15; the motors' ctrlrange clips it
         data.qfrc_applied[:] = -damping * qd  # explicit joint damping, as in our kernel
         mujoco.mj_step2(model, data)  # the contact solve and the Euler step
-        fn = 0.0
-        f_tool[:] = 0.0
-        for c in range(data.ncon):
-            contact = data.contact[c]
-            if surface in (contact.geom1, contact.geom2):
-                mujoco.mj_contactForce(model, data, c, force6)
-                fn += force6[0]  # the normal part, in the contact frame
-                # the frame's rows are its axes, the normal from geom1 to geom2; the force
-                # acts on geom2 as given and on geom1 reversed
-                sign = 1.0 if contact.geom1 == surface else -1.0
-                f_tool += sign * (contact.frame.reshape(3, 3).T @ force6[:3])
+        fn = _tool_force(mujoco, model, data, surface, force6, f_tool)
         objective += (
             obj.w_pos[s] * np.sum((task.x_d[s] - p) ** 2)
             + obj.w_force[s] * (fn - task.f_des[s]) ** 2
