@@ -40,9 +40,8 @@ class Law:
 
     def layouts(self, n_segments: int) -> tuple[GainLayout, ...]:
         """The gain layouts the law accepts, the tuned one first."""
-        if self.module is variable:
-            return variable.layouts(n_segments)
-        return self.module.LAYOUTS
+        layouts = getattr(self.module, "layouts", None)
+        return layouts(n_segments) if callable(layouts) else self.module.LAYOUTS
 
     def tuned(self, n_segments: int) -> GainLayout:
         return self.layouts(n_segments)[0]
@@ -59,7 +58,8 @@ class Law:
         )
 
     def _per_segment(self, values: tuple[float, ...], n_segments: int) -> list[float]:
-        return list(values) * (n_segments if self.module is variable else 1)
+        per_segment = getattr(self.module, "GAINS_PER_SEGMENT", False)
+        return list(values) * (n_segments if per_segment else 1)
 
     @property
     def reads_force(self) -> bool:
@@ -119,13 +119,53 @@ LAWS = {
 NAMES = tuple(LAWS)
 BY_ID = {law.id: law for law in LAWS.values()}
 
+#: what a law's module must define (docs/controllers.md, "Where it lives")
+REQUIRED = ("NAME", "DEFAULT_GAINS", "DEFAULT_P_MIN", "DEFAULT_P_MAX", "STATE", "READS_FORCE",
+            "INTEGRATES_REFERENCE_ERROR", "step_inputs", "control")  # fmt: skip
+#: the first kernel id of a law registered at run time
+PLUGIN_IDS = 1000
+
+
+def register(module: ModuleType) -> Law:
+    """Add the control law ``module`` defines (a law outside this package) to the registry.
+
+    Its kernel id is drawn from a hash of the module's source, so a changed law
+    compiles a kernel of its own instead of loading the old one from the cache
+    (the cache's name hashes this package's sources only). A ValueError names
+    what is missing or taken.
+    """
+    import inspect
+    import zlib
+
+    missing = [a for a in REQUIRED if not hasattr(module, a)]
+    if not hasattr(module, "LAYOUTS") and not callable(getattr(module, "layouts", None)):
+        missing.append("LAYOUTS")
+    if missing:
+        raise ValueError(f"{module.__name__}: a control law module needs {', '.join(missing)}")
+    if module.NAME in LAWS:
+        raise ValueError(f"{module.__name__}: controller.law {module.NAME!r} is taken")
+    if not 0 <= int(module.STATE) <= STATE_ROWS:
+        raise ValueError(f"{module.__name__}: STATE must be 0 to {STATE_ROWS}")
+    source = inspect.getsource(module).encode()
+    entry = Law(module.NAME, PLUGIN_IDS + zlib.crc32(source) % 1_000_000_000, module)
+    if entry.id in BY_ID:
+        raise ValueError(f"{module.__name__}: the same source as law {BY_ID[entry.id].name!r}")
+    LAWS[entry.name] = entry
+    BY_ID[entry.id] = entry
+    return entry
+
+
+def names() -> tuple[str, ...]:
+    """The laws' names, the registered ones included."""
+    return tuple(LAWS)
+
 
 def law(name: str) -> Law:
     """The law called ``name``; a ValueError naming ``controller.law`` and the choices."""
     try:
         return LAWS[name]
     except (KeyError, TypeError):
-        allowed = ", ".join(repr(n) for n in NAMES)
+        allowed = ", ".join(repr(n) for n in LAWS)
         raise ValueError(f"controller.law: unknown law {name!r}; allowed: {allowed}") from None
 
 

@@ -36,6 +36,7 @@ DEFAULT_P_MAX = (250.0, 50.0, 20.0)
 DEFAULT_TRANSITION = 0.1  # [s]
 STATE = 0
 READS_FORCE = False
+GAINS_PER_SEGMENT = True  # defaults and bounds are one segment's, repeated for each
 INTEGRATES_REFERENCE_ERROR = False
 
 

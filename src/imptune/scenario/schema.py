@@ -22,7 +22,6 @@ from pydantic import (
 )
 
 from imptune.controllers import LAWS, check_count, law
-from imptune.controllers import NAMES as LAW_NAMES
 from imptune.controllers import variable_impedance as variable
 from imptune.controllers.gains import layout_for
 from imptune.robot.presets import PRESET_JOINTS, PRESETS
@@ -261,7 +260,8 @@ class ControllerSpec(_Spec):
     #: the control law (docs/controllers.md): the paper's PID impedance, its
     #: per-segment schedule, admittance, hybrid force/motion or impedance with an
     #: outer force loop; each has its own gains and defaults for all of them
-    law: Literal[LAW_NAMES] = "impedance"
+    #: (a name of the registry, imptune.controllers: the five above and any registered)
+    law: str = "impedance"
     #: the law's gains; impedance: [k, b, i] (or 9 per-axis values kx ky kz bx by bz
     #: ix iy iz); default: the law's defaults (imptune.controllers)
     gains: list[NonNegFloat] = [238.84, 49.62, 10.66]
@@ -302,6 +302,14 @@ class ControllerSpec(_Spec):
     joint_limit_damping: NonNegFloat = 0.0  # [N m s/rad]
     joint_limit_margin: NonNegFloat = 0.05  # [rad] (m for a prismatic joint)
     velocity_limit_damping: NonNegFloat = 0.0  # [N m s/rad]
+
+    @field_validator("law")
+    @classmethod
+    def _known_law(cls, value: str) -> str:
+        if value not in LAWS:
+            allowed = ", ".join(repr(n) for n in LAWS)
+            raise ValueError(f"unknown law {value!r}; allowed: {allowed}")
+        return value
 
     @model_validator(mode="after")
     def _orientation_target(self) -> ControllerSpec:

@@ -181,10 +181,10 @@ def compare_laws(
     run of each law, normal force against time) to ``out_dir``.
     """
     if not laws:
-        raise InputError("laws", f"none given; known: {', '.join(controllers.NAMES)}")
+        raise InputError("laws", f"none given; known: {', '.join(controllers.names())}")
     unknown = [n for n in laws if n not in controllers.LAWS]
     if unknown:
-        raise InputError("laws", f"unknown {unknown}; known: {', '.join(controllers.NAMES)}")
+        raise InputError("laws", f"unknown {unknown}; known: {', '.join(controllers.names())}")
     if len(set(laws)) != len(laws):
         raise InputError("laws", f"a law is given twice in {laws}")
     name = optimizer or scenario.tuning.optimizer
