@@ -259,6 +259,31 @@ def dynamics_rows(n):
     return P0, J0, M0, H0, G0, G0 + n
 
 
+class Rows(NamedTuple):
+    """The lane workspace's rows (:func:`layout`): the first row of each quantity."""
+
+    Q: int  # joint angles (n)
+    QD: int  # joint speeds (n)
+    Y: int  # the stage's joint angles (n)
+    YD: int  # the stage's joint speeds (n)
+    DYN: int  # the dynamics block (dynamics_rows)
+    VEL: int  # end-point velocity (3)
+    E: int  # reference error (3)
+    FI: int  # interaction force (3)
+    FC: int  # plate force (3) and its normal part
+    TAU: int  # torque (n)
+    CH: int  # the mass matrix's factor (n n)
+    QDD: int  # joint accelerations (n)
+    KQ: int  # the integrator's angle slopes (4 n)
+    KV: int  # its speed slopes (4 n)
+    DX: int  # task-path error (3)
+    INTEG: int  # its integral (3)
+    OBJ: int  # objective
+    OK_: int  # 1.0 while the mass matrix is regular
+    ALIVE: int  # 1.0 for a live lane
+    SIZE: int  # the workspace's length without the generic path's area (not a row)
+
+
 @njit(**INLINE)
 def layout(n):
     """Rows of the lane workspace (each ``LANES`` wide) and where its per-step area starts.
@@ -295,8 +320,8 @@ def layout(n):
     OK_ = OBJ + 1
     ALIVE = OK_ + 1
     SIZE = (ALIVE + 1 + SENSOR_ROWS + C.STATE_ROWS + 1) * LANES  # + the step's end code
-    return (Q, QD, Y, YD, DYN, VEL, E, FI, FC, TAU, CH, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
-            SIZE)  # fmt: skip
+    return Rows(Q, QD, Y, YD, DYN, VEL, E, FI, FC, TAU, CH, QDD, KQ, KV, DX, INTEG, OBJ, OK_,
+                ALIVE, SIZE)  # fmt: skip
 
 
 SENSOR_ROWS = 18
@@ -306,14 +331,14 @@ SENSOR_ROWS = 18
 def sensor_rows(n):
     """Rows of the measured end point ``MP``, velocity ``MV`` and force ``MF`` (3 each)
     and of the delayed true values ``DP, DV, DF`` copied in from the history."""
-    MP = layout(n)[18] + 1
+    MP = layout(n).ALIVE + 1
     return MP, MP + 3, MP + 6, MP + 9, MP + 12, MP + 15
 
 
 @njit(**INLINE)
 def law_rows(n):
     """First of the control law's ``controllers.STATE_ROWS`` state rows (after the sensor's)."""
-    return layout(n)[18] + 1 + SENSOR_ROWS
+    return layout(n).ALIVE + 1 + SENSOR_ROWS
 
 
 @njit(**INLINE)
@@ -376,7 +401,8 @@ def _posture_projector(m, n, plan, s, w, l, G):
     undefined at a kinematic singularity). Never compiled for ``m >= n``: no null space is left and
     :func:`kernel_key` gives the kernel no projector.
     """
-    (_, _, Y, YD, DYN, _, _, _, _, _, CH, _, _, _, _, _, _, _, _, _) = layout(n)
+    lay = layout(n)
+    Y, YD, DYN, CH = lay.Y, lay.YD, lay.DYN, lay.CH
     _, J0, M0, _, _, _ = dynamics_rows(n)
     rows = LD.generic_rows(n)
     Z0, N0, P0 = rows[2], rows[10], rows[11]
@@ -531,7 +557,8 @@ def _pose_torques(from_projector, plan, n, s, w, G):
     :mod:`imptune.sim.orientation` on each lane's scalars; the tool's angular
     velocity and moment use the projector's work rows ``P``, free by now.
     """
-    (_, _, Y, YD, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
+    lay = layout(n)
+    Y, YD = lay.Y, lay.YD
     rows = LD.generic_rows(n)
     R0, Z0 = rows[0], rows[2]
     N, P = G + rows[10], G + rows[11]
@@ -593,7 +620,8 @@ def _pose_torques(from_projector, plan, n, s, w, G):
 @njit(**INLINE)
 def _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null):
     """Eq. 15 for lane ``l``: ``tau = tau_id + J^T F``, clipped, into ``w``."""
-    (_, _, _, _, DYN, _, _, _, _, TAU, _, _, _, _, _, _, _, _, _, _) = layout(n)
+    lay = layout(n)
+    DYN, TAU = lay.DYN, lay.TAU
     _, J0, M0, H0, G0, _ = dynamics_rows(n)
     for i in range(n):
         # every candidate computed and one selected: branches on the mode (which
@@ -619,7 +647,7 @@ def _torque(n, mode, w, l, f0, f1, f2, tau_d, qdd_d, limit, null, with_null):
 @njit(**INLINE)
 def _contact(n, model, shape, surf, w, l, v0, v1, v2):
     """Plate force on lane ``l`` at its stage state into ``fc``: ``(fx, fy, fz)``."""
-    DYN, FC = layout(n)[4], layout(n)[8]
+    DYN, FC = layout(n).DYN, layout(n).FC
     geometry, heights, k, c, expo, mu, v_eps = surf
     depth, nx, ny, nz = laws.surface_contact(
         shape,
@@ -656,7 +684,8 @@ def _accelerate(n, model, shape, surf, w, l, v0, v1, v2):
     and moved the Bees search of docs/reproduction.md onto another path by its
     rounding: taken back.)
     """
-    (_, _, _, _, DYN, _, _, _, _, TAU, CH, QDD, _, _, _, _, _, _, _, _) = layout(n)
+    lay = layout(n)
+    DYN, TAU, CH, QDD = lay.DYN, lay.TAU, lay.CH, lay.QDD
     _, J0, M0, H0, _, _ = dynamics_rows(n)
     fx, fy, fz = _contact(n, model, shape, surf, w, l, v0, v1, v2)
     ok = _ldlt_rows(n, w, l, DYN + M0, CH)
@@ -697,7 +726,7 @@ def _read_force_if_read(reads_force, n, model, shape, surf, w, l, v0, v1, v2, la
         return unread
 
     def read(reads_force, n, model, shape, surf, w, l, v0, v1, v2, late, noise):
-        FC = layout(n)[8]
+        FC = layout(n).FC
         MF, DF = sensor_rows(n)[2], sensor_rows(n)[5]
         # the force sensor samples with the encoders: the contact at this state
         _contact(n, model, shape, surf, w, l, v0, v1, v2)
@@ -791,7 +820,8 @@ def _generic_dynamics_of_kind(dynamics, posture_rows, plan, n, control, s, w, G)
     if m == 0:  # no posture control, or no null space (m >= n): rows N stay zero
 
         def without_projector(dynamics, posture_rows, plan, n, control, s, w, G):
-            (_, _, Y, YD, DYN, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
+            lay = layout(n)
+            Y, YD, DYN = lay.Y, lay.YD, lay.DYN
             _, J0, M0, H0, G0, _ = dynamics_rows(n)
             LD.dynamics(plan.robot, n, w, G, Y, YD, DYN, J0, M0, H0, G0)
             ct = plan.controller
@@ -801,7 +831,8 @@ def _generic_dynamics_of_kind(dynamics, posture_rows, plan, n, control, s, w, G)
         return without_projector
 
     def generic(dynamics, posture_rows, plan, n, control, s, w, G):
-        (_, _, Y, YD, DYN, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _) = layout(n)
+        lay = layout(n)
+        Y, YD, DYN = lay.Y, lay.YD, lay.DYN
         _, J0, M0, H0, G0, _ = dynamics_rows(n)
         LD.dynamics(plan.robot, n, w, G, Y, YD, DYN, J0, M0, H0, G0)
         ct = plan.controller
@@ -828,7 +859,10 @@ def _stage(kind, model, shape, n, reads_force, law, pattern, dynamics, posture_r
     torque. Writes ``qdd`` and ``ok``.
     """
     task, surface, obj = plan.task, plan.surface, plan.objective
-    (_, _, Y, YD, DYN, VEL, _, _, FC, _, _, _, _, _, DX, _, OBJ, OK_, ALIVE, _) = layout(n)
+    lay = layout(n)
+    Y, YD, DYN, VEL, FC, DX, OBJ, OK_, ALIVE = (
+        lay.Y, lay.YD, lay.DYN, lay.VEL, lay.FC, lay.DX, lay.OBJ, lay.OK_, lay.ALIVE
+    )  # fmt: skip
     J0 = dynamics_rows(n)[1]
     MP, MV, _, DP, DV, _ = sensor_rows(n)
     s = step
@@ -864,11 +898,11 @@ def _stage(kind, model, shape, n, reads_force, law, pattern, dynamics, posture_r
     tau_d, qdd_d, limit = task.tau_d[s], task.qdd_d[s], plan.controller.torque_limit
     # the generic path's area of the workspace starts after the rest; its rows N hold the
     # posture, orientation and joint-limit torques (zero when all are off)
-    G = layout(n)[19] // LANES
+    G = layout(n).SIZE // LANES
     null = G + LD.generic_rows(n)[10]
     # what the law's step reads of the plan at this step, and where its state and integral sit
     law_inputs = _law_inputs(law, plan.controller, s, plan.run.dt)
-    rows = (layout(n)[6], layout(n)[7], layout(n)[15], law_rows(n))  # E, FI, INTEG, LS
+    step_rows = (layout(n).E, layout(n).FI, layout(n).INTEG, law_rows(n))  # the law's rows
     MF = sensor_rows(n)[2]
     vt = (defl, force)
     with_null = kind == GENERIC
@@ -924,7 +958,7 @@ def _stage(kind, model, shape, n, reads_force, law, pattern, dynamics, posture_r
                 f_m = (w[MF * LANES + l] * normal[0] + w[(MF + 1) * LANES + l] * normal[1]
                        + w[(MF + 2) * LANES + l] * normal[2])  # fmt: skip
             # the law's step stores its state, reference error and force in the rows
-            f = _law_control(law, gains, w, LANES, l, rows, xd, vd, ff, vt, normal, fd,
+            f = _law_control(law, gains, w, LANES, l, step_rows, xd, vd, ff, vt, normal, fd,
                              (m0, m1, m2), (u0, u1, u2), f_m, law_inputs)  # fmt: skip
             _torque(n, mode, w, l, f[0], f[1], f[2], tau_d, qdd_d, limit, null, with_null)
     # a loop of its own for the physics: one loop holding the whole step is more than the
@@ -956,7 +990,7 @@ def _stage(kind, model, shape, n, reads_force, law, pattern, dynamics, posture_r
 def _stage_state(n, w, a, KQ, KV):
     """A stage's state ``y = q + a kq, yd = qd + a kv`` from the slopes in rows ``KQ, KV``
     (compile-time offsets at each call)."""
-    Q, QD, Y, YD = layout(n)[0], layout(n)[1], layout(n)[2], layout(n)[3]
+    Q, QD, Y, YD = layout(n).Q, layout(n).QD, layout(n).Y, layout(n).YD
     for i in range(n):
         for l in range(LANES):
             w[(Y + i) * LANES + l] = w[(Q + i) * LANES + l] + a * w[(KQ + i) * LANES + l]
@@ -966,7 +1000,7 @@ def _stage_state(n, w, a, KQ, KV):
 @njit(**INLINE)
 def _keep_slopes(n, w, KQ, KV):
     """The stage's slopes ``yd, qdd`` into rows ``KQ, KV`` (compile-time offsets)."""
-    YD, QDD = layout(n)[3], layout(n)[11]
+    YD, QDD = layout(n).YD, layout(n).QDD
     for i in range(n):
         for l in range(LANES):
             w[(KQ + i) * LANES + l] = w[(YD + i) * LANES + l]
@@ -1021,8 +1055,10 @@ def _lockstep(kind, model, shape, n, reads_force, law, pattern, posture_rows, pl
     # the step they were reloaded and spilled every step (the compiler cannot tell that
     # the workspace's stores leave them alone), 4 % of the paper arm's step
     Kc = _coefficients(plan.closed_form)
-    (Q, QD, Y, YD, DYN, _, E, FI, FC, TAU, _, QDD, KQ, KV, DX, INTEG, OBJ, OK_, ALIVE,
-     SIZE) = layout(n)  # fmt: skip
+    lay = layout(n)
+    Q, QD, DYN, E, FI, FC, TAU = lay.Q, lay.QD, lay.DYN, lay.E, lay.FI, lay.FC, lay.TAU
+    KQ, KV, DX, INTEG, OBJ = lay.KQ, lay.KV, lay.DX, lay.INTEG, lay.OBJ
+    OK_, ALIVE, SIZE = lay.OK_, lay.ALIVE, lay.SIZE
     # the generic path's rows after the rest (imptune.robot.lane_dynamics.generic_rows)
     w = np.zeros(SIZE + (LD.generic_rows(n)[12] * LANES if kind == GENERIC else 0))
     for i in range(n):
@@ -1033,7 +1069,7 @@ def _lockstep(kind, model, shape, n, reads_force, law, pattern, posture_rows, pl
     # the sensor's history of true end points, velocities and forces: slot s % H
     # holds step s's, 9 rows of LANES each
     MP, _, MF, DP, _, _ = sensor_rows(n)
-    VEL = layout(n)[5]
+    VEL = layout(n).VEL
     pose_delay, force_delay = plan.sensor.pose_delay, plan.sensor.force_delay
     delayed = max(pose_delay, force_delay) > 0
     H = max(pose_delay, force_delay) + 1
