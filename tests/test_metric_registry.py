@@ -7,6 +7,8 @@ from __future__ import annotations
 import typing
 from pathlib import Path
 
+import pytest
+
 import imptune
 from imptune import controllers
 from imptune.robot.presets import PRESET_JOINTS, PRESETS
@@ -49,9 +51,11 @@ def test_every_metric_has_a_unit_its_name_agrees_with():
 
 
 def test_the_schemas_closed_lists_are_the_registries():
-    assert typing.get_args(ControllerSpec.model_fields["law"].annotation) == tuple(
-        controllers.LAWS
-    )
+    # the law is checked against the registry at validation (a registered law is accepted)
+    for name in controllers.LAWS:
+        assert ControllerSpec(law=name, gains=controllers.law(name).default_gains(1)).law == name
+    with pytest.raises(ValueError, match="unknown law 'pid'; allowed: 'impedance'"):
+        ControllerSpec(law="pid")
     preset = typing.get_args(RobotSpec.model_fields["preset"].annotation)[0]
     assert typing.get_args(preset) == tuple(PRESETS) == tuple(PRESET_JOINTS)
     assert typing.get_args(PlateSpec.model_fields["shape"].annotation) == tuple(SHAPES)

@@ -132,7 +132,8 @@ def map_contact(heights, grid, p0, p1, p2):
     map's Newton iteration (which doubled every kernel's first compile when it
     was only a branch folded away later).
     """
-    raise NotImplementedError("compiled code only (imptune.sim.laws.heightmap_contact)")
+    # as plain Python (numba_setup.python_twin of surface_contact): the map's own function
+    return heightmap_contact(heights, grid, p0, p1, p2)
 
 
 @overload(map_contact, jit_options=JIT, inline="always")
@@ -202,6 +203,15 @@ def normal_force(model, k, c, expo, depth, rate):
     else:
         f = k * max(depth, 0.0) ** expo * (1.0 + c * rate)
     return f if ((depth > CONTACT_DEPTH_TOL) & (f > 0.0)) else 0.0
+
+
+@njit(**INLINE)
+def normal_slope(model, k, c, expo, depth, rate):
+    """``d f / d depth`` of :func:`normal_force` in contact [N/m]: ``k`` (Kelvin-Voigt)
+    or ``p k d^(p-1) (1 + c dd)`` (Hunt-Crossley)."""
+    if model == KELVIN_VOIGT:
+        return k
+    return expo * k * depth ** (expo - 1.0) * (1.0 + c * rate)
 
 
 @njit(**INLINE)

@@ -1,9 +1,16 @@
 """Readable NumPy twin of the compiled kernel (:mod:`imptune.sim.kernel`).
 
-Same step, same order, same numbers, written to be read: forward kinematics
-from the homogeneous chain (D-H or joint placements) and dynamics from the paper's Lagrange-Euler
-trace formulation (:mod:`imptune.robot.lagrange_euler`). It is slow (about a
-millisecond per step) and exists to check the kernel and to document it.
+Same step, same order, same numbers, written to be read. The robot is
+computed independently of the kernel: forward kinematics from the
+homogeneous chain (D-H or joint placements) and dynamics from the paper's
+Lagrange-Euler trace formulation (:mod:`imptune.robot.lagrange_euler`). The
+laws written once are the kernel's own, run as Python
+(:func:`imptune.infra.numba_setup.python_twin`): the control law's step
+(:mod:`imptune.controllers`) and the surface's contact
+(:mod:`imptune.sim.laws`: depth and normal, the normal force, friction).
+It is slow (about a millisecond per step) and exists to check the kernel
+and to document it; the laws it shares with the kernel are checked against
+analytic cases and MuJoCo instead (docs/controllers.md, docs/mujoco.md).
 """
 
 from __future__ import annotations
@@ -14,10 +21,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imptune import controllers
+from imptune.infra.numba_setup import python_twin
 from imptune.infra.vecmath import SINCOS_LIMIT
 from imptune.robot import lagrange_euler as le
 from imptune.robot.redundancy import posture_torque
-from imptune.scenario.surfaces import heightmap_closest
 from imptune.sim import kernel as Kn
 from imptune.sim import laws
 from imptune.sim.orientation import limit_torque, orientation_torque
@@ -26,41 +33,42 @@ from imptune.sim.plan import Prepared
 FloatArray = NDArray[np.float64]
 
 
+def _geometry(surface: Kn.SurfaceData) -> tuple[float, ...]:
+    """The surface's packed geometry, as the kernel's stage packs it for ``surface_contact``."""
+    return (*surface.normal, surface.offset, *surface.center, *surface.axis, surface.radius,
+            *surface.grid)  # fmt: skip
+
+
 def surface_depth_normal(surface: Kn.SurfaceData, p: FloatArray) -> tuple[float, FloatArray]:
-    """Penetration depth [m] of the end point ``p`` and the outward normal there."""
-    if surface.shape == Kn.PLANE:
-        return surface.offset - surface.normal @ p, surface.normal
-    if surface.shape == Kn.HEIGHTMAP:
-        depth, normal, _ = heightmap_closest(surface.heights, surface.grid, p)
-        return float(depth[0]), normal[0]
-    r = p - surface.center
-    if surface.shape == Kn.CYLINDER:
-        r = r - (r @ surface.axis) * surface.axis  # radial part: the closest point lies along it
-    rho = np.linalg.norm(r)
-    return surface.radius - rho, (r / rho if rho > 0.0 else np.zeros(3))
+    """Penetration depth [m] of the end point ``p`` and the outward normal there: the
+    kernel's :func:`imptune.sim.laws.surface_contact`, run as Python."""
+    depth, nx, ny, nz = python_twin(laws.surface_contact)(
+        surface.shape, _geometry(surface), surface.heights, float(p[0]), float(p[1]), float(p[2])
+    )
+    return float(depth), np.array([nx, ny, nz], dtype=float)
 
 
-def plate_force(surface: Kn.SurfaceData, p: FloatArray, v: FloatArray) -> float:
-    """Normal force of the surface on the end point [N]; zero out of contact, never pulling."""
+def plate_contact(surface: Kn.SurfaceData, p: FloatArray, v: FloatArray) -> tuple:
+    """The surface's force on the end point: ``(f (3,) [N], its normal part fn [N], normal)``.
+
+    The kernel's contact (``kernel._contact``: :func:`imptune.sim.laws.normal_force`,
+    zero out of contact and never pulling, and the smoothed Coulomb friction
+    :func:`imptune.sim.laws.friction_scale` against the tangential velocity),
+    written once and run as Python.
+    """
     depth, normal = surface_depth_normal(surface, p)
-    if depth <= laws.CONTACT_DEPTH_TOL:  # see there: rounding must not decide contact
-        return 0.0
-    rate = -normal @ v
-    if surface.model == Kn.KELVIN_VOIGT:
-        f = surface.stiffness * depth + surface.damping * rate
-    else:
-        f = surface.stiffness * depth**surface.exponent * (1.0 + surface.damping * rate)
-    return max(f, 0.0)
-
-
-def plate_friction(
-    surface: Kn.SurfaceData, normal: FloatArray, v: FloatArray, fn: float
-) -> FloatArray:
-    """Coulomb friction against the tangential velocity, smoothed below ``friction_speed``."""
-    if surface.friction == 0.0 or fn == 0.0:
-        return np.zeros(3)
-    v_t = v - (normal @ v) * normal
-    return -surface.friction * fn * v_t / np.sqrt(v_t @ v_t + surface.friction_speed**2)
+    nx, ny, nz = normal
+    v0, v1, v2 = float(v[0]), float(v[1]), float(v[2])
+    vn = nx * v0 + ny * v1 + nz * v2
+    fn = python_twin(laws.normal_force)(
+        surface.model, surface.stiffness, surface.damping, surface.exponent, depth, -vn
+    )
+    t0, t1, t2 = v0 - vn * nx, v1 - vn * ny, v2 - vn * nz
+    scale = python_twin(laws.friction_scale)(
+        fn, surface.friction, surface.friction_speed, t0, t1, t2
+    )
+    f = np.array([fn * nx + scale * t0, fn * ny + scale * t1, fn * nz + scale * t2])
+    return f, float(fn), normal
 
 
 def angular_jacobian(robot: object, T: FloatArray) -> FloatArray:
@@ -172,16 +180,12 @@ def reference_step(
 
     def accelerate(q, qd, tau, p, J, v):
         M, h, g = le.lagrange_euler_terms(robot, q, qd)
-        fn = plate_force(surface, p, v)
-        normal = surface_depth_normal(surface, p)[1]
-        f_plate = fn * normal + plate_friction(surface, normal, v, fn)
+        f_plate, fn, _ = plate_contact(surface, p, v)
         rhs = tau - h - g - robot.damping * qd + J.T @ f_plate
         return np.linalg.solve(M, rhs), fn, f_plate
 
     p, J, v = sense(q, qd)
-    fn0 = plate_force(surface, p, v)
-    normal0 = surface_depth_normal(surface, p)[1]
-    f_true = fn0 * normal0 + plate_friction(surface, normal0, v, fn0)
+    f_true = plate_contact(surface, p, v)[0]
     p_m, v_m, f_meas = p, v, f_true
     if history is not None:
         history.append((p, v, f_true))

@@ -50,9 +50,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from imptune.infra.numba_setup import python_twin
 from imptune.scenario.loader import as_scenario
 from imptune.scenario.schema import Scenario
 from imptune.sim import kernel as Kn
+from imptune.sim import laws
 from imptune.sim.metrics import STABILITY_METRICS
 from imptune.sim.plan import Prepared, gains_to_axes, prepare
 from imptune.sim.reference import reference_step
@@ -488,16 +490,12 @@ def _stiffened(prepared: Prepared, point: OperatingPoint, k: float) -> tuple[Pre
     s = prepared.plan.surface
     p = _end_point(prepared, point.q)
     depth0 = float(s.offset - s.normal @ p)
-    if s.model == Kn.KELVIN_VOIGT:
-        static = s.stiffness * depth0
-        depth = static / k
-        slope = k
-    else:
-        static = s.stiffness * depth0**s.exponent
-        depth = (static / k) ** (1.0 / s.exponent)
-        # the rate at the point, as the step sees it
-        rate = -float(s.normal @ (prepared.robot.jacobian(point.q) @ point.qd))
-        slope = s.exponent * k * depth ** (s.exponent - 1.0) * (1.0 + s.damping * rate)
+    # the plate's own laws (imptune.sim.laws, as the kernel has them), run as Python
+    static = python_twin(laws.normal_force)(s.model, s.stiffness, 0.0, s.exponent, depth0, 0.0)
+    depth = python_twin(laws.plate_deflection)(s.model, float(k), s.exponent, static)
+    # the rate at the point, as the step sees it
+    rate = -float(s.normal @ (prepared.robot.jacobian(point.q) @ point.qd))
+    slope = python_twin(laws.normal_slope)(s.model, float(k), s.damping, s.exponent, depth, rate)
     surface = s._replace(stiffness=float(k), offset=float(s.normal @ p + depth))
     plan = prepared.plan._replace(surface=surface)
     return dataclasses.replace(prepared, plan=plan), float(slope)
