@@ -21,6 +21,8 @@ from imptune.cli import main
 from imptune.scenario import ScenarioError, scenario_from_dict, scenario_to_dict, with_values
 from imptune.scenario.schema import PlateSpec
 
+from .messages import field
+
 
 @pytest.fixture(scope="module")
 def paper():
@@ -89,24 +91,24 @@ def test_no_heights_file_is_unpickled(tmp_path, monkeypatch):
     monkeypatch.setattr(pickle, "loads", refuse)
     path = tmp_path / "objects.npy"
     np.save(path, np.array([[1, 2], [3, None]], dtype=object), allow_pickle=True)
-    with pytest.raises(ValueError, match="heights_file"):
+    with pytest.raises(ValueError, match=field("heights_file")):
         PlateSpec(**_heightmap(path))
 
 
 @pytest.mark.parametrize(
     ("text", "cause"),
     [
-        ("1,2\n3,4j\n", r"row 1, column 1.*'4j'"),
-        ("1,2\n3\n", "rectangular"),
-        ("", "no heights"),
-        ("1,1_0\n3,4\n", "1_0"),
-        ("1,2\n3,inf\n", "finite"),
+        ("1,2\n3,4j\n", ("row 1", "column 1", "'4j'")),
+        ("1,2\n3\n", ("rectangular",)),
+        ("", ("no heights",)),
+        ("1,1_0\n3,4\n", ("'1_0'",)),
+        ("1,2\n3,inf\n", ("finite", "row 1", "column 1")),
     ],
 )
 def test_a_bad_csv_heights_file_is_refused_naming_the_cell(tmp_path, text, cause):
     path = tmp_path / "map.csv"
     path.write_text(text)
-    with pytest.raises(ValueError, match=rf"heights_file: {path}: .*{cause}"):
+    with pytest.raises(ValueError, match=field("heights_file", str(path), *cause)):
         PlateSpec(**_heightmap(path))
 
 
@@ -115,7 +117,7 @@ def test_a_heights_file_error_reads_as_one_field_path(paper, tmp_path):
     path.write_bytes(b"")
     data = scenario_to_dict(paper)
     data["plate"] = {**_heightmap(path), "point": [0.0, 0.0, 0.25]}
-    with pytest.raises(ScenarioError, match=r"\nplate\.heights_file: .*empty\.npy"):
+    with pytest.raises(ScenarioError, match=field("plate.heights_file", "empty.npy")):
         scenario_from_dict(data)
 
 
@@ -149,7 +151,7 @@ def test_field_paths_show_no_pydantic_internals(paper, changes, field, cause):
 
 # -- sensor delays ------------------------------------------------------------------------
 @pytest.mark.parametrize(
-    ("changes", "field"),
+    ("changes", "name"),
     [
         ({"sensor.pose_delay": 1e6}, "sensor.pose_delay"),
         ({"sensor.pose_delay": 1e300}, "sensor.pose_delay"),
@@ -164,8 +166,8 @@ def test_field_paths_show_no_pydantic_internals(paper, changes, field, cause):
         ),
     ],
 )
-def test_a_delay_not_shorter_than_the_run_is_refused(paper, changes, field):
-    with pytest.raises(ScenarioError, match=rf"\n{field}: .*run \(14 s") as err:
+def test_a_delay_not_shorter_than_the_run_is_refused(paper, changes, name):
+    with pytest.raises(ScenarioError, match=field(name, "14 s")) as err:
         with_values(paper, changes)
     assert len(str(err.value)) < 400  # no 300-digit step count
 
@@ -296,13 +298,13 @@ def _limit(metric):
 @pytest.mark.parametrize(
     ("metric", "cause"),
     [
-        ("settling_time_s_seg99", "the task has 7 segments"),
-        ("settling_time_s_seg8", "the task has 7 segments"),
-        ("impact_force_peak_n_seg5", "does not press"),
+        ("settling_time_s_seg99", ("99", "7 segments")),
+        ("settling_time_s_seg8", ("8", "7 segments")),
+        ("impact_force_peak_n_seg5", ("5", "does not press")),
     ],
 )
 def test_a_limit_on_a_segment_the_task_does_not_press_is_refused(paper, metric, cause):
-    with pytest.raises(ScenarioError, match=rf"objective.constraints\[0\].metric: .*{cause}"):
+    with pytest.raises(ScenarioError, match=field("objective.constraints[0].metric", *cause)):
         with_values(paper, _limit(metric))
     assert with_values(paper, _limit("settling_time_s_seg3")).objective.constraints
 
@@ -318,7 +320,7 @@ def test_a_stability_limit_the_certificate_cannot_give_is_refused_at_load(paper,
     data = scenario_to_dict(with_values(paper, _limit("stability_margin")))
     data.pop("tuning")  # the law's own bounds
     data.update(table)
-    with pytest.raises(ScenarioError, match=rf"objective.constraints\[0\].metric: .*{named}"):
+    with pytest.raises(ScenarioError, match=field("objective.constraints[0].metric", named)):
         scenario_from_dict(data)
 
 
@@ -329,7 +331,7 @@ def test_a_stability_limit_the_certificate_cannot_give_is_refused_at_load(paper,
 )
 def test_a_normal_tilt_law_that_can_leave_89_degrees_is_refused(paper, law):
     changes = {"uncertainty": {"plate": {"tilt_y_deg": law}}}
-    with pytest.raises(ScenarioError, match=r"\nuncertainty\.plate\.tilt_y_deg: .*89 deg"):
+    with pytest.raises(ScenarioError, match=field("uncertainty.plate.tilt_y_deg", "89 deg")):
         with_values(paper, changes)
 
 
@@ -361,12 +363,14 @@ def test_the_preset_joint_counts_are_the_arms():
 
 @pytest.mark.parametrize("orientation", ["fixed", "surface-normal"])
 def test_orientation_on_the_3_joint_arm_is_refused_at_load(paper, orientation):
-    with pytest.raises(ScenarioError, match=r"\ncontroller\.orientation: .*cannot hold a pose"):
+    with pytest.raises(
+        ScenarioError, match=field("controller.orientation", "6 joints", "3 joints")
+    ):
         with_values(paper, {"controller.orientation": orientation})
 
 
 @pytest.mark.parametrize(
-    ("scenario", "changes", "field"),
+    ("scenario", "changes", "name"),
     [
         ("paper", {"controller.null_space_stiffness": 5.0}, "null_space_stiffness"),
         ("paper", {"controller.null_space_damping": [0.0, 1.0, 0.0]}, "null_space_damping"),
@@ -377,11 +381,11 @@ def test_orientation_on_the_3_joint_arm_is_refused_at_load(paper, orientation):
         ),
     ],
 )
-def test_posture_gains_on_an_arm_without_a_null_space_are_refused(paper, scenario, changes, field):
+def test_posture_gains_on_an_arm_without_a_null_space_are_refused(paper, scenario, changes, name):
     from imptune.scenario import load_scenario
 
     sc = paper if scenario == "paper" else load_scenario(EXAMPLES / f"{scenario}.toml")
-    with pytest.raises(ScenarioError, match=rf"\ncontroller\.{field}: .*has none"):
+    with pytest.raises(ScenarioError, match=field(f"controller.{name}", "null space")):
         with_values(sc, changes)
 
 
@@ -419,7 +423,7 @@ def test_a_mimic_joint_on_the_chain_is_refused_unless_allowed(paper, tmp_path):
 
     file = str(_mimic_urdf(tmp_path))
     robot = {"file": file, "base_link": "base_link", "tip_link": "tcp"}
-    with pytest.raises(ScenarioError, match=r"robot\.tip_link: .*'j2' mimics 'j1'.*allow"):
+    with pytest.raises(ScenarioError, match=field("robot.tip_link", "'j2'", "'j1'", "'mimic'")):
         build_robot(_with_robot(paper, robot).robot)
     with pytest.warns(UserWarning, match="mimic"):
         arm = build_robot(_with_robot(paper, {**robot, "allow": ["mimic"]}).robot)
@@ -433,21 +437,21 @@ def test_a_base_off_the_path_to_the_tip_is_refused_unless_allowed(paper):
     from imptune.scenario.build import build_robot
 
     robot = {"file": str(ROBOTS / "branchy.urdf"), "base_link": "sensor", "tip_link": "tcp"}
-    with pytest.raises(ScenarioError, match=r"robot\.base_link: link 'sensor' is not on the path"):
+    with pytest.raises(ScenarioError, match=field("robot.base_link", "'sensor'", "'tcp'")):
         build_robot(_with_robot(paper, robot).robot)
     with pytest.warns(UserWarning, match="base-off-path"):
         arm = build_robot(_with_robot(paper, {**robot, "allow": ["base-off-path"]}).robot)
     assert arm.joint_names == ("j2", "j3")
     # on a side branch, not fixed to the path: always refused
     side = {**robot, "base_link": "aux", "allow": ["base-off-path"]}
-    with pytest.raises(ScenarioError, match=r"robot\.base_link: link 'aux' is not on the path"):
+    with pytest.raises(ScenarioError, match=field("robot.base_link", "'aux'", "'tcp'")):
         build_robot(_with_robot(paper, side).robot)
 
 
 def test_allow_is_for_description_files_only(paper):
-    with pytest.raises(ScenarioError, match=r"\nrobot\.allow: "):
+    with pytest.raises(ScenarioError, match=field("robot.allow", "'file'")):
         with_values(paper, {"robot.allow": ["mimic"]})
-    with pytest.raises(ScenarioError, match=r"robot\.allow\[0\]: "):
+    with pytest.raises(ScenarioError, match=field("robot.allow[0]", "'everything'")):
         _with_robot(paper, {"file": str(ROBOTS / "arm3.xml"), "allow": ["everything"]})
 
 
@@ -459,14 +463,14 @@ def test_allow_is_for_description_files_only(paper):
             '<child link="b"/></joint></robot>',
             "does not specify limits",
         ),
-        ('<robot name="x"><link name="a"></robot>', "XML_ERROR"),
+        ('<robot name="x"><link name="a"></robot>', "XML_ERROR_MISMATCHED_ELEMENT"),
     ],
 )
 def test_a_broken_urdf_error_carries_the_parsers_cause(tmp_path, capfd, text, cause):
     pytest.importorskip("pinocchio")
     path = tmp_path / "broken.urdf"
     path.write_text(text)
-    with pytest.raises(ValueError, match=rf"file: broken\.urdf could not be read: .*{cause}"):
+    with pytest.raises(ValueError, match=field("file", "broken.urdf", cause)):
         imptune.load_robot(path)
     assert cause not in capfd.readouterr().err  # in the error line, not as noise on stderr
 
@@ -475,7 +479,7 @@ def test_a_waypoint_out_of_reach_of_a_file_chain_names_the_links(paper):
     pytest.importorskip("pinocchio")
     robot = {"file": str(ROBOTS / "branchy.urdf"), "base_link": "link2", "tip_link": "tcp"}
     sc = with_values(paper, {"robot": robot, "task.unreachable": "error"})
-    named = r"robot\.base_link 'link2'.*1 joint: j3"
+    named = field("task.waypoints[0]", "robot.base_link 'link2'", "robot.tip_link 'tcp'", "j3")
     with pytest.raises(ScenarioError, match=named):
         imptune.simulate(sc)
 
@@ -484,7 +488,9 @@ def test_orientation_on_a_3_joint_file_arm_is_refused_before_planning(paper):
     pytest.importorskip("pinocchio")
     robot = {"file": str(ROBOTS / "branchy.urdf"), "base_link": "base_link", "tip_link": "tcp"}
     sc = with_values(paper, {"robot": robot, "controller.orientation": "fixed"})
-    with pytest.raises(ScenarioError, match=r"controller\.orientation: .*cannot hold a pose"):
+    with pytest.raises(
+        ScenarioError, match=field("controller.orientation", "6 joints", "3 joints")
+    ):
         imptune.simulate(sc)
 
 

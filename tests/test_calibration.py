@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from imptune.scenario import ScenarioError, load_scenario, save_scenario, with_v
 from imptune.studies.calibration import CalibrationSpec, calibrate, load_calibration
 from imptune.studies.sensitivity import gain_map, sweep_gains
 
+from .messages import field, mentions
 from .oracles import eq17
 
 GAINS_A = [238.84, 49.62, 10.66]
@@ -86,23 +88,23 @@ def test_variants_are_ranked(quick):
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("evals = 3\n[[targets]]\ngains=[1,2,3]\nvalue=1\n", "parameters"),
+        ("evals = 3\n[[targets]]\ngains=[1,2,3]\nvalue=1\n", field("parameters", "required")),
         (
             '[[parameters]]\npath="plate.stiffness"\nmin=5\nmax=1\n[[targets]]\ngains=[1,2,3]\n'
             "value=1\n",
-            "min (5.0) must be < max (1.0)",
+            field("parameters[0]", "min", "5.0", "max", "1.0"),
         ),
         (
             'optimizer="nope"\n[[parameters]]\npath="plate.stiffness"\nmin=1\nmax=5\n[[targets]]\n'
             "gains=[1,2,3]\nvalue=1\n",
-            "unknown 'nope'",
+            field("optimizer", "unknown", "'nope'"),
         ),
     ],
 )
 def test_bad_target_files(tmp_path, text, message):
     path = tmp_path / "t.toml"
     path.write_text(text)
-    with pytest.raises(ScenarioError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ScenarioError, match=message):
         load_calibration(path)
 
 
@@ -113,7 +115,7 @@ def test_unknown_parameter_path_is_named(quick):
             "targets": [{"gains": GAINS_B, "value": 1.0}],
         }
     )
-    with pytest.raises(ScenarioError, match=r"plate\.stiffnes"):
+    with pytest.raises(ScenarioError, match=field("plate.stiffnes", "no such field")):
         calibrate(quick, spec, progress=False)
 
 
@@ -148,7 +150,7 @@ def test_parameter_paths_take_slices(quick):
     ]
     assert len(_expand(quick, "task.segments[3:].duration")) == 4
     assert len(_expand(quick, "task.segments[*].duration")) == 7
-    with pytest.raises(ScenarioError, match="selects no item"):
+    with pytest.raises(ScenarioError, match=field("task.segments[9:].duration", "no item")):
         _expand(quick, "task.segments[9:].duration")
 
 
@@ -159,7 +161,7 @@ def test_parameters_that_cannot_make_a_scenario_fail_before_the_fit(quick):
             "targets": [{"gains": GAINS_B, "value": 1.0}],
         }
     )
-    with pytest.raises(ScenarioError, match="sample_period: only used with reduction = 'sum'"):
+    with pytest.raises(ScenarioError, match=field("objective.sample_period", "'sum'")):
         calibrate(quick, spec, progress=False)
 
 
@@ -330,11 +332,23 @@ seeds = [0]
 @pytest.mark.parametrize(
     ("target", "message"),
     [
-        ({"type": "optimizer-lands", "gains": GAINS_B, "seeds": [0]}, "iterations or evals"),
-        ({"type": "optimizer-lands", "gains": GAINS_B, "seeds": [], "evals": 5}, "seeds"),
-        ({"type": "local-minimum", "gains": GAINS_B, "step": 0.5}, "step"),
-        ({"type": "design-does-not-beat", "gains": GAINS_B, "design": "grid"}, "design"),
-        ({"type": "saddle", "gains": GAINS_B}, "saddle"),
+        (
+            {"type": "optimizer-lands", "gains": GAINS_B, "seeds": [0]},
+            field("targets.0.optimizer-lands", "iterations", "evals"),
+        ),
+        (
+            {"type": "optimizer-lands", "gains": GAINS_B, "seeds": [], "evals": 5},
+            field("targets.0.optimizer-lands.seeds", "1"),
+        ),
+        (
+            {"type": "local-minimum", "gains": GAINS_B, "step": 0.5},
+            field("targets.0.local-minimum.step", "0.25"),
+        ),
+        (
+            {"type": "design-does-not-beat", "gains": GAINS_B, "design": "grid"},
+            field("targets.0.design-does-not-beat.design", "'sobol'", "'lhs'"),
+        ),
+        ({"type": "saddle", "gains": GAINS_B}, field("targets.0", "'saddle'")),
     ],
 )
 def test_bad_landscape_targets_are_named(target, message):
@@ -346,13 +360,17 @@ def test_bad_landscape_targets_are_named(target, message):
 
 def test_landscape_targets_that_do_not_fit_the_box_fail_before_the_fit(quick):
     edge = {"type": "local-minimum", "gains": [0.0, 30.0, 5.0]}
-    with pytest.raises(ScenarioError, match="leave the box"):
+    with pytest.raises(
+        ScenarioError, match=mentions("local-minimum", "[0.0, 30.0, 5.0]", "tuning.p_min/p_max")
+    ):
         calibrate(quick, _landscape_spec([edge]), progress=False)
     # a bad option is named with the target, before the fit
     bad = {"type": "optimizer-lands", "gains": GAINS_B, "evals": 30, "seeds": [0],
            "options": {"nope": 1}}  # fmt: skip
-    with pytest.raises(ScenarioError, match=r"optimizer-lands target .*unknown option 'nope'"):
+    lands = mentions("optimizer-lands", re.compile(field("options", "unknown", "'nope'")))
+    with pytest.raises(ScenarioError, match=lands):
         calibrate(quick, _landscape_spec([bad]), progress=False)
     nine = {"type": "design-does-not-beat", "gains": [1.0] * 9}
-    with pytest.raises(ScenarioError, match="gains has 9 values, the box"):
+    nine_named = mentions("design-does-not-beat", "gains", "9", "tuning.p_min/p_max", "3")
+    with pytest.raises(ScenarioError, match=nine_named):
         calibrate(quick, _landscape_spec([nine]), progress=False)

@@ -19,6 +19,8 @@ from imptune.tuning import TuningSettings, load_checkpoint, load_history, tune
 from imptune.tuning.constraints import constraint_report, total_violation
 from imptune.tuning.evaluators import LocalEvaluator, evaluate_constrained
 
+from .messages import field
+
 LIMIT = {"metric": "rms_position_error_m", "max": 0.6}
 
 
@@ -60,19 +62,33 @@ def test_constraint_table_reads_from_toml(tmp_path):
     [
         (
             {"metric": "rms_position_err", "max": 1.0},
-            r"objective\.constraints\[0\]\.metric: unknown metric 'rms_position_err'; allowed: "
-            r"objective, .*rms_position_error_m",
+            field(
+                "objective.constraints[0].metric",
+                "unknown",
+                "'rms_position_err'",
+                "objective",
+                "rms_position_error_m",
+            ),
         ),
         (
             {"metric": "rms_position_error_m"},
-            r"objective\.constraints\[0\]: .*give 'min', 'max' or both",
+            field("objective.constraints[0]", "'min'", "'max'"),
         ),
-        ({"metric": "objective", "min": 2.0, "max": 1.0}, r"min = 2 must be <= max = 1"),
-        ({"metric": "objective", "max": 1.0, "limit": 3}, r"constraints\[0\]\.limit: unknown key"),
-        ({"metric": "objective", "max": float("nan")}, r"constraints\[0\]\.max: must be a finite"),
+        (
+            {"metric": "objective", "min": 2.0, "max": 1.0},
+            field("objective.constraints[0]", "min = 2", "max = 1"),
+        ),
+        (
+            {"metric": "objective", "max": 1.0, "limit": 3},
+            field("objective.constraints[0].limit", "unknown"),
+        ),
+        (
+            {"metric": "objective", "max": float("nan")},
+            field("objective.constraints[0].max", "finite"),
+        ),
         (
             {"metric": "objective", "max": 1.0, "scale": 0.0},
-            r"constraints\[0\]\.scale: must be > 0",
+            field("objective.constraints[0].scale", "> 0"),
         ),
     ],
 )

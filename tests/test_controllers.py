@@ -10,8 +10,6 @@ computes the same step from the definitions in docs/controllers.md.
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 import pytest
 
@@ -20,6 +18,8 @@ from imptune import controllers
 from imptune.scenario import ScenarioError, scenario_from_dict, scenario_to_dict
 from imptune.sim.plan import gain_rows, prepare
 from imptune.sim.reference import reference_rollout
+
+from .messages import field
 
 OTHER_LAWS = ["variable-impedance", "admittance", "hybrid", "force-tracking"]
 
@@ -87,20 +87,36 @@ def test_variable_impedance_three_gains_mean_every_segment():
 @pytest.mark.parametrize(
     ("controller", "tuning", "message"),
     [
-        ({"law": "pid"}, None, "controller.law"),
-        ({"law": "admittance", "gains": [1.0, 2.0, 3.0]}, None, "takes 5 values (m_a, d_a"),
+        ({"law": "pid"}, None, field("controller.law", "'pid'", "'impedance'")),
+        (
+            {"law": "admittance", "gains": [1.0, 2.0, 3.0]},
+            None,
+            field("controller.gains", "5", "m_a, d_a, k_a, kp, kd", "3"),
+        ),
         (
             {"law": "hybrid", "gains": [1.0, 2.0, -3.0, 4.0, 5.0]},
             None,
-            "controller.gains[2]: must be >= 0",
+            field("controller.gains[2]", ">= 0"),
         ),
-        ({"law": "admittance", "gains": [0.0, 1, 1, 1, 1]}, None, "m_a must be > 0"),
-        ({"law": "variable-impedance", "gains": [1.0] * 6}, None, "takes 21 values (k1, b1"),
-        ({"law": "hybrid"}, {"p_min": [0, 0, 0], "p_max": [1, 1, 1]}, "tuning.p_min and p_max"),
+        (
+            {"law": "admittance", "gains": [0.0, 1, 1, 1, 1]},
+            None,
+            field("controller.gains", "m_a", "> 0"),
+        ),
+        (
+            {"law": "variable-impedance", "gains": [1.0] * 6},
+            None,
+            field("controller.gains", "21", "k1, b1", "6"),
+        ),
+        (
+            {"law": "hybrid"},
+            {"p_min": [0, 0, 0], "p_max": [1, 1, 1]},
+            field("tuning.p_min and p_max", "5", "3"),
+        ),
         (
             {"law": "admittance"},
             {"p_min": [0.0] * 5, "p_max": [1.0] * 5},
-            "tuning.p_min[0]: m_a must be > 0",
+            field("tuning.p_min[0]", "m_a", "> 0"),
         ),
     ],
 )
@@ -108,17 +124,17 @@ def test_bad_controller_input_names_the_field(controller, tuning, message):
     d = paper_dict(**controller)
     if tuning is not None:
         d["tuning"] = tuning
-    with pytest.raises(ScenarioError, match=re.escape(message)):
+    with pytest.raises(ScenarioError, match=message):
         scenario_from_dict(d)
 
 
 def test_run_time_gains_are_checked_against_the_law():
     sc = short_press("hybrid")
-    with pytest.raises(ValueError, match=r"gains: expected 5 values \(kp, kd, kf, ki, dn\)"):
+    with pytest.raises(ValueError, match=field("gains", "5", "kp, kd, kf, ki, dn", "3")):
         gain_rows(sc, [1.0, 2.0, 3.0])
-    with pytest.raises(ValueError, match="kd is negative"):
+    with pytest.raises(ValueError, match=field("gains", ">= 0", "kd")):
         imptune.evaluate(sc, [[1.0, -2.0, 3.0, 4.0, 5.0]])
-    with pytest.raises(ValueError, match="m_a must be > 0"):
+    with pytest.raises(ValueError, match=field("gains", "m_a", "> 0")):
         imptune.simulate(short_press("admittance"), [0.0, 1.0, 1.0, 1.0, 1.0])
 
 
@@ -242,7 +258,7 @@ def test_cli_gains_follow_the_scenario_law():
 
     sc = short_press("admittance")
     assert parse_gains("1,2,3,4,5", scenario=sc).tolist() == [1, 2, 3, 4, 5]
-    with pytest.raises(ValueError, match=r"--gains: controller.law = 'admittance' takes 5"):
+    with pytest.raises(ValueError, match=field("--gains", "'admittance'", "5", "3")):
         parse_gains("238.84,49.62,10.66", scenario=sc)
     assert parse_gains("238.84,49.62,10.66").size == 3  # no scenario: the paper's k, b, i
 
@@ -252,9 +268,9 @@ def test_export_and_the_certificate_say_they_cover_the_impedance_law_only():
     from imptune.infra.errors import InputError
 
     sc = short_press("hybrid")
-    with pytest.raises(InputError, match=r"controller\.law"):
+    with pytest.raises(InputError, match=field("controller.law", "impedance", "'hybrid'")):
         export_gains(sc.controller.gains, "franka", scenario=sc)
-    with pytest.raises(InputError, match="linearises the impedance law only"):
+    with pytest.raises(InputError, match=field("controller.law", "impedance", "'hybrid'")):
         imptune.stability(sc)
 
 
@@ -274,7 +290,7 @@ def test_compare_laws_tunes_each_with_the_same_budget(tmp_path):
     assert len(table.gains["hybrid"][0]) == 5 and len(table.gains["impedance"][0]) == 3
     for name in ("compare-laws.json", "compare-laws.md", "forces.png"):
         assert (tmp_path / "cmp" / name).is_file()
-    with pytest.raises(InputError, match="laws: unknown"):
+    with pytest.raises(InputError, match=field("laws", "unknown", "'pid'")):
         compare_laws(sc, ["impedance", "pid"], out_dir=None, progress=False)
 
 
@@ -292,7 +308,11 @@ def short_middle_segment(transition=0.05):
 
 
 # the three segments' k, b, i, all different
-G1, G2, G3 = np.array([100.0, 10.0, 1.0]), np.array([300.0, 50.0, 7.0]), np.array([180.0, 25.0, 3.0])
+G1, G2, G3 = (
+    np.array([100.0, 10.0, 1.0]),
+    np.array([300.0, 50.0, 7.0]),
+    np.array([180.0, 25.0, 3.0]),
+)
 
 
 @pytest.mark.parametrize("where", ["plan", "reference"])

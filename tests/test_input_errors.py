@@ -13,6 +13,8 @@ from imptune.scenario import ScenarioError, with_values
 from imptune.studies.calibration import CalibrationSpec
 from imptune.tuning import TuningSettings, tune
 
+from .messages import field
+
 OPT = [79.17, 32.41, 6.65]
 
 
@@ -24,11 +26,17 @@ def paper():
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
-        ({"plate.normal": [0, 0, -1]}, r"task.waypoints\[4\] .* inside the plate"),
-        ({"plate.point": [0, 0, 0.5]}, r"task.waypoints\[0\] .* 250.0 mm inside the plate"),
-        ({"objective.t_start": 20.0}, r"objective.t_start: must be < the run's duration \(14 s\)"),
-        ({"task.segments[0].duration": 0.0005}, r"task.segments\[0\].duration: must be >= "),
-        ({"objective.reduction": "sum", "objective.sample_period": 30.0}, "sample_period"),
+        ({"plate.normal": [0, 0, -1]}, field("task.waypoints[4]", "inside")),
+        ({"plate.point": [0, 0, 0.5]}, field("task.waypoints[0]", "250.0 mm", "inside")),
+        ({"objective.t_start": 20.0}, field("objective.t_start", "<", "14 s")),
+        (
+            {"task.segments[0].duration": 0.0005},
+            field("task.segments[0].duration", ">=", "simulation.dt"),
+        ),
+        (
+            {"objective.reduction": "sum", "objective.sample_period": 30.0},
+            field("objective.sample_period", "14 s"),
+        ),
     ],
 )
 def test_inconsistent_scenarios_are_rejected(paper, changes, message):
@@ -52,11 +60,11 @@ def test_hunt_crossley_has_its_own_damping_default(paper):
 
 def test_api_errors(paper):
     assert imptune.evaluate(paper, np.zeros((0, 3))).shape == (0,)
-    with pytest.raises(ValueError, match="workers: must be an integer"):
+    with pytest.raises(ValueError, match=field("workers", "integer", "1.7")):
         imptune.evaluate(paper, [OPT], workers=1.7)
-    with pytest.raises(ValueError, match="gains: expected numbers"):
+    with pytest.raises(ValueError, match=field("gains", "'abc'")):
         imptune.simulate(paper, "abc")
-    with pytest.raises(ScenarioError, match=r"task.segments\[-1\].duration: no such field"):
+    with pytest.raises(ScenarioError, match=field("task.segments[-1].duration", "no such field")):
         with_values(paper, {"task.segments[-1].duration": 1.0})
     r = tune("paper", TuningSettings.from_scenario(paper, iterations=1), progress=False)
     assert r.optimize.nfev == 10
@@ -75,13 +83,13 @@ def test_json_outputs_are_strict(paper, tmp_path):
 def test_calibration_spec_errors():
     base = {"parameters": [{"path": "plate.damping", "min": 1, "max": 5}]}
     target = {"gains": OPT, "value": 1.0}
-    with pytest.raises(ValueError, match="quantity: unknown 'peak'"):
+    with pytest.raises(ValueError, match=field("quantity", "unknown", "'peak'")):
         CalibrationSpec.model_validate({**base, "targets": [target],
                                         "checks": [{**target, "quantity": "peak"}]})  # fmt: skip
-    with pytest.raises(ValueError, match=r"variants\.plate\.model: needs at least one value"):
+    with pytest.raises(ValueError, match=field("variants.plate.model", "at least one")):
         CalibrationSpec.model_validate({**base, "targets": [target],
                                         "variants": {"plate.model": []}})  # fmt: skip
-    with pytest.raises(ValueError, match=r"gains: expected 3 values \(k, b, i\) or 9 per-axis"):
+    with pytest.raises(ValueError, match=field("gains", "3", "9", "4")):
         CalibrationSpec.model_validate({**base, "targets": [{**target, "gains": [1, 2, 3, 4]}]})
 
 
