@@ -12,6 +12,8 @@ from imptune.optim import make_optimizer, minimize
 from imptune.scenario import with_values
 from imptune.tuning import TuningSettings, tune
 
+from .messages import mentions
+
 
 def test_missing_optuna_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "optuna", None)  # import optuna now raises ImportError
@@ -41,9 +43,9 @@ def test_tpe_beats_random_search_at_the_same_budget():
 
 
 def test_bad_options_name_the_field():
-    with pytest.raises(ValueError, match="batch_size must be an integer"):
+    with pytest.raises(ValueError, match=mentions("batch_size", "[1, inf]", "0")):
         make_optimizer("tpe", [(0.0, 1.0)], options={"batch_size": 0})
-    with pytest.raises(ValueError, match="unknown option 'n_trials'"):
+    with pytest.raises(ValueError, match=mentions("unknown", "'n_trials'", "batch_size")):
         make_optimizer("tpe", [(0.0, 1.0)], options={"n_trials": 3})
 
 

@@ -15,6 +15,8 @@ from imptune.cli import main
 from imptune.infra.errors import InputError
 from imptune.scenario.build import build_robot, reachable_waypoints
 
+from .messages import field, mentions
+
 MASS = np.array([3.1, 2.4, 5.0])
 
 
@@ -92,11 +94,13 @@ def test_franka_keeps_k_and_reports_its_fixed_damping():
     assert "2 sqrt(K) = 20 N s/m" in text and "b = 40" in text and "integral" in text
     assert "# WARNING: franka_ros fixes the damping" in other.text
     np.testing.assert_allclose(read_gains(other.text, "franka").B, 20.0)  # franka's own
-    with pytest.raises(InputError, match=r"translational_stiffness = 900 N/m .* 0\.\.400 N/m"):
+    with pytest.raises(
+        InputError, match=field("gains", "translational_stiffness", "900", "0..400")
+    ):
         export_gains([900.0, 60.0, 0], "franka")
     over = convert([900.0, 60.0, 0], "franka")  # accepted: said in the file
     assert "# UNSAFE: translational_stiffness = 900 N/m is outside" in over.text
-    with pytest.raises(ValueError, match="one scalar for x, y and z"):
+    with pytest.raises(ValueError, match=mentions("translational_stiffness", "per axis")):
         convert(per_axis(), "franka")
 
 
@@ -147,13 +151,13 @@ def test_apparent_mass_matches_pinocchio():
 
 
 def test_bad_export_input_is_a_clear_error():
-    with pytest.raises(InputError, match="format: unknown 'abb'; allowed: franka"):
+    with pytest.raises(InputError, match=field("format", "unknown", "'abb'", "franka")):
         export_gains([1, 1, 0], "abb")
-    with pytest.raises(ValueError, match="needs the arm's apparent mass"):
+    with pytest.raises(ValueError, match=field("format", "robosuite", "mass")):
         export_gains([1, 1, 0], "robosuite")
-    with pytest.raises(InputError, match="mass: expected 1 or 3 positive"):
+    with pytest.raises(InputError, match=field("mass", "positive", "[-1.0, -1.0, -1.0]")):
         export_gains([1, 1, 0], "robosuite", mass=[-1.0])
-    with pytest.raises(ValueError, match="no damping ratio"):
+    with pytest.raises(ValueError, match=field("isaaclab", "damping ratio")):
         export_gains([0.0, 5.0, 0.0], "isaaclab")
     assert set(FORMATS) == {"franka", "ros2-admittance", "robosuite", "isaaclab", "yaml", "json"}
 
@@ -331,8 +335,9 @@ def test_the_header_reports_the_gains_and_mass_it_converted():
     assert "apparent end-point mass x, y, z = 4, 2.5, 1.6 kg (given by --mass)" in meta["notes"]
     ours = "our gains: k = 400, 250, 90 N/m; b = 40, 15, 24 N s/m; i = 1.5, 2.5, 3.5 N/(m s)"
     assert ours in meta["notes"]
-    assert len(meta["warnings"]) == 1 and "i = 1.5, 2.5, 3.5 N/(m s) is dropped" in (
-        meta["warnings"][0]
+    assert (
+        len(meta["warnings"]) == 1
+        and "i = 1.5, 2.5, 3.5 N/(m s) is dropped" in (meta["warnings"][0])
     )
     assert meta["unsafe"][0].startswith("the gains are not screened")
     assert meta["run_warnings"] == [] and meta["screen"] is None and meta["feasible"] is None
@@ -345,7 +350,7 @@ def test_the_warnings_and_refusals_carry_their_numbers():
     rs = convert([1000.0, 60.0, 0.0], "robosuite", mass=[3.0, 4.0, 5.0])
     assert any("kp = [333.3333, 250.0, 200.0] exceeds" in w for w in rs.warnings)
     # franka's range: dynamic_reconfigure would clamp 900 N/m to the top of 0..400
-    with pytest.raises(InputError, match="clamps it to 400, so the controller"):
+    with pytest.raises(InputError, match=field("gains", "900", "400")):
         export_gains([900.0, 60.0, 0.0], "franka")
     # isotropic: one value per gain for x, y and z (any difference is not)
     assert Gains.from_vector([100.0, 20.0, 1.0]).isotropic

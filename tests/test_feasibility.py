@@ -9,6 +9,8 @@ import pytest
 
 from imptune.optim import INFEASIBLE_FLOOR, Evaluated, deb_better, feasibility_rank, make_optimizer
 
+from .messages import mentions
+
 
 def _sample(rng, n):
     f = rng.choice([-1e6, -3.0, 0.0, 1e-12, 2.5, 7e4, 1e99, np.inf, np.nan], n)
@@ -44,11 +46,11 @@ def test_key_bounds_and_edge_cases():
 
 
 def test_bad_violations_are_rejected():
-    with pytest.raises(ValueError, match="violation must be >= 0"):
+    with pytest.raises(ValueError, match=mentions("violation", ">= 0", "-0.1")):
         feasibility_rank([1.0], [-0.1])
     opt = make_optimizer("random", [(0.0, 1.0)], seed=0)
     X = opt.ask()
-    with pytest.raises(ValueError, match="violation must have shape"):
+    with pytest.raises(ValueError, match=mentions("violation", "(10,)", "11")):
         opt.tell(X, np.zeros(len(X)), np.zeros(len(X) + 1))
 
 

@@ -9,6 +9,8 @@ import imptune
 from imptune import with_values
 from imptune.sim import kernel as Kn
 
+from .messages import field
+
 
 @pytest.fixture(scope="module")
 def short():
@@ -69,7 +71,7 @@ def test_a_diverging_neighbour_leaves_the_others_alone(short):
 def test_block_rejects_more_rows_than_lanes(short):
     from imptune.sim.plan import prepare
 
-    with pytest.raises(ValueError, match="a block holds 1 to 16 rows"):
+    with pytest.raises(ValueError, match=field("gains", "16", "17")):
         Kn.run_block(prepare(short).plan, np.ones((Kn.LANES + 1, 9)))
 
 
