@@ -23,6 +23,8 @@ from imptune.safety import screen_gains
 from imptune.scenario import scenario_to_dict, with_values
 from imptune.scenario.loader import save_scenario
 
+from .messages import field
+
 PAPER = "paper-calibrated"
 GOOD = [170.0, 29.0, 0.0]  # passes paper-calibrated's screen
 BAD = [1.173, 7.693, 3.395]  # eq. 17's own optimum there: 309 mm RMS, 2 elbow flips, 322 N
@@ -296,7 +298,9 @@ def test_franka_refuses_values_outside_its_ranges(capsys):
         "error: controller.orientation_stiffness: rotational_stiffness = 50 "
     )
     assert "range 0..30 N m/rad" in err
-    with pytest.raises(InputError, match=r"translational_stiffness = 900 N/m .*0\.\.400 N/m"):
+    with pytest.raises(
+        InputError, match=field("gains", "translational_stiffness", "900", "0..400")
+    ):
         export_gains([900.0, 60.0, 0.0], "franka", scenario=sc)
     stiff_posture = with_values(sc, {"controller.orientation_stiffness": 20.0,
                                      "controller.null_space_stiffness": 150.0})  # fmt: skip

@@ -28,6 +28,8 @@ from imptune.sim import laws
 from imptune.sim.plan import gains_to_axes, prepare
 from imptune.sim.reference import reference_rollout
 
+from .messages import field
+
 TILTED = Path(__file__).parents[1] / "examples" / "polishing-tilted-plate.toml"
 
 
@@ -148,19 +150,31 @@ def test_heights_read_from_npy_and_csv_files(tmp_path):
 @pytest.mark.parametrize(
     "fields, match",
     [
-        ({"heights": [[0.0, 0.0]], "spacing": [0.1, 0.1]}, r"heights: needs a rectangular grid"),
-        ({"heights": [[0.0, 0.0], [0.0]], "spacing": [0.1, 0.1]}, r"rectangular"),
-        ({"heights": [[0.0, 0.0], [0.0, 0.0]]}, r"spacing: needed for shape = 'heightmap'"),
+        (
+            {"heights": [[0.0, 0.0]], "spacing": [0.1, 0.1]},
+            field("surface.heights", "rectangular", "[2]"),
+        ),
+        (
+            {"heights": [[0.0, 0.0], [0.0]], "spacing": [0.1, 0.1]},
+            field("surface.heights", "rectangular", "[2, 1]"),
+        ),
+        (
+            {"heights": [[0.0, 0.0], [0.0, 0.0]]},
+            field("surface.spacing", "needed", "'heightmap'"),
+        ),
         (
             {"heights": [[0.0, 0.0], [0.0, 0.0]], "spacing": [0.1, 0.0]},
-            r"spacing\[1\]: must be > 0",
+            field("surface.spacing[1]", "> 0"),
         ),
-        ({"spacing": [0.1, 0.1]}, r"heights: needed for shape = 'heightmap'"),
+        ({"spacing": [0.1, 0.1]}, field("surface.heights", "needed", "'heightmap'")),
         (
             {"heights": [[0.0, 0.0], [0.0, 0.0]], "spacing": [0.1, 0.1], "normal": [1, 0, 0]},
-            r"normal: a height map's up is world \+z",
+            field("surface.normal", "+z"),
         ),
-        ({"heights_file": "/no/such/map.npy", "spacing": [0.1, 0.1]}, r"no such file"),
+        (
+            {"heights_file": "/no/such/map.npy", "spacing": [0.1, 0.1]},
+            field("surface.heights_file", "/no/such/map.npy", "no such file"),
+        ),
     ],
 )
 def test_bad_height_maps_are_named(fields, match):
@@ -176,7 +190,7 @@ def test_a_contact_path_off_the_grid_is_refused():
     sc = load_scenario(TILTED)
     d = scenario_to_dict(plane_as_heightmap(sc))
     d["plate"]["heights"] = [row[:5] for row in d["plate"]["heights"]]  # x only to 0.6 m
-    with pytest.raises(ScenarioError, match=r"task\.waypoints: the contact path leaves"):
+    with pytest.raises(ScenarioError, match=field("task.waypoints", "grid", "[0.2, 0.6]")):
         prepare(scenario_from_dict(d))
 
 
@@ -186,5 +200,5 @@ def test_the_mujoco_export_refuses_a_height_map_by_name():
     from imptune.infra.errors import InputError
 
     sc = with_values(plane_as_heightmap(tilted_plate()), {"plate.friction": 0.0})
-    with pytest.raises(InputError, match=r"surface\.shape: a height map is not exported"):
+    with pytest.raises(InputError, match=field("surface.shape", "height map")):
         export_scenario(sc)

@@ -15,6 +15,8 @@ from imptune.logs import LogTable, read_log
 from imptune.scenario import load_scenario
 from imptune.scenario.build import build_robot
 
+from .messages import field
+
 #: the plate the logs are made on: not the paper's, so the fit has to move
 TRUE = {
     "plate.stiffness": 3.0e4,
@@ -174,7 +176,7 @@ def test_robots_own_estimate_carries_its_error(run):
 def test_a_wrench_pushing_into_the_surface_is_refused(run):
     from imptune.infra.errors import InputError
 
-    with pytest.raises(InputError, match=r"wrench: the logged force points into the surface"):
+    with pytest.raises(InputError, match=field("wrench", "into the surface")):
         identify(_table(run, -run.contact_force), imptune.paper_scenario())
 
 

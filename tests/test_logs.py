@@ -8,6 +8,8 @@ import pytest
 from imptune.infra.errors import InputError
 from imptune.logs import read_log
 
+from .messages import field
+
 RATE = 500.0
 
 
@@ -61,7 +63,7 @@ def test_csv_millimetres_without_saying_is_an_error_naming_the_column(tmp_path):
     cols = _columns(t, q, qd, f, x)
     cols["x_m"] = x[:, 0] * 1000.0
     path = _write_csv(tmp_path / "a.csv", cols)
-    with pytest.raises(InputError, match=r"x_m: values up to 5.+look like millimetres"):
+    with pytest.raises(InputError, match=field("x_m", "5", "millimetres")):
         read_log(path)
     # stated, it is read
     log = read_log(path, units={"x": "mm"})
@@ -73,7 +75,7 @@ def test_csv_without_time_at_a_stated_rate(tmp_path):
     cols = _columns(t, q, qd, f, x)
     del cols["t_s"]
     path = _write_csv(tmp_path / "a.csv", cols)
-    with pytest.raises(InputError, match=r"t_s: no time column.+rate"):
+    with pytest.raises(InputError, match=field("t_s", "time column", "rate")):
         read_log(path)
     log = read_log(path, rate=20.0)
     np.testing.assert_allclose(log.t, np.arange(t.size) / 20.0)
@@ -97,7 +99,7 @@ def test_csv_missing_columns_are_named(tmp_path):
                         ("y_m", "y_m")):  # fmt: skip
         cols = _columns(t, q, qd, f, x)
         del cols[drop]
-        with pytest.raises(InputError, match=f"^{named}: missing"):
+        with pytest.raises(InputError, match=field(named, "missing")):
             read_log(_write_csv(tmp_path / f"{drop}.csv", cols))
 
 
@@ -113,7 +115,7 @@ def test_csv_non_monotonic_time_names_the_row(tmp_path):
     t, q, qd, f, x = _signals()
     t = t.copy()
     t[100] = t[98]
-    with pytest.raises(InputError, match=r"t_s: time is not strictly increasing at row 100"):
+    with pytest.raises(InputError, match=field("t_s", "increasing", "100")):
         read_log(_write_csv(tmp_path / "a.csv", _columns(t, q, qd, f, x)))
 
 
@@ -125,7 +127,7 @@ def test_csv_nan_runs_short_filled_long_refused(tmp_path):
     np.testing.assert_allclose(log.wrench[50:53, 2], 40.0 + t[50:53], atol=1e-6)
     assert any("fz_n: 3 NaN values" in n for n in log.notes)
     f[200:260, 0] = np.nan
-    with pytest.raises(InputError, match=r"fx_n: a run of 60 NaN values, rows 200-259"):
+    with pytest.raises(InputError, match=field("fx_n", "60", "NaN", "200-259")):
         read_log(_write_csv(tmp_path / "b.csv", _columns(t, q, qd, f, x)))
 
 
@@ -136,13 +138,13 @@ def test_csv_mapping_of_own_names_and_imptune_run_columns(tmp_path):
     cols["fx_plate_n"] = cols.pop("fx_n")
     log = read_log(_write_csv(tmp_path / "a.csv", cols), columns={"t_s": "time"})
     np.testing.assert_array_equal(log.wrench[:, 0], f[:, 0])
-    with pytest.raises(InputError, match="columns: t_s = 'clock': no such column"):
+    with pytest.raises(InputError, match=field("columns", "t_s", "'clock'")):
         read_log(tmp_path / "a.csv", columns={"t_s": "clock"})
 
 
 def test_unknown_file_type_is_refused(tmp_path):
     (tmp_path / "a.txt").write_text("t_s\n0\n")
-    with pytest.raises(InputError, match=r"log: a.txt: unknown log type"):
+    with pytest.raises(InputError, match=field("log", "a.txt", "unknown")):
         read_log(tmp_path / "a.txt")
 
 
@@ -261,18 +263,16 @@ def test_bag_mapping_errors_name_the_key(tmp_path):
     t_js, t_w, q, qd, f = _streams(S=20)
     _write_ros2(tmp_path / "bag", _messages(ts, t_js, t_w, q, qd, f), ts)
     bad = {"topics": {"joint_states": "/joint_states", "wrench": "/wrench"}}
-    with pytest.raises(InputError, match=r"mapping.topics.wrench: '/wrench' is not in the bag"):
+    with pytest.raises(InputError, match=field("mapping.topics.wrench", "'/wrench'")):
         read_log(tmp_path / "bag", bad)
-    with pytest.raises(InputError, match=r"mapping.topics.wrench: missing"):
+    with pytest.raises(InputError, match=field("mapping.topics.wrench", "missing")):
         read_log(tmp_path / "bag", {"topics": {"joint_states": "/joint_states"}})
-    with pytest.raises(InputError, match=r"mapping.frames.colour: unknown"):
+    with pytest.raises(InputError, match=field("mapping.frames.colour", "unknown")):
         read_log(tmp_path / "bag", {**MAPPING, "frames": {"colour": "red"}})
     wrong_tool = {**MAPPING, "frames": {"wrench": "tool", "tool": "flange"}}
-    with pytest.raises(
-        InputError, match=r"mapping.frames.tool: the wrench is stamped in frame 'tool0'"
-    ):
+    with pytest.raises(InputError, match=field("mapping.frames.tool", "'tool0'", "'flange'")):
         read_log(tmp_path / "bag", wrong_tool)
-    with pytest.raises(InputError, match=r"mapping: a bag needs a mapping"):
+    with pytest.raises(InputError, match=field("mapping", "joint_states", "wrench")):
         read_log(tmp_path / "bag")
 
 
@@ -282,7 +282,7 @@ def test_bag_without_rosbags_says_how_to_install(tmp_path, monkeypatch):
     (tmp_path / "a.bag").write_bytes(b"")
     monkeypatch.setitem(sys.modules, "rosbags", None)  # as if not installed
     monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)
-    with pytest.raises(InputError, match=r"log: reading ROS bags needs .+imptune\[logs\]"):
+    with pytest.raises(InputError, match=field("log", "rosbags", "imptune[logs]")):
         read_log(tmp_path / "a.bag", MAPPING)
 
 
@@ -309,11 +309,13 @@ def test_csv_with_frankas_estimate_columns(tmp_path):
     # stated figures replace the defaults; a frame other than the estimate's is refused
     log = read_log(tmp_path / "franka.csv", wrench_noise=0.3, wrench_bias=[1.0, 1.0, 4.0])
     assert log.wrench_noise == (0.3, 0.3, 0.3) and log.wrench_bias == (1.0, 1.0, 4.0)
-    with pytest.raises(InputError, match=r"wrench_frame: 'tool', but O_F_ext_hat_K is .+world"):
+    with pytest.raises(
+        InputError, match=field("wrench_frame", "'tool'", "O_F_ext_hat_K", "world")
+    ):
         read_log(tmp_path / "franka.csv", wrench_frame="tool")
-    with pytest.raises(InputError, match=r"wrench_noise: expected 3 finite numbers >= 0"):
+    with pytest.raises(InputError, match=field("wrench_noise", "3", ">= 0", "[-1.0, 0.0, 0.0]")):
         read_log(tmp_path / "franka.csv", wrench_noise=[-1.0, 0.0, 0.0])
-    with pytest.raises(InputError, match=r"wrench_bias: expected 3 numbers"):
+    with pytest.raises(InputError, match=field("wrench_bias", "3", "[1.0, 2.0]")):
         read_log(tmp_path / "franka.csv", wrench_bias=[1.0, 2.0])
     # K_F_ext_hat_K is in the stiffness frame, taken for the tool's
     kcols = {k.replace("O_F", "K_F"): v for k, v in cols.items()}
@@ -326,7 +328,7 @@ def test_csv_wrench_sign_flips_and_is_said(tmp_path):
     log = read_log(path, wrench_sign=-1)
     np.testing.assert_allclose(log.wrench[:, :3], -f)
     assert any("sign flipped" in n for n in log.notes)
-    with pytest.raises(InputError, match=r"wrench_sign: expected 1 or -1"):
+    with pytest.raises(InputError, match=field("wrench_sign", "1", "-1", "2")):
         read_log(path, wrench_sign=2)
 
 
@@ -391,17 +393,24 @@ def test_bag_with_frankas_state_reads_its_estimate(tmp_path):
 def test_bag_estimate_errors_name_the_key(tmp_path):
     pytest.importorskip("rosbags")
     bag = _franka_bag(tmp_path / "franka.bag", S=40)
-    with pytest.raises(InputError, match=r"mapping.wrench.field: franka_msgs/msg/FrankaState "
-                       r"has no field 'O_F_ext'; its fields: header, q, O_F_ext_hat_K"):
+    no_field = field(
+        "mapping.wrench.field", "FrankaState", "'O_F_ext'", "header, q, O_F_ext_hat_K"
+    )
+    with pytest.raises(InputError, match=no_field):
         read_log(bag, {**FRANKA_MAPPING, "wrench": {"field": "O_F_ext"}})
-    with pytest.raises(InputError, match=r"mapping.wrench.field: q of .+ neither a Wrench nor 6"):
+    with pytest.raises(InputError, match=field("mapping.wrench.field", "q", "Wrench", "6")):
         read_log(bag, {**FRANKA_MAPPING, "wrench": {"field": "q"}})
-    with pytest.raises(InputError, match=r"mapping.frames.wrench: 'tool', but O_F_ext_hat_K is "
-                       r"expressed in the base \(world\) frame"):
+    tool = field("mapping.frames.wrench", "'tool'", "O_F_ext_hat_K", "world")
+    with pytest.raises(InputError, match=tool):
         read_log(bag, {**FRANKA_MAPPING, "frames": {"wrench": "tool"}})
-    with pytest.raises(InputError, match=r"mapping.wrench.noise_n: expected 3 finite numbers"):
-        read_log(bag, {**FRANKA_MAPPING, "wrench": {"field": "O_F_ext_hat_K",
-                                                    "noise_n": [1.0, float("nan"), 1.0]}})
-    with pytest.raises(InputError, match=r"mapping.wrench.bias_n: expected 3 numbers"):
+    with pytest.raises(InputError, match=field("mapping.wrench.noise_n", "finite", "nan")):
+        read_log(
+            bag,
+            {
+                **FRANKA_MAPPING,
+                "wrench": {"field": "O_F_ext_hat_K", "noise_n": [1.0, float("nan"), 1.0]},
+            },
+        )
+    with pytest.raises(InputError, match=field("mapping.wrench.bias_n", "3", "'big'")):
         read_log(bag, {**FRANKA_MAPPING, "wrench": {"field": "O_F_ext_hat_K",
                                                     "bias_n": "big"}})  # fmt: skip

@@ -29,17 +29,20 @@ from imptune.optim import (
 )
 from imptune.optim.base import _REGISTRY, NonFinitePenalty
 
+from .messages import field, mentions
+
 
 def sphere(X):
     return np.sum(X**2, axis=1)
 
 
 def test_duplicate_registration_is_rejected():
-    with pytest.raises(ValueError, match="'bees' is already registered"):
+    with pytest.raises(ValueError, match=mentions("'bees'", "registered")):
         @register_optimizer("bees")
         class Again(RandomSearch):
             pass
-    with pytest.raises(ValueError, match="already registered"):
+
+    with pytest.raises(ValueError, match=mentions("'nelder-mead'", "registered")):
         @register_optimizer("Nelder_Mead")  # same name once normalised
         class Again2(RandomSearch):
             pass
@@ -47,6 +50,7 @@ def test_duplicate_registration_is_rejected():
 
 def test_registering_a_new_optimizer_makes_it_available():
     try:
+
         @register_optimizer("test-corner")
         class Corner(Optimizer):
             def _ask(self):
@@ -65,18 +69,17 @@ def test_registering_a_new_optimizer_makes_it_available():
 
 
 def test_unknown_name_lists_the_known_ones():
-    with pytest.raises(ValueError, match="unknown optimizer 'simplex'; known optimizers: bees"):
+    with pytest.raises(ValueError, match=mentions("'simplex'", "bees", "nelder-mead")):
         make_optimizer("simplex", [(0, 1)])
-    with pytest.raises(ValueError, match="nelder-mead"):
+    with pytest.raises(ValueError, match=mentions("'powell'", "nelder-mead")):
         minimize(sphere, [(0, 1)], "powell")
     assert get_optimizer_class("Nelder_Mead") is get_optimizer_class("nelder-mead")
 
 
 def test_unknown_option_names_the_key_and_the_allowed_ones():
-    with pytest.raises(ValueError, match=r"unknown option 'nghh' for optimizer 'bees'; "
-                                         r"allowed options: n, m, e, nep, nsp, ngh,"):
+    with pytest.raises(ValueError, match=mentions("'nghh'", "'bees'", "n, m, e, nep, nsp, ngh")):
         make_optimizer("bees", [(0, 1)], options={"nghh": 0.2})
-    with pytest.raises(ValueError, match="unknown option 'seed'"):
+    with pytest.raises(ValueError, match=mentions("unknown", "'seed'", "swarm_size")):
         make_optimizer("pso", [(0, 1)], options={"seed": 1})
     assert get_optimizer_class("pso").default_options()["w"] == 0.7298
 
@@ -84,19 +87,19 @@ def test_unknown_option_names_the_key_and_the_allowed_ones():
 @pytest.mark.parametrize(
     ("name", "options", "match"),
     [
-        ("pso", {"swarm_size": 1}, r"^swarm_size must be an integer in \[2, inf\]"),
-        ("pso", {"w": 1.5}, r"^w \(inertia weight\)"),
-        ("random", {"batch_size": 0}, r"^batch_size"),
-        ("de", {"strategy": "best3bin"}, r"^strategy must be one of"),
-        ("de", {"mutation": (1.0, 0.5)}, r"^mutation must satisfy min < max"),
-        ("de", {"recombination": 1.5}, r"^recombination"),
-        ("cmaes", {"sigma0": 0.0}, r"^sigma0"),
-        ("cmaes", {"cma_options": {"bounds": [0, 1]}}, r"^cma_options: 'bounds' is managed"),
-        ("nelder-mead", {"x0": [2.0]}, r"^x0 must be finite and inside the bounds"),
-        ("nelder-mead", {"step": 0.7}, r"^step"),
-        ("hooke-jeeves", {"x0": [0.5, 0.5]}, r"^x0 must have shape \(1,\)"),
-        ("hooke-jeeves", {"reduction": 1.0}, r"^reduction"),
-        ("hooke-jeeves", {"tol": 0.0}, r"^tol"),
+        ("pso", {"swarm_size": 1}, field("swarm_size", "[2, inf]", "1")),
+        ("pso", {"w": 1.5}, field("w", "[0.0, 1.0)", "1.5")),
+        ("random", {"batch_size": 0}, field("batch_size", "0")),
+        ("de", {"strategy": "best3bin"}, field("strategy", "best1bin", "'best3bin'")),
+        ("de", {"mutation": (1.0, 0.5)}, field("mutation", "min < max", "(1.0, 0.5)")),
+        ("de", {"recombination": 1.5}, field("recombination", "1.5")),
+        ("cmaes", {"sigma0": 0.0}, field("sigma0", "0.0")),
+        ("cmaes", {"cma_options": {"bounds": [0, 1]}}, field("cma_options", "'bounds'")),
+        ("nelder-mead", {"x0": [2.0]}, field("x0", "bounds", "[2.0]")),
+        ("nelder-mead", {"step": 0.7}, field("step", "0.7")),
+        ("hooke-jeeves", {"x0": [0.5, 0.5]}, field("x0", "(1,)", "(2,)")),
+        ("hooke-jeeves", {"reduction": 1.0}, field("reduction", "1.0")),
+        ("hooke-jeeves", {"tol": 0.0}, field("tol", "0.0")),
     ],
 )
 def test_option_values_are_validated(name, options, match):
@@ -111,9 +114,9 @@ def test_bounds_forms():
     assert as_bounds(pairs) is pairs
     assert np.array_equal(pairs.as_array(), [[0, 1], [-2, 3]])
     assert np.array_equal(pairs.width, [1, 5]) and pairs.dim == 2
-    with pytest.raises(ValueError, match="p_min and p_max must have the same length"):
+    with pytest.raises(ValueError, match=field("bounds", "p_min", "p_max", "2", "1")):
         Bounds([0, 1], [2])
-    with pytest.raises(ValueError, match="must not be empty"):
+    with pytest.raises(ValueError, match=field("bounds", "p_min", "empty")):
         Bounds([], [])
 
 
@@ -137,20 +140,22 @@ def test_default_budget():
 
 
 def test_both_budgets_the_first_reached_wins():
-    result = minimize(sphere, [(-1, 2)], "random", seed=0, max_iter=3, max_evals=1000,
-                      vectorized=True)
+    result = minimize(
+        sphere, [(-1, 2)], "random", seed=0, max_iter=3, max_evals=1000, vectorized=True
+    )
     assert result.nit == 3 and result.nfev == 30
-    result = minimize(sphere, [(-1, 2)], "random", seed=0, max_iter=30, max_evals=45,
-                      vectorized=True)
+    result = minimize(
+        sphere, [(-1, 2)], "random", seed=0, max_iter=30, max_evals=45, vectorized=True
+    )
     assert result.nit == 4 and result.nfev == 45 and "cut short" in result.message
 
 
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"max_iter": 0}, r"^max_iter must be an integer in \[1, inf\]"),
-        ({"max_evals": -5}, r"^max_evals must be an integer"),
-        ({"max_evals": 2.5}, r"^max_evals must be an integer"),
+        ({"max_iter": 0}, field("max_iter", "[1, inf]", "0")),
+        ({"max_evals": -5}, field("max_evals", "integer", "-5")),
+        ({"max_evals": 2.5}, field("max_evals", "integer", "2.5")),
     ],
 )
 def test_bad_budgets(kwargs, match):
@@ -159,11 +164,11 @@ def test_bad_budgets(kwargs, match):
 
 
 def test_bad_objectives():
-    with pytest.raises(ValueError, match="fun must be callable"):
+    with pytest.raises(ValueError, match=field("fun", "callable", "None")):
         minimize(None, [(0, 1)], "random")
-    with pytest.raises(ValueError, match="returned 1 values for a batch of 10"):
+    with pytest.raises(ValueError, match=mentions("objective", "1 values", "10 points")):
         minimize(lambda X: [0.0], [(0, 1)], "random", vectorized=True)
-    with pytest.raises(TypeError, match="must return real numbers"):
+    with pytest.raises(TypeError, match=mentions("objective", "real numbers", "'abc'")):
         minimize(lambda x: "abc", [(0, 1)], "random")
 
 
@@ -179,20 +184,22 @@ def test_the_objective_gets_a_private_copy():
 
 def test_resume_rejects_mismatched_arguments():
     part = minimize(sphere, [(0, 1)] * 2, "bees", seed=1, max_iter=3, vectorized=True)
-    with pytest.raises(ValueError, match="made with method 'bees', not 'pso'"):
+    with pytest.raises(ValueError, match=field("resume_from", "'bees'", "'pso'")):
         minimize(sphere, [(0, 1)] * 2, "pso", resume_from=part, vectorized=True)
-    with pytest.raises(ValueError, match="different bounds"):
+    with pytest.raises(ValueError, match=field("resume_from", "bounds")):
         minimize(sphere, [(0, 2)] * 2, "bees", resume_from=part, vectorized=True)
-    with pytest.raises(ValueError, match="options"):
-        minimize(sphere, [(0, 1)] * 2, "bees", resume_from=part, options={"ngh": 0.2},
-                 vectorized=True)
-    with pytest.raises(ValueError, match="original integer seed 1"):
+    with pytest.raises(ValueError, match=field("resume_from", "options", "{'ngh': 0.2}")):
+        minimize(
+            sphere, [(0, 1)] * 2, "bees", resume_from=part, options={"ngh": 0.2}, vectorized=True
+        )
+    with pytest.raises(ValueError, match=field("resume_from", "seed", "1")):
         minimize(sphere, [(0, 1)] * 2, "bees", resume_from=part, seed=2, vectorized=True)
-    with pytest.raises(ValueError, match="resume_from must be a Checkpoint"):
+    with pytest.raises(ValueError, match=field("resume_from", "Checkpoint")):
         minimize(sphere, [(0, 1)] * 2, "bees", resume_from="checkpoint.pkl")
     # The same integer seed is accepted.
-    full = minimize(sphere, [(0, 1)] * 2, "bees", resume_from=part, seed=1, max_iter=5,
-                    vectorized=True)
+    full = minimize(
+        sphere, [(0, 1)] * 2, "bees", resume_from=part, seed=1, max_iter=5, vectorized=True
+    )
     assert full.nit == 5
 
 
@@ -200,9 +207,9 @@ def test_replay_detects_divergence():
     part = minimize(sphere, [(0, 1)] * 2, "pso", seed=1, max_iter=3, vectorized=True)
     other = make_optimizer("pso", [(0, 1)] * 2, seed=2)
     ck = part.checkpoint
-    with pytest.raises(RuntimeError, match="replay diverged at iteration 1"):
+    with pytest.raises(RuntimeError, match=mentions("replay", "diverged", "iteration 1")):
         replay(other, ck.X, ck.f, ck.batch_sizes)
-    with pytest.raises(ValueError, match="no optimizer state"):
+    with pytest.raises(ValueError, match=mentions("optimizer state", "'replay'")):
         ck.optimizer_state = None
         restore_optimizer(ck, mode="state")
     restored = restore_optimizer(ck, mode="replay")
@@ -215,7 +222,7 @@ def test_finished_optimizer_refuses_to_ask():
         X = opt.ask()
         opt.tell(X, sphere(X))
     assert "tol" in opt.message
-    with pytest.raises(RuntimeError, match="has stopped"):
+    with pytest.raises(RuntimeError, match=mentions("HookeJeeves", "stopped")):
         opt.ask()
 
 
@@ -261,7 +268,7 @@ def test_bridge_threads_stop_on_close_and_on_garbage_collection():
 def test_a_rejected_tell_leaves_the_bridge_usable():
     opt = make_optimizer("de", [(0.0, 1.0)] * 2, seed=0)
     X = opt.ask()
-    with pytest.raises(ValueError, match="f must have shape"):
+    with pytest.raises(ValueError, match=field("tell", "f", "(30,)", "(1,)")):
         opt.tell(X, [1.0])  # rejected before it reaches scipy; the bridge still waits
     opt.tell(X, np.zeros(len(X)))
     assert opt.nit == 1
