@@ -18,6 +18,8 @@ from imptune.sim import kernel as Kn
 from imptune.sim.plan import prepare
 from imptune.sim.reference import reference_rollout
 
+from .messages import field
+
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "panda-press.toml"
 
 
@@ -161,7 +163,8 @@ def test_null_space_gains_need_one_value_per_joint(example):
     from imptune.scenario import ScenarioError
 
     # a preset's joints are known at load: refused there, before any planning
-    with pytest.raises(ScenarioError, match=r"controller\.null_space_stiffness: needs one value"):
+    named = field("controller.null_space_stiffness", "joint", "(7)")
+    with pytest.raises(ScenarioError, match=named):
         with_values(example, {"controller.null_space_stiffness": [1.0, 2.0]})
 
 

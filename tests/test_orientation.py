@@ -11,6 +11,8 @@ from scipy.spatial.transform import Rotation
 
 from imptune.sim import orientation as OR
 
+from .messages import field
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
@@ -165,7 +167,8 @@ def test_a_six_joint_arm_holding_the_full_pose_gets_no_posture_torque():
     base = imptune.load_scenario(EXAMPLES / "ur5-tilted-plate.toml")
     short = {"task.segments[0].duration": 0.1, "task.segments[1].duration": 0.05}
     posture = {"controller.null_space_stiffness": 20.0, "controller.null_space_damping": 3.0}
-    with pytest.raises(ScenarioError, match=r"controller\.null_space_stiffness: .*has none"):
+    no_null_space = field("controller.null_space_stiffness", "null space", "(6)")
+    with pytest.raises(ScenarioError, match=no_null_space):
         with_values(base, short | posture)
     free = prepare(with_values(base, short))
     controller = free.plan.controller._replace(
@@ -390,10 +393,16 @@ def test_targets_and_damping_conventions(press):
 @pytest.mark.parametrize(
     ("values", "message"),
     [
-        ({"controller.orientation_rpy_deg": [0.0, 0.0, 0.0]}, r"orientation_rpy_deg"),
-        ({"controller.orientation": "rpy"}, r"orientation_rpy_deg"),
-        ({"controller.orientation_stiffness": [1.0, 2.0]}, r"orientation_stiffness"),
-        ({"controller.orientation": "sideways"}, r"controller\.orientation"),
+        (
+            {"controller.orientation_rpy_deg": [0.0, 0.0, 0.0]},
+            field("controller.orientation_rpy_deg", "'rpy'"),
+        ),
+        ({"controller.orientation": "rpy"}, field("controller.orientation_rpy_deg", "'rpy'")),
+        (
+            {"controller.orientation_stiffness": [1.0, 2.0]},
+            field("controller.orientation_stiffness", "3", "2"),
+        ),
+        ({"controller.orientation": "sideways"}, field("controller.orientation", "'sideways'")),
     ],
 )
 def test_bad_orientation_input_names_the_field(press, values, message):
