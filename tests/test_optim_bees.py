@@ -7,6 +7,8 @@ import pytest
 
 from imptune.optim import BeesAlgorithm, minimize
 
+from .messages import field
+
 BOX = [(-5.0, 5.0), (0.0, 2.0), (10.0, 30.0)]
 WIDTH = np.array([10.0, 2.0, 20.0])
 
@@ -184,25 +186,25 @@ def test_nan_initial_population_recovers():
 @pytest.mark.parametrize(
     ("params", "match"),
     [
-        ({"e": 8}, r"^e \(elite sites, at most m=7\) must be an integer in \[1, 7\], got 8"),
-        ({"m": 11}, r"^m \(selected sites, at most n=10\) must be an integer in \[1, 10\]"),
-        ({"n": 0}, r"^n \(number of scouts\) must be an integer in \[1, inf\]"),
-        ({"n": -3}, r"^n \(number of scouts\)"),
-        ({"e": 0}, r"^e \(elite sites"),
-        ({"nep": 0}, r"^nep \(foragers per elite site\)"),
-        ({"nsp": -1}, r"^nsp \(foragers per other selected site\)"),
-        ({"n": 2.5}, r"^n \(number of scouts\) must be an integer"),
-        ({"m": True}, r"^m \(selected sites"),
-        ({"ngh": 0.0}, r"^ngh .* must be a finite real number in \(0.0, 1.0\], got 0.0"),
-        ({"ngh": -0.1}, r"^ngh "),
-        ({"ngh": 1.5}, r"^ngh "),
-        ({"ngh": float("nan")}, r"^ngh "),
-        ({"shrink_factor": 0.0}, r"^shrink_factor must be a finite real number in \(0.0, 1.0\]"),
-        ({"shrink_factor": 1.2}, r"^shrink_factor "),
-        ({"stlim": 0}, r"^stlim \(stagnation limit\) must be an integer in \[1, inf\]"),
-        ({"shrinking": "yes"}, r"^shrinking must be True or False"),
-        ({"abandonment": 1}, r"^abandonment must be True or False"),
-        ({"init": "sobol"}, r"^init must be 'lhs' or 'uniform'"),
+        ({"e": 8}, field("e", "m=7", "[1, 7]", "8")),
+        ({"m": 11}, field("m", "n=10", "[1, 10]", "11")),
+        ({"n": 0}, field("n", "[1, inf]", "0")),
+        ({"n": -3}, field("n", "[1, inf]", "-3")),
+        ({"e": 0}, field("e", "[1, 7]", "0")),
+        ({"nep": 0}, field("nep", "[1, inf]", "0")),
+        ({"nsp": -1}, field("nsp", "[1, inf]", "-1")),
+        ({"n": 2.5}, field("n", "integer", "2.5")),
+        ({"m": True}, field("m", "integer", "True")),
+        ({"ngh": 0.0}, field("ngh", "(0.0, 1.0]", "0.0")),
+        ({"ngh": -0.1}, field("ngh", "(0.0, 1.0]", "-0.1")),
+        ({"ngh": 1.5}, field("ngh", "(0.0, 1.0]", "1.5")),
+        ({"ngh": float("nan")}, field("ngh", "finite", "nan")),
+        ({"shrink_factor": 0.0}, field("shrink_factor", "(0.0, 1.0]", "0.0")),
+        ({"shrink_factor": 1.2}, field("shrink_factor", "(0.0, 1.0]", "1.2")),
+        ({"stlim": 0}, field("stlim", "[1, inf]", "0")),
+        ({"shrinking": "yes"}, field("shrinking", "True", "False", "'yes'")),
+        ({"abandonment": 1}, field("abandonment", "True", "False", "1")),
+        ({"init": "sobol"}, field("init", "'lhs'", "'uniform'", "'sobol'")),
     ],
 )
 def test_parameter_validation(params, match):
@@ -214,7 +216,7 @@ def test_seed_accepts_int_and_generator_but_not_junk():
     a = BeesAlgorithm(BOX, seed=3).ask()
     b = BeesAlgorithm(BOX, seed=np.random.default_rng(3)).ask()
     assert np.array_equal(a, b)
-    with pytest.raises(ValueError, match="seed"):
+    with pytest.raises(ValueError, match=field("seed", "Generator", "'three'")):
         BeesAlgorithm(BOX, seed="three")
-    with pytest.raises(ValueError, match="seed"):
+    with pytest.raises(ValueError, match=field("seed", "non-negative", "-1")):
         BeesAlgorithm(BOX, seed=-1)

@@ -28,6 +28,8 @@ from imptune.optim import (
     minimize,
 )
 
+from .messages import field, mentions
+
 OPTIMIZERS = available_optimizers()
 LOCAL = {"nelder-mead", "hooke-jeeves"}
 STOCHASTIC = [name for name in OPTIMIZERS if name not in LOCAL]
@@ -294,9 +296,10 @@ def test_state_dict_or_replay_restores_the_optimizer(name):
         restored = make_optimizer(name, bounds, seed=999)
         restored.load_state_dict(state)
     else:
-        with pytest.raises(NotImplementedError, match="replay"):
+        cls = type(opt).__name__
+        with pytest.raises(NotImplementedError, match=mentions(cls, "imptune.optim.replay")):
             opt.state_dict()
-        with pytest.raises(TypeError, match="replay"):
+        with pytest.raises(TypeError, match=mentions(cls, "pickled", "imptune.optim.replay")):
             pickle.dumps(opt)
         restored = None
     for _ in range(4):
@@ -316,9 +319,10 @@ def test_ask_is_idempotent_and_tell_is_checked(name):
     X = opt.ask()
     assert X is opt.ask()
     assert not X.flags.writeable
-    with pytest.raises(ValueError, match="f must have shape"):
+    n = X.shape[0]
+    with pytest.raises(ValueError, match=field("tell", "f", f"({n},)", f"({n + 1},)")):
         opt.tell(X, np.zeros(X.shape[0] + 1))
-    with pytest.raises(ValueError, match="batch returned by the last ask"):
+    with pytest.raises(ValueError, match=field("tell", "X", "ask()", f"({n}, 2)")):
         opt.tell(X + 0.5, np.zeros(X.shape[0]))
     opt.tell(X.copy(), np.arange(X.shape[0], dtype=float))
     assert opt.nit == 1 and opt.nfev == X.shape[0] and opt.best_f == 0.0
@@ -330,13 +334,13 @@ def test_ask_is_idempotent_and_tell_is_checked(name):
 @pytest.mark.parametrize(
     ("bounds", "match"),
     [
-        ([(1.0, 0.0)], "p_min must be strictly less than p_max"),
-        ([(0.0, 1.0), (2.0, 2.0)], "dimension 1 has p_min=2.0"),
-        ([], "shape"),
-        ([(0.0, np.inf)], "finite"),
-        ([(np.nan, 1.0)], "finite"),
-        ([0.0, 1.0], "shape"),
-        ([(0.0, 1.0, 2.0)], "shape"),
+        ([(1.0, 0.0)], field("bounds", "p_min < p_max", "p_min=1.0", "p_max=0.0")),
+        ([(0.0, 1.0), (2.0, 2.0)], field("bounds", "dimension 1", "p_min=2.0", "p_max=2.0")),
+        ([], field("bounds", "(d, 2)", "(0,)")),
+        ([(0.0, np.inf)], field("bounds", "p_max", "finite", "[inf]")),
+        ([(np.nan, 1.0)], field("bounds", "p_min", "finite", "[nan]")),
+        ([0.0, 1.0], field("bounds", "(d, 2)", "(2,)")),
+        ([(0.0, 1.0, 2.0)], field("bounds", "(d, 2)", "(1, 3)")),
     ],
 )
 def test_bad_bounds_are_rejected(name, bounds, match):

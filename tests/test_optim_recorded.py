@@ -20,6 +20,8 @@ import pytest
 
 from imptune.optim import available_optimizers, make_optimizer, minimize, replay
 
+from .messages import mentions
+
 RECORD = Path(__file__).resolve().parent / "data" / "recorded_optimizer_runs.json"
 BOUNDS = [(-5.0, 5.0), (-1.0, 3.0), (0.0, 10.0)]
 CENTRE = np.array([1.2, 0.4, 7.7])
@@ -58,5 +60,5 @@ def test_replay_detects_a_changed_truncated_last_batch():
     replay(make_optimizer("pso", BOUNDS, seed=3), ck.X, ck.f, ck.batch_sizes)  # fine as is
     X = np.array(ck.X, copy=True)
     X[-1, 0] += 1e-3  # a point of the truncated batch that the optimizer would not ask
-    with pytest.raises(RuntimeError, match="truncated last batch"):
+    with pytest.raises(RuntimeError, match=mentions("replay", "diverged", "truncated")):
         replay(make_optimizer("pso", BOUNDS, seed=3), X, ck.f, ck.batch_sizes)

@@ -24,6 +24,8 @@ from imptune.scenario import (
     scenario_to_dict,
 )
 
+from .messages import mentions
+
 FAST = settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
@@ -268,7 +270,7 @@ def test_ask_tell_contract(name, seed, data):
         best, nfev, told = math.inf, 0, []
         for it in range(3):
             if opt.done:  # stopped by itself (e.g. all values equal): ask must refuse
-                with pytest.raises(RuntimeError, match="stopped"):
+                with pytest.raises(RuntimeError, match=mentions(type(opt).__name__, "stopped")):
                     opt.ask()
                 break
             X = opt.ask()
