@@ -15,6 +15,8 @@ from imptune.scenario import save_scenario, scenario_from_dict, with_values
 from imptune.scenario.loader import scenario_to_dict
 from imptune.tuning.pareto import ParetoResult, _non_dominated, pareto_front, run_objectives
 
+from .messages import field
+
 
 @pytest.fixture(scope="module")
 def quick():
@@ -55,7 +57,8 @@ def test_pick_rules_follow_their_definitions():
         np.ptp(F, axis=0) > 0, np.ptp(F, axis=0), 1
     )
     assert r.pick("knee") == int(np.argmin(np.linalg.norm(scaled, axis=1))) == 2
-    with pytest.raises(InputError, match="rule: unknown 'best'; allowed: position-limit"):
+    unknown = field("rule", "unknown", "'best'", "position-limit", "knee")
+    with pytest.raises(InputError, match=unknown):
         r.pick("best")
 
 
@@ -96,13 +99,13 @@ def test_missing_pymoo_is_a_clear_error(quick, monkeypatch):
 
 
 def test_bad_budgets_name_the_argument_and_the_cli_the_flag(quick, tmp_path, capsys):
-    with pytest.raises(InputError, match="pop_size: must be an integer >= 4"):
+    with pytest.raises(InputError, match=field("pop_size", ">= 4", "2")):
         pareto_front(quick, pop_size=2)
-    with pytest.raises(InputError, match="generations: must be an integer >= 1"):
+    with pytest.raises(InputError, match=field("generations", ">= 1", "0")):
         pareto_front(quick, generations=0)
-    with pytest.raises(InputError, match="workers: must be >= 1"):
+    with pytest.raises(InputError, match=field("workers", ">= 1", "0")):
         pareto_front(quick, workers=0)
-    with pytest.raises(InputError, match="seed: must be an integer >= 0"):
+    with pytest.raises(InputError, match=field("seed", ">= 0", "-1")):
         pareto_front(quick, seed=-1)
     for argv, message in (
         (["--pop", "2"], "error: --pop: must be an integer >= 4"),

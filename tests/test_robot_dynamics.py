@@ -10,6 +10,7 @@ from imptune.robot import lagrange_euler as le
 from imptune.robot.model import RobotModel
 from imptune.robot.presets import PRESETS, paper_robot
 
+from .messages import field
 from .pinocchio_oracle import to_pinocchio
 
 TOL = 1e-9
@@ -165,7 +166,7 @@ def test_slender_rods_need_link1_inertia():
     up = np.array([0.0, np.pi / 2, 0.0])
     slender = paper_robot(link1_radius=0.0)
     assert abs(np.linalg.det(slender.mass_matrix(up))) < 1e-12
-    with pytest.raises(ValueError, match="singular"):
+    with pytest.raises(ValueError, match=field("forward_dynamics", "singular")):
         slender.forward_dynamics(up, np.zeros(3), np.zeros(3))
     assert np.linalg.det(paper_robot().mass_matrix(up)) > 1e-6
 
@@ -200,15 +201,15 @@ def test_energy_is_conserved_without_control(name):
 
 def test_model_validation_names_the_field():
     good = paper_robot()
-    with pytest.raises(ValueError, match="mass"):
+    with pytest.raises(ValueError, match=field("mass", ">= 0")):
         good.with_changes(mass=np.array([5.0, -1.0, 5.0]))
-    with pytest.raises(ValueError, match=r"inertia\[1\]"):
+    with pytest.raises(ValueError, match=field("inertia[1]", "semi-definite")):
         bad = good.inertia.copy()
         bad[1] = -np.eye(3)
         good.with_changes(inertia=bad)
-    with pytest.raises(ValueError, match="dh"):
+    with pytest.raises(ValueError, match=field("dh", "(n, 4)", "(3, 3)")):
         good.with_changes(dh=np.zeros((3, 3)))
-    with pytest.raises(ValueError, match="q: expected shape"):
+    with pytest.raises(ValueError, match=field("q", "(3,)", "(4,)")):
         good.fk(np.zeros(4))
     assert not good.dh.flags.writeable
 

@@ -28,6 +28,8 @@ from imptune.robot.model import RobotModel  # noqa: E402
 from imptune.robot.presets import paper_robot, planar_2r, puma560  # noqa: E402
 from imptune.scenario import ScenarioError, with_values  # noqa: E402
 
+from .messages import field, mentions  # noqa: E402
+
 DATA = Path(__file__).parent / "data" / "robots"
 TOL = 1e-9
 TOOL = np.array([0.01, -0.02, 0.05])
@@ -286,24 +288,30 @@ def test_the_paper_arm_from_a_urdf_simulates_like_the_dh_preset(tmp_path):
 @pytest.mark.parametrize(
     "robot, message",
     [
-        ({"file": "missing.urdf"}, "robot.file: no such file"),
+        ({"file": "missing.urdf"}, field("robot.file", "missing.urdf")),
         (
             {"file": str(DATA / "arm3.xml"), "tip_link": "hand"},
-            "robot.tip_link: unknown link 'hand'",
+            field("robot.tip_link", "unknown", "'hand'", "flange"),
         ),
-        ({"file": str(DATA / "arm3.xml"), "base_link": "nope"}, "its links are: base, link1"),
+        (
+            {"file": str(DATA / "arm3.xml"), "base_link": "nope"},
+            field("robot.base_link", "'nope'", "base, link1, link2, slider, flange"),
+        ),
         (
             {"file": str(DATA / "branchy.urdf"), "base_link": "aux", "tip_link": "tcp"},
-            "robot.base_link: link 'aux' is not on the path",
+            field("robot.base_link", "'aux'", "'tcp'"),
         ),
-        ({"preset": "panda", "tip_link": "panda_hand"}, "'tip_link' names a link"),
-        ({"file": str(DATA / "arm3.xml"), "preset": "ur5"}, "exactly one of"),
+        ({"preset": "panda", "tip_link": "panda_hand"}, field("robot", "'tip_link'", "'file'")),
+        (
+            {"file": str(DATA / "arm3.xml"), "preset": "ur5"},
+            field("robot", "'preset'", "'links'", "'file'"),
+        ),
     ],
 )
 def test_bad_robot_fields_are_named(robot, message):
     from imptune.scenario.build import build_robot
 
-    with pytest.raises(ScenarioError, match=message.replace("(", r"\(")):
+    with pytest.raises(ScenarioError, match=message):
         build_robot(with_values(imptune.paper_scenario(), {"robot": robot}).robot)
 
 
@@ -326,9 +334,9 @@ def test_a_relative_robot_file_is_read_from_the_scenarios_folder(tmp_path, monke
 
 def test_chain_rejects_bad_axes_and_kinds():
     eye = np.tile(np.eye(3), (1, 1, 1))
-    with pytest.raises(ValueError, match="axis: each joint axis must be a unit vector"):
+    with pytest.raises(ValueError, match=field("axis", "unit vector", "[2.]")):
         JointChain(np.array([0]), [[0.0, 0.0, 2.0]], [0.0], eye, [[0.0, 0.0, 0.0]])
-    with pytest.raises(ValueError, match="kind: each joint must be 0"):
+    with pytest.raises(ValueError, match=field("kind", "0", "revolute", "1", "prismatic")):
         JointChain(np.array([2]), [[0.0, 0.0, 1.0]], [0.0], eye, [[0.0, 0.0, 0.0]])
 
 
@@ -346,8 +354,8 @@ def test_missing_robots_extra_is_named(monkeypatch):
     with pytest.raises(ImportError, match=r'pip install "imptune\[robots\]"'):
         description.example_robot_data_path("panda_description/urdf/panda.urdf")
     scenario = with_values(imptune.paper_scenario(), {"robot": {"preset": "panda"}})
-    with pytest.raises(ScenarioError, match=r"robot\.preset: robot presets come from"):
+    with pytest.raises(ScenarioError, match=field("robot.preset", "example-robot-data")):
         build_robot(scenario.robot)
     monkeypatch.setitem(sys.modules, "pinocchio", None)  # import fails as if not installed
-    with pytest.raises(ImportError, match=r"Pinocchio, which is not installed"):
+    with pytest.raises(ImportError, match=mentions("Pinocchio", "not installed")):
         description.import_pinocchio()
