@@ -24,6 +24,7 @@ from imptune.sim import kernel as Kn
 from imptune.sim.plan import gains_to_axes, prepare
 from imptune.sim.reference import reference_rollout
 
+from .messages import field
 from .test_one_dof import FORCE, M_EFF, wall_push
 
 K_WALL, C_WALL, K_CTRL, DT, DELAY = 1.0e4, 40.0, 300.0, 1e-3, 10
@@ -190,12 +191,13 @@ def test_worlds_draw_sensor_noise_and_delay_each_with_its_own_record():
 @pytest.mark.parametrize(
     "changes, match",
     [
-        ({"sensor.pose_delay": 0.0015},
-         r"sensor\.pose_delay: 0\.0015 s is not a whole number of simulation\.dt = 0\.001 s "
-         r"steps \(nearest: 0\.002 s\)"),
-        ({"sensor.force_delay": -0.001}, r"sensor\.force_delay: must be >= 0"),
-        ({"sensor.position_noise": -1.0}, r"sensor\.position_noise: must be >= 0"),
-        ({"sensor.noise": 1.0}, r"sensor\.noise: unknown key"),
+        (
+            {"sensor.pose_delay": 0.0015},
+            field("sensor.pose_delay", "0.0015 s", "simulation.dt = 0.001 s", "0.002 s"),
+        ),
+        ({"sensor.force_delay": -0.001}, field("sensor.force_delay", ">= 0")),
+        ({"sensor.position_noise": -1.0}, field("sensor.position_noise", ">= 0")),
+        ({"sensor.noise": 1.0}, field("sensor.noise", "unknown")),
     ],
 )
 def test_bad_sensor_fields_are_named(changes, match):
@@ -218,7 +220,7 @@ def test_the_mujoco_comparison_refuses_a_sensor_it_cannot_model():
     from imptune.bridges.mujoco_run import compare
     from imptune.infra.errors import InputError
 
-    with pytest.raises(InputError, match=r"sensor: the MuJoCo loop reads MuJoCo's true state"):
+    with pytest.raises(InputError, match=field("sensor", "MuJoCo", "noise", "delay")):
         compare(with_values(imptune.paper_scenario(), {"sensor.pose_delay": 0.002}))
 
 

@@ -11,6 +11,7 @@ from imptune.sim import kernel as Kn
 from imptune.sim.plan import gains_to_axes, prepare
 from imptune.sim.reference import reference_rollout
 
+from .messages import field, mentions
 from .oracles import eq17
 
 PAPER_INITIAL = [238.84, 49.62, 10.66]
@@ -167,7 +168,7 @@ def test_editing_a_link_length_simulates_that_robot(paper):
 
 def test_unreachable_point_is_an_error_by_default(paper):
     strict = with_values(paper, {"task.unreachable": "error"})
-    with pytest.raises(ScenarioError, match=r"task.waypoints\[4\] \(point 5\).*24.3 mm"):
+    with pytest.raises(ScenarioError, match=field("task.waypoints[4]", "24.3 mm")):
         imptune.simulate(strict, PAPER_OPTIMUM)
 
 
@@ -206,13 +207,13 @@ def test_other_presets_simulate(paper):
 
 
 def test_bad_gains_are_rejected(paper):
-    with pytest.raises(ValueError, match="gains: must be >= 0"):
+    with pytest.raises(ValueError, match=field("gains", ">= 0")):
         imptune.simulate(paper, [-1.0, 2.0, 3.0])
-    with pytest.raises(ValueError, match=r"gains: expected 3 values \(k, b, i\) or 9 per-axis"):
+    with pytest.raises(ValueError, match=field("gains", "3", "(k, b, i)", "9", "2")):
         imptune.evaluate(paper, np.ones((4, 2)))
-    with pytest.raises(ValueError, match=r"gains: expected shape \(N, 3\) or \(N, 9\)"):
+    with pytest.raises(ValueError, match=field("gains", "(N, 3)", "(N, 9)", "(2, 3, 3)")):
         imptune.evaluate(paper, np.ones((2, 3, 3)))
-    with pytest.raises(ValueError, match="gains: must be finite"):
+    with pytest.raises(ValueError, match=field("gains", "finite")):
         imptune.evaluate(paper, [[np.nan, 1.0, 1.0]])
 
 
@@ -235,9 +236,9 @@ def test_scenario_by_name_or_path(tmp_path):
     by_obj = imptune.evaluate(sc, [PAPER_OPTIMUM])
     assert imptune.evaluate("paper", [PAPER_OPTIMUM]) == by_obj
     assert imptune.simulate(str(path), PAPER_OPTIMUM).objective == by_obj[0]
-    with pytest.raises(TypeError, match="scenario: expected a Scenario"):
+    with pytest.raises(TypeError, match=field("scenario", "Scenario", "int")):
         imptune.simulate(3, PAPER_OPTIMUM)
-    with pytest.raises(ScenarioError, match="no bundled scenario 'papr'"):
+    with pytest.raises(ScenarioError, match=mentions("bundled", "'papr'", "'paper'")):
         imptune.simulate("papr", PAPER_OPTIMUM)
 
 

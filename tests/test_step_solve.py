@@ -8,6 +8,8 @@ from numba import njit
 
 from imptune.sim import kernel as Kn
 
+from .messages import field
+
 LANES = Kn.LANES
 
 
@@ -64,5 +66,5 @@ def test_a_closed_form_plan_without_its_coefficients_is_refused():
     from imptune.sim.plan import prepare
 
     plan = prepare(bundled_scenario("paper")).plan
-    with pytest.raises(ValueError, match=r"KernelPlan\.closed_form: .* need 115 coefficients"):
+    with pytest.raises(ValueError, match=field("KernelPlan.closed_form", "115", "(100,)")):
         Kn.kernel_key(plan._replace(closed_form=plan.closed_form[:100]))
