@@ -19,6 +19,8 @@ from imptune.sim.plan import gains_to_axes, prepare
 from imptune.sim.reference import reference_step
 from imptune.sim.stability import integral_series, modes_of, stability
 
+from .messages import field
+
 # the 1-DOF wall push of test_one_dof: a rod of mass 3 kg and length 1 m turning
 # about z, its tip (effective mass m / 3 = 1 kg) pressing along +x into a wall
 M_EFF = 1.0
@@ -278,7 +280,9 @@ def test_a_stability_limit_reads_from_the_scenario_and_unknown_names_are_refused
 
     sc = near_limit_wall([{"metric": "stability_margin", "min": 0.0}])
     assert sc.objective.constraints[0].metric == "stability_margin"
-    with pytest.raises(ScenarioError, match="stable_stiffness_ratio"):
+    metric = "objective.constraints[0].metric"
+    unknown = field(metric, "'stiffness_ratio'", "stable_stiffness_ratio")
+    with pytest.raises(ScenarioError, match=unknown):
         near_limit_wall([{"metric": "stiffness_ratio", "min": 1.0}])
 
 

@@ -20,6 +20,7 @@ from imptune.scenario import ScenarioError, scenario_from_dict, scenario_to_dict
 from imptune.scenario.schema import PlateSpec
 from imptune.scenario.surfaces import depth_normal, project
 
+from .messages import field
 from .test_kernel_vs_reference import assert_matches_reference
 
 R = 2.0
@@ -156,11 +157,14 @@ def test_sliding_over_a_sphere_holds_the_force():
 @pytest.mark.parametrize(
     ("surface", "match"),
     [
-        ({"shape": "sphere", "center": [0, 0, 0]}, "radius: needed for shape = 'sphere'"),
-        ({"shape": "cylinder", "radius": 1.0}, "center: needed for shape = 'cylinder'"),
-        ({"shape": "plane", "radius": 1.0}, "radius: only for shape = 'sphere' or 'cylinder'"),
-        ({"shape": "torus"}, "shape"),
-        (dict(SPHERE, true_offset=-3.0), "true_offset"),
+        ({"shape": "sphere", "center": [0, 0, 0]}, field("surface.radius", "needed", "'sphere'")),
+        ({"shape": "cylinder", "radius": 1.0}, field("surface.center", "needed", "'cylinder'")),
+        (
+            {"shape": "plane", "radius": 1.0},
+            field("surface.radius", "only", "'sphere'", "'cylinder'"),
+        ),
+        ({"shape": "torus"}, field("surface.shape", "'torus'")),
+        (dict(SPHERE, true_offset=-3.0), field("surface.true_offset", "> 0")),
     ],
 )
 def test_bad_surfaces_are_named(surface, match):
@@ -174,7 +178,7 @@ def test_bad_surfaces_are_named(surface, match):
 def test_surface_and_plate_are_one_table():
     d = scenario_to_dict(imptune.paper_scenario())
     d["surface"] = dict(d["plate"])
-    with pytest.raises(ScenarioError, match=r"\[surface\] and \[plate\] are the same table"):
+    with pytest.raises(ScenarioError, match=field("surface", "[surface]", "[plate]")):
         scenario_from_dict(d)
     sc = with_values(imptune.paper_scenario(), {"surface.stiffness": 2e4})
     assert sc.plate.stiffness == 2e4
@@ -183,7 +187,7 @@ def test_surface_and_plate_are_one_table():
 def test_waypoints_inside_a_sphere_are_rejected():
     d = scenario_to_dict(curved(SPHERE))
     d["task"]["waypoints"][1][2] -= 0.05
-    with pytest.raises(ScenarioError, match=r"task.waypoints\[1\].*inside the sphere"):
+    with pytest.raises(ScenarioError, match=field("task.waypoints[1]", "inside", "sphere")):
         imptune.simulate(scenario_from_dict(d))
 
 

@@ -17,6 +17,7 @@ from imptune.scenario import ScenarioError, scenario_from_dict, scenario_to_dict
 from imptune.sim.metrics import is_metric
 from imptune.sim.transients import segment_transients, transient_metrics
 
+from .messages import field
 from .test_one_dof import FORCE, M_EFF, wall_push
 
 DT = 1e-3
@@ -108,5 +109,7 @@ def test_per_segment_names_are_metrics_for_limits():
     d["objective"]["constraints"] = [{"metric": "impact_overshoot_pct_seg2", "max": 10.0}]
     assert scenario_from_dict(d).objective.constraints[0].max == 10.0
     d["objective"]["constraints"] = [{"metric": "overshoot", "max": 10.0}]
-    with pytest.raises(ScenarioError, match="unknown metric 'overshoot'"):
+    with pytest.raises(
+        ScenarioError, match=field("objective.constraints[0].metric", "unknown", "'overshoot'")
+    ):
         scenario_from_dict(d)
