@@ -21,6 +21,8 @@ from imptune.sim.reference import reference_rollout
 from imptune.tuning import TuningSettings, tune
 from imptune.tuning.folder import load_checkpoint, load_history
 
+from .messages import field
+
 
 @pytest.fixture(scope="module")
 def quick():
@@ -93,9 +95,9 @@ def test_resume_after_kill_equals_uninterrupted(quick, tmp_path):
 def test_resume_checks_the_scenario(quick, tmp_path):
     tune(quick, settings(quick, iterations=2), out_dir=tmp_path, progress=False, figures=False)
     other = with_values(quick, {"plate.stiffness": 5e4})
-    with pytest.raises(ValueError, match="another scenario"):
+    with pytest.raises(ValueError, match=field("out_dir", "scenario", "plate.stiffness")):
         tune(other, settings(other, iterations=4), out_dir=tmp_path, resume=True, progress=False)
-    with pytest.raises(ValueError, match="seed differs"):
+    with pytest.raises(ValueError, match=field("out_dir", "seed", "3", "9")):
         tune(
             quick,
             settings(quick, iterations=4, seed=9),

@@ -28,6 +28,8 @@ from imptune.tuning.robust import (
     world_set,
 )
 
+from .messages import field
+
 GAINS = np.array([[238.84, 49.62, 10.66], [80.0, 30.0, 5.0], [20.0, 10.0, 1.0]])
 
 
@@ -141,7 +143,7 @@ def test_reductions_on_hand_made_numbers():
     np.testing.assert_allclose(cvar(F, 1.0), [2.5, 5.5])
     np.testing.assert_allclose(cvar(F, 0.1), [4.0, 10.0])
     assert math.isnan(cvar([1.0, np.nan, 3.0], 0.5))
-    with pytest.raises(ValueError, match="cvar_alpha"):
+    with pytest.raises(ValueError, match=field("cvar_alpha", "(0, 1]", "0.0")):
         cvar(F, 0.0)
 
 
@@ -177,7 +179,7 @@ def test_world_plan_keeps_the_nominal_controller(quick):
     runs = [simulate_prepared(plan, g) for g in imptune.sim.plan.gains_to_axes(GAINS)]
     np.testing.assert_allclose(F[0], [r.objective for r in runs], rtol=1e-12)
     assert not np.allclose(F[0], imptune.evaluate(heavy, GAINS, workers=1), rtol=1e-9)
-    with pytest.raises(ValueError, match="differs from the nominal scenario in task"):
+    with pytest.raises(ValueError, match=field("world", "nominal", "task")):
         prepare_world(quick, with_values(quick, {"task.segments[0].duration": 0.5}))
 
 
@@ -256,50 +258,65 @@ def test_local_evaluator_is_robust(quick):
     [
         (
             {"plate": {"stiffness": {"log_uniform": [0, 1e6]}}},
-            r"uncertainty\.plate\.stiffness: .*0 < lo < hi",
+            field("uncertainty.plate.stiffness", "log_uniform", "0 < lo < hi"),
         ),
         (
             {"plate": {"stiffness": {"uniform": [-5.0, 1e4]}}},
-            r"uncertainty\.plate\.stiffness: uniform .* can draw values <= 0",
+            field("uncertainty.plate.stiffness", "uniform", "<= 0"),
         ),
         (
             {"plate": {"damping": {"normal": [600.0, 10.0]}}},
-            r"uncertainty\.plate\.damping: normal .* can draw values < 0",
+            field("uncertainty.plate.damping", "normal", "< 0"),
         ),
         (
             {"plate": {"friction": {"uniform": [0.5, 0.2]}}},
-            r"uncertainty\.plate\.friction: .*needs lo < hi",
+            field("uncertainty.plate.friction", "lo < hi"),
         ),
         (
             {"plate": {"offset": {"normal": [0.0, 0.0]}}},
-            r"uncertainty\.plate\.offset: .*needs sd > 0",
+            field("uncertainty.plate.offset", "sd > 0"),
         ),
         (
             {"plate": {"offset": {"uniform": [0, 1], "normal": [0, 1]}}},
-            r"uncertainty\.plate\.offset: give exactly one",
+            field("uncertainty.plate.offset", "one", "['uniform', 'normal']"),
         ),
         (
             {"plate": {"tilt_x_deg": {"uniform": [0.0, 95.0]}}},
-            r"uncertainty\.plate\.tilt_x_deg: tilts",
+            field("uncertainty.plate.tilt_x_deg", "89 deg"),
         ),
         (
             {"plate": {"stiffnes": {"uniform": [1, 2]}}},
-            r"uncertainty\.plate\.stiffnes: unknown key",
+            field("uncertainty.plate.stiffnes", "unknown"),
         ),
-        ({"payload_mass": {"uniform": [-1.0, 1.0]}}, r"uncertainty\.payload_mass: uniform .* < 0"),
-        ({**STIFF, "samples": 0}, r"uncertainty\.samples: must be >= 1"),
-        ({**STIFF, "reduce": "median"}, r"uncertainty\.reduce: must be one of"),
-        ({**STIFF, "cvar_alpha": 1.5}, r"uncertainty\.cvar_alpha: must be <= 1"),
-        ({**STIFF, "seed": -1}, r"uncertainty\.seed: must be >= 0"),
-        ({**STIFF, "constraints": "all"}, r"uncertainty\.constraints: must be one of"),
-        ({**STIFF, "sampling": "sobol"}, r"uncertainty\.sampling: must be one of"),
-        ({**STIFF, "force_noise": 0.1}, r"uncertainty\.force_noise: is called uncertainty\."),
-        ({**STIFF, "delay": 2}, r"uncertainty\.delay: is called uncertainty\.sensor\.pose_delay"),
+        (
+            {"payload_mass": {"uniform": [-1.0, 1.0]}},
+            field("uncertainty.payload_mass", "uniform", "< 0"),
+        ),
+        ({**STIFF, "samples": 0}, field("uncertainty.samples", ">= 1")),
+        ({**STIFF, "reduce": "median"}, field("uncertainty.reduce", "'cvar'", "'median'")),
+        ({**STIFF, "cvar_alpha": 1.5}, field("uncertainty.cvar_alpha", "<= 1")),
+        ({**STIFF, "seed": -1}, field("uncertainty.seed", ">= 0")),
+        (
+            {**STIFF, "constraints": "all"},
+            field("uncertainty.constraints", "'every-world'", "'all'"),
+        ),
+        (
+            {**STIFF, "sampling": "sobol"},
+            field("uncertainty.sampling", "'latin-hypercube'", "'sobol'"),
+        ),
+        (
+            {**STIFF, "force_noise": 0.1},
+            field("uncertainty.force_noise", "uncertainty.sensor.force_noise"),
+        ),
+        (
+            {**STIFF, "delay": 2},
+            field("uncertainty.delay", "uncertainty.sensor.pose_delay", "force_delay"),
+        ),
         (
             {"sensor": {"force_noise": {"normal": [0.0, 1.0]}}},
-            r"uncertainty\.sensor\.force_noise: normal .* < 0",
+            field("uncertainty.sensor.force_noise", "normal", "< 0"),
         ),
-        ({"samples": 4}, r"uncertainty: names no uncertain quantity"),
+        ({"samples": 4}, field("uncertainty", "no uncertain")),
     ],
 )
 def test_invalid_uncertainty_fields_are_named(quick, table, match):
@@ -388,12 +405,19 @@ def test_corners_are_extra_worlds_for_the_limits_only(quick):
     assert r["corners"] == 4 and [w["corner"] for w in r["worlds"]] == [False] * 3 + [True] * 4
     assert e.violation[0] == pytest.approx(max(w["violation"] for w in r["worlds"]))
     for bad, match in (
-        ({**table, "plate": {"offset": {"normal": [0, 0.001]}}}, "needs bounded laws"),
-        ({**table, "constraints": "reduced"}, "needs uncertainty.constraints = 'every-world'"),
+        (
+            {**table, "plate": {"offset": {"normal": [0, 0.001]}}},
+            field("uncertainty.corners", "bounded", "plate.offset"),
+        ),
+        (
+            {**table, "constraints": "reduced"},
+            field("uncertainty.corners", "uncertainty.constraints", "'every-world'"),
+        ),
     ):
-        with pytest.raises(ScenarioError, match=r"uncertainty\.corners: " + match):
+        with pytest.raises(ScenarioError, match=match):
             _with_uncertainty(quick, bad, LIMITS)
-    with pytest.raises(ScenarioError, match=r"uncertainty\.corners: .*no \[\[objective"):
+    no_limits = field("uncertainty.corners", "[[objective.constraints]]")
+    with pytest.raises(ScenarioError, match=no_limits):
         _with_uncertainty(quick, table)
 
 
