@@ -43,6 +43,8 @@ from imptune.scenario import ScenarioError, save_scenario, with_values
 from imptune.tuning import TuningSettings, tune
 from imptune.tuning.folder import load_checkpoint, load_history
 
+from .messages import field
+
 SRC = Path(imptune.__file__).parent
 
 
@@ -499,9 +501,9 @@ def test_a_dask_address_that_never_answers_fails_in_bounded_time(
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
-        ({"simulation.dt": 1e-12}, r"takes 1\.4e\+13 steps \(about .* GB .*limit is simulation"),
-        ({"task.segments[0].duration": 1e9}, r"a run of 1e\+09 s .* takes 1e\+12 steps"),
-        ({"task.final_hold": 1e7}, r"simulation.max_steps"),
+        ({"simulation.dt": 1e-12}, field("simulation.max_steps", "1.4e+13", "GB", "5000000")),
+        ({"task.segments[0].duration": 1e9}, field("simulation.max_steps", "1e+09 s", "1e+12")),
+        ({"task.final_hold": 1e7}, field("simulation.max_steps", "1e+07 s", "1e+10")),
     ],
 )
 def test_huge_runs_are_refused_with_their_size(changes, message):
@@ -554,7 +556,7 @@ def test_a_dask_batch_that_does_not_come_back_in_time_is_an_error(quick):
     try:
         X = np.tile([79.17, 32.41, 6.65], (400, 1))  # seconds of work on one worker
         t0 = time.monotonic()
-        with pytest.raises(EvaluationError, match=r"did not come back within 0\.05 s"):
+        with pytest.raises(EvaluationError, match=field("dask", "400", "0.05 s")):
             ev(X)
         assert time.monotonic() - t0 < 5.0
     finally:
@@ -598,14 +600,14 @@ def test_malformed_gains_are_refused(value, message, capsys, tmp_path):
 @pytest.mark.parametrize(
     ("gains", "message"),
     [
-        (np.array([[1 + 2j, 2, 3]]), "complex"),
-        ([["1", "2", "3"]], "text"),
-        ("79,32,6", "text"),
-        (np.array([[None, 1, 2]], dtype=object), "NoneType"),
-        (np.array([["1", 2, 3]], dtype=object), "objects of type int, str"),
-        (np.array([[True, False, True]]), "bool"),
-        ([[1, 2, 3], [1, 2]], "rectangular"),
-        ([[np.nan, 1, 2]], "finite"),
+        (np.array([[1 + 2j, 2, 3]]), field("gains", "complex")),
+        ([["1", "2", "3"]], field("gains", "text", "['1', '2', '3']")),
+        ("79,32,6", field("gains", "text", "'79,32,6'")),
+        (np.array([[None, 1, 2]], dtype=object), field("gains", "NoneType")),
+        (np.array([["1", 2, 3]], dtype=object), field("gains", "int, str")),
+        (np.array([[True, False, True]]), field("gains", "bool")),
+        ([[1, 2, 3], [1, 2]], field("gains", "rectangular")),
+        ([[np.nan, 1, 2]], field("gains", "finite")),
     ],
 )
 def test_the_api_rejects_non_real_arrays(gains, message):
@@ -742,9 +744,9 @@ def test_the_library_names_arguments_and_the_cli_names_flags(tmp_path):
         tune("paper", TuningSettings.from_scenario(imptune.paper_scenario(), iterations=1),
              workers=0)  # fmt: skip
     assert err.value.argument == "workers" and str(err.value).startswith("workers: ")
-    with pytest.raises(InputError, match=r"^iterations: must be >= 1"):
+    with pytest.raises(InputError, match=field("iterations", ">= 1", "0")):
         TuningSettings.from_scenario(imptune.paper_scenario(), iterations=0)
-    with pytest.raises(InputError, match=r"^out_dir: .* no run to resume"):
+    with pytest.raises(InputError, match=field("out_dir", "resume", "run.json")):
         tune("paper", out_dir=tmp_path, resume=True)
 
 
