@@ -15,6 +15,7 @@ from imptune.scenario import scenario_from_dict
 from imptune.sim.plan import gain_rows, prepare
 from imptune.sim.reference import reference_rollout
 from tests import plugin_law
+from tests.messages import field
 from tests.test_controllers import short_press
 
 KP, KD = 230.0, 45.0
@@ -59,8 +60,8 @@ def test_a_registered_law_runs_in_mujoco(pd_law):
 def test_register_names_what_a_module_lacks_or_a_taken_name():
     bare = types.ModuleType("bare")
     bare.NAME = "bare"
-    with pytest.raises(ValueError, match=r"bare: a control law module needs .*control"):
+    with pytest.raises(ValueError, match=field("bare", "control")):
         controllers.register(bare)
-    with pytest.raises(ValueError, match="'impedance' is taken"):
+    with pytest.raises(ValueError, match=field("imptune.controllers.impedance", "'impedance'")):
         controllers.register(controllers.LAWS["impedance"].module)
     assert "pd" not in controllers.LAWS  # the fixture took it back

@@ -15,6 +15,7 @@ from imptune.robot.presets import PRESET_JOINTS, PRESETS
 from imptune.scenario import metrics as registry
 from imptune.scenario.schema import ControllerSpec, PlateSpec, RobotSpec
 from imptune.scenario.shapes import SHAPES
+from tests.messages import field
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 
@@ -54,7 +55,7 @@ def test_the_schemas_closed_lists_are_the_registries():
     # the law is checked against the registry at validation (a registered law is accepted)
     for name in controllers.LAWS:
         assert ControllerSpec(law=name, gains=controllers.law(name).default_gains(1)).law == name
-    with pytest.raises(ValueError, match="unknown law 'pid'; allowed: 'impedance'"):
+    with pytest.raises(ValueError, match=field("law", "'pid'", "'impedance'")):
         ControllerSpec(law="pid")
     preset = typing.get_args(RobotSpec.model_fields["preset"].annotation)[0]
     assert typing.get_args(preset) == tuple(PRESETS) == tuple(PRESET_JOINTS)

@@ -35,6 +35,7 @@ from imptune.scenario.schema import PlateSpec
 from imptune.sim import kernel as Kn
 from imptune.sim.plan import prepare, true_surface
 from imptune.sim.reference import angular_jacobian
+from tests.messages import field
 from tests.test_surfaces import CYLINDER, SPHERE, curved
 
 mujoco = pytest.importorskip("mujoco")
@@ -267,7 +268,7 @@ def test_the_impedance_is_part_of_the_mapping():
 def test_a_scene_with_damped_joints_is_refused_by_the_run():
     panda_robot()
     prepared = prepare(imptune.load_scenario(PANDA))
-    with pytest.raises(InputError, match="joint_damping=False"):
+    with pytest.raises(InputError, match=field("scene", "joint_damping=False")):
         run_mujoco(prepared, np.ones(9), 1, scene=export_prepared(prepared))
 
 
