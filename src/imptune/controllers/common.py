@@ -63,3 +63,10 @@ def state_of(w, stride, l, rows):
     """The lane's law state, the two rows ``LS`` of ``rows = (E, FI, INTEG, LS)``."""
     LS = rows[3]
     return w[LS * stride + l], w[(LS + 1) * stride + l]
+
+
+@njit(**INLINE)
+def force_loop_inputs(controller, s, dt):
+    """A force loop's step inputs at step ``s``: the selection (1 on contact segments),
+    its integrator's clamp (``ControllerData.force_limit``) and ``dt``."""
+    return controller.selection[s], controller.force_limit, dt

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from imptune.controllers.common import clamp, state_of, store
+from imptune.controllers.common import clamp, force_loop_inputs, state_of, store
 from imptune.controllers.gains import GainLayout
 from imptune.infra.numba_setup import INLINE
 
@@ -57,10 +57,8 @@ def plan(scenario, path, contact):
     return dict(force_limit=float(scenario.controller.force_integral_limit))
 
 
-@njit(**INLINE)
-def step_inputs(controller, s, dt):
-    """The selection at step ``s`` (1 on contact segments), the integral's clamp [N], ``dt``."""
-    return controller.selection[s], controller.force_limit, dt
+#: the selection at a step (1 on contact segments), the integral's clamp [N], ``dt``
+step_inputs = force_loop_inputs
 
 
 @njit(**INLINE)
