@@ -1,12 +1,14 @@
 """The control laws of ``controller.law``: scenario input, kernel against the NumPy reference.
 
-Every law but the paper's impedance shares one compiled kernel (the law is
-chosen at run time, docs/performance.md), so the kernel-vs-reference cases
-below cost one compile of the closed-form path. They run a short press on
-the paper arm's plate (closed form, Kelvin-Voigt plane) with random gains
-around each law's defaults; the reference (:mod:`imptune.sim.reference`)
-computes the same step from the definitions in docs/controllers.md.
-"""
+Each law compiles a kernel of its own (docs/performance.md, "Control laws"), so
+the kernel-vs-reference cases below cost one compile of the closed-form path
+per law. They run a short press on the paper arm's plate (closed form,
+Kelvin-Voigt plane) with random gains around each law's defaults; the
+reference (:mod:`imptune.sim.reference`) runs the law's own step as Python
+inside its own kinematics, dynamics, sensor and loop, so these cases check
+how the kernel wires a law in (its rows, state, plan arrays, integral, sensor);
+the laws themselves are checked against analytic cases
+(tests/test_controllers_analytic.py) and MuJoCo (tests/test_mujoco_run.py)."""
 
 from __future__ import annotations
 
