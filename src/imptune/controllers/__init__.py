@@ -116,6 +116,7 @@ LAWS = {
     hybrid.NAME: Law(hybrid.NAME, HYBRID, hybrid),
     force_tracking.NAME: Law(force_tracking.NAME, FORCE_TRACKING, force_tracking),
 }
+#: the built-in laws' names (names() includes those registered later)
 NAMES = tuple(LAWS)
 BY_ID = {law.id: law for law in LAWS.values()}
 
